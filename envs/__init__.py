@@ -1,0 +1,19 @@
+"""Env families, parameter models and spaces, test-set sampling.
+
+Imports no other package of the project.
+"""
+
+from .family import FAMILIES, EnvFamily, EnvParams, get_family
+from .registry import Registry, UnknownNameError
+from .space import ParamSpace, ParamSpec
+
+__all__ = [
+    "FAMILIES",
+    "EnvFamily",
+    "EnvParams",
+    "ParamSpace",
+    "ParamSpec",
+    "Registry",
+    "UnknownNameError",
+    "get_family",
+]

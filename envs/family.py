@@ -1,0 +1,80 @@
+"""Env families: a parameter model, its space, a factory and the text prompts show.
+
+A family is everything the rest of the project needs to know about one parametrised
+gymnasium environment. Adding an environment means writing one module that builds an
+`EnvFamily` and registering it (in code, or as an ``acl_llm.envs`` entry point).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from .registry import Registry
+from .space import ParamSpace
+
+
+class EnvParams(BaseModel):
+    """Base of every family's parameter model: frozen, strict, no extra keys, finite."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+
+    def as_dict(self) -> dict[str, float]:
+        return self.model_dump()
+
+
+@dataclass(frozen=True)
+class EnvFamily:
+    """A parametrised environment.
+
+    Attributes:
+        name: registry name, e.g. ``"lunar-lander"``.
+        params_model: the pydantic model of one parameter set (bounds live there only).
+        build: ``params -> gymnasium.Env``, unseeded.
+        description: what the environment is, its reward and when episodes end
+            (read by prompts).
+        solved_return: the return at which the task counts as solved.
+    """
+
+    name: str
+    params_model: type[EnvParams]
+    build: Callable[[EnvParams], gym.Env]
+    description: str
+    solved_return: float
+    default_params: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def space(self) -> ParamSpace:
+        return ParamSpace(self.params_model)
+
+    def params(self, values: dict[str, Any] | EnvParams) -> EnvParams:
+        """Validated parameters of this family."""
+        if isinstance(values, self.params_model):
+            return values
+        if isinstance(values, BaseModel):
+            values = values.model_dump()
+        return self.params_model.model_validate(values)
+
+    def make(self, params: EnvParams, seed: int) -> gym.Env:
+        """A new environment with ``params``, reset once with ``seed`` (env and action space)."""
+        env = self.build(self.params(params))
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        return env
+
+    def test_set(self, n: int = 10, seed: int = 2024) -> list[EnvParams]:
+        """``n`` parameter sets drawn uniformly within the bounds; same seed, same set."""
+        return self.space.sample(np.random.default_rng(seed), n)  # type: ignore[return-value]
+
+
+FAMILIES: Registry[EnvFamily] = Registry("env family", "acl_llm.envs")
+
+
+def get_family(name: str) -> EnvFamily:
+    """The registered env family called ``name``."""
+    return FAMILIES.get(name)

@@ -1,0 +1,98 @@
+"""The learner contract: train on an environment for some steps, act greedily, save, load."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+#: Called at the end of every training episode with (episode return, episode length).
+#: Returning an environment switches training to it from the next episode on.
+EpisodeHook = Callable[[float, int], "gym.Env | None"]
+
+
+@dataclass
+class TrainLog:
+    """What one call of `Learner.train` produced.
+
+    Attributes:
+        rows: one dict per evaluation point, keys as in `METRIC_KEYS`.
+        episodes: (return, length) of every training episode finished during the call.
+        steps: environment steps taken.
+    """
+
+    rows: list[dict[str, float]] = field(default_factory=list)
+    episodes: list[tuple[float, int]] = field(default_factory=list)
+    steps: int = 0
+
+
+#: Keys of a metrics row: the learner's global step, the greedy evaluation (return and
+#: episode length over the evaluation episodes), and the training statistics since the
+#: previous row (critic loss, Q values of the sampled batches, exploration rate).
+METRIC_KEYS = (
+    "step",
+    "eval_return_mean",
+    "eval_return_max",
+    "eval_return_min",
+    "eval_length_mean",
+    "loss",
+    "q_mean",
+    "q_max",
+    "q_min",
+    "epsilon",
+)
+
+
+class Learner(ABC):
+    """An RL agent whose state (weights, memory, exploration) persists across `train` calls.
+
+    Environments are gymnasium envs with a Box observation space and a Discrete action
+    space; the learner never builds or seeds them: it is handed them, already seeded.
+    """
+
+    @classmethod
+    @abstractmethod
+    def for_env(cls, env: gym.Env, config: Any = None) -> Learner:
+        """A learner sized for ``env``'s observation and action spaces."""
+
+    @abstractmethod
+    def train(
+        self,
+        env: gym.Env,
+        steps: int,
+        *,
+        eval_envs: Sequence[gym.Env] = (),
+        on_episode_end: EpisodeHook | None = None,
+    ) -> TrainLog:
+        """Take exactly ``steps`` environment steps on ``env``, learning as configured.
+
+        A new ``env`` (another object than the previous call's) starts a fresh episode;
+        the same one continues the running episode. Every evaluation period the greedy
+        policy plays one episode on each of ``eval_envs`` and a metrics row is logged.
+        """
+
+    @abstractmethod
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Greedy actions for a batch of observations ``(B, obs_dim)`` -> ``(B,)`` ints."""
+
+    @abstractmethod
+    def save(self, path: Path, *, include_memory: bool = False) -> None:
+        """Write the learner to ``path`` (weights, optimizer, exploration, counters)."""
+
+    @abstractmethod
+    def load(self, path: Path) -> None:
+        """Restore what `save` wrote."""
+
+    @property
+    @abstractmethod
+    def step(self) -> int:
+        """Environment steps taken so far, over all environments."""
+
+    def describe(self) -> dict[str, Any]:
+        """The learner's configuration, for config.json."""
+        return {}

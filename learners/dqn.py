@@ -1,0 +1,240 @@
+"""Double DQN (van Hasselt et al. 2016) as in Algorithm 1 of the ACL-LLM paper.
+
+One gradient step per environment step on a uniform replay batch; the online network
+picks the next action, the target network scores it; the target network is copied
+every ``target_update_every`` steps; epsilon-greedy exploration with multiplicative
+decay per step. Everything is set from `DQNConfig`; the state (weights, optimizer,
+memory, epsilon, counters, random generators) carries over between `train` calls, so
+the agent keeps all it learned when the environment changes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import nn
+
+from .base import EpisodeHook, Learner, TrainLog
+from .evaluate import run_episodes
+from .replay import ReplayMemory
+
+
+class DQNConfig(BaseModel):
+    """Hyperparameters of `DoubleDQN`; defaults follow the paper where it gives them."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    hidden: tuple[int, ...] = Field((16, 16), description="hidden layer widths")
+    batch_size: int = Field(64, ge=1)
+    lr: float = Field(1e-3, gt=0, description="Adam learning rate (alpha)")
+    gamma: float = Field(0.99, ge=0, le=1)
+    buffer_size: int = Field(100_000, ge=1)
+    learning_starts: int = Field(1_000, ge=0, description="steps before the first update")
+    target_update_every: int = Field(1_000, ge=1, description="C: target copy period")
+    eps_start: float = Field(1.0, ge=0, le=1)
+    eps_min: float = Field(0.05, ge=0, le=1)
+    eps_decay: float = Field(0.9999, gt=0, le=1, description="epsilon *= eps_decay each step")
+    eval_every: int = Field(5_000, ge=1, description="T_eval: steps between evaluations")
+    loss: Literal["mse", "huber"] = "mse"
+    max_grad_norm: float | None = Field(10.0, gt=0)
+    seed: int = 0
+
+
+class QNetwork(nn.Module):
+    """A ReLU MLP from observations to one Q value per action."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: Sequence[int]) -> None:
+        super().__init__()
+        sizes = [obs_dim, *hidden]
+        layers: list[nn.Module] = []
+        for i, o in itertools.pairwise(sizes):
+            layers += [nn.Linear(i, o), nn.ReLU()]
+        layers.append(nn.Linear(sizes[-1], n_actions))
+        self.net = nn.Sequential(*layers)
+
+    def reset_parameters(self, generator: torch.Generator) -> None:
+        """PyTorch's default Linear init, drawn from ``generator``."""
+        for m in self.net:
+            if isinstance(m, nn.Linear):
+                bound = 1.0 / math.sqrt(m.in_features)
+                with torch.no_grad():
+                    m.weight.uniform_(-bound, bound, generator=generator)
+                    m.bias.uniform_(-bound, bound, generator=generator)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class DoubleDQN(Learner):
+    """Double DQN for Box observations and Discrete actions."""
+
+    Config = DQNConfig
+
+    def __init__(self, obs_dim: int, n_actions: int, config: DQNConfig | None = None) -> None:
+        self.config = config = config or DQNConfig()
+        self.obs_dim, self.n_actions = obs_dim, n_actions
+        seeds = np.random.SeedSequence(config.seed).generate_state(2)
+        self.rng = np.random.default_rng(int(seeds[0]))
+        self.torch_gen = torch.Generator().manual_seed(int(seeds[1]))
+        self.q = QNetwork(obs_dim, n_actions, config.hidden)
+        self.q.reset_parameters(self.torch_gen)
+        self.target = QNetwork(obs_dim, n_actions, config.hidden)
+        self.target.load_state_dict(self.q.state_dict())
+        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=config.lr)
+        self.memory = ReplayMemory(config.buffer_size, obs_dim)
+        self.epsilon = config.eps_start
+        self._step = 0
+        self._env: gym.Env | None = None
+        self._obs: np.ndarray | None = None
+        self._ep_return = 0.0
+        self._ep_length = 0
+        self._stats: list[tuple[float, float, float, float]] = []
+
+    @classmethod
+    def for_env(cls, env: gym.Env, config: DQNConfig | None = None) -> DoubleDQN:
+        """A learner sized for ``env``'s observation and action spaces."""
+        obs_space, act_space = env.observation_space, env.action_space
+        if not isinstance(obs_space, gym.spaces.Box) or not isinstance(
+            act_space, gym.spaces.Discrete
+        ):
+            raise TypeError("DoubleDQN needs a Box observation and a Discrete action space")
+        return cls(int(np.prod(obs_space.shape)), int(act_space.n), config)
+
+    @property
+    def step(self) -> int:
+        return self._step
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": "double-dqn", **self.config.model_dump()}
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            q = self.q(torch.as_tensor(obs, dtype=torch.float32))
+        return q.argmax(dim=1).numpy()
+
+    def train(
+        self,
+        env: gym.Env,
+        steps: int,
+        *,
+        eval_envs: Sequence[gym.Env] = (),
+        on_episode_end: EpisodeHook | None = None,
+    ) -> TrainLog:
+        cfg = self.config
+        log = TrainLog()
+        if env is not self._env:
+            self._start_episode(env)
+        for _ in range(steps):
+            obs = self._obs
+            assert obs is not None and self._env is not None
+            if self.rng.random() < self.epsilon:
+                action = int(self.rng.integers(self.n_actions))
+            else:
+                action = int(self.act(obs[None])[0])
+            next_obs, reward, term, trunc, _ = self._env.step(action)
+            next_obs = np.asarray(next_obs, dtype=np.float32)
+            self.memory.add(obs, action, float(reward), next_obs, bool(term))
+            self._ep_return += float(reward)
+            self._ep_length += 1
+            self._obs = next_obs
+            self._step += 1
+            if self._step > cfg.learning_starts and len(self.memory) >= cfg.batch_size:
+                self._stats.append(self._update())
+            if self._step % cfg.target_update_every == 0:
+                self.target.load_state_dict(self.q.state_dict())
+            self.epsilon = max(cfg.eps_min, self.epsilon * cfg.eps_decay)
+            if term or trunc:
+                log.episodes.append((self._ep_return, self._ep_length))
+                switch = None
+                if on_episode_end is not None:
+                    switch = on_episode_end(self._ep_return, self._ep_length)
+                self._start_episode(switch if switch is not None else self._env)
+            if self._step % cfg.eval_every == 0 and eval_envs:
+                log.rows.append(self._evaluate(eval_envs))
+        log.steps = steps
+        return log
+
+    def _start_episode(self, env: gym.Env) -> None:
+        self._env = env
+        obs, _ = env.reset()
+        self._obs = np.asarray(obs, dtype=np.float32)
+        self._ep_return, self._ep_length = 0.0, 0
+
+    def _update(self) -> tuple[float, float, float, float]:
+        cfg = self.config
+        o, a, r, o2, d = (torch.from_numpy(x) for x in self.memory.sample(self.rng, cfg.batch_size))
+        with torch.no_grad():
+            best = self.q(o2).argmax(dim=1, keepdim=True)
+            next_q = self.target(o2).gather(1, best).squeeze(1)
+            y = r + cfg.gamma * (1.0 - d) * next_q
+        q = self.q(o).gather(1, a.unsqueeze(1)).squeeze(1)
+        if cfg.loss == "mse":
+            loss = nn.functional.mse_loss(q, y)
+        else:
+            loss = nn.functional.smooth_l1_loss(q, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.q.parameters(), cfg.max_grad_norm)
+        self.optimizer.step()
+        qd = q.detach()
+        return float(loss.detach()), float(qd.mean()), float(qd.max()), float(qd.min())
+
+    def _evaluate(self, eval_envs: Sequence[gym.Env]) -> dict[str, float]:
+        returns, lengths = run_episodes(self.act, eval_envs, episodes=1)
+        stats = np.array(self._stats) if self._stats else np.full((1, 4), np.nan)
+        self._stats = []
+        row = {
+            "step": float(self._step),
+            "eval_return_mean": float(returns.mean()),
+            "eval_return_max": float(returns.max()),
+            "eval_return_min": float(returns.min()),
+            "eval_length_mean": float(lengths.mean()),
+            "loss": float(stats[:, 0].mean()),
+            "q_mean": float(stats[:, 1].mean()),
+            "q_max": float(stats[:, 2].max()),
+            "q_min": float(stats[:, 3].min()),
+            "epsilon": float(self.epsilon),
+        }
+        return row
+
+    # -- persistence -------------------------------------------------------------------
+    def state_dict(self, *, include_memory: bool = True) -> dict[str, Any]:
+        state: dict[str, Any] = {
+            "config": self.config.model_dump(),
+            "q": self.q.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "epsilon": self.epsilon,
+            "step": self._step,
+            "rng": self.rng.bit_generator.state,
+            "torch_gen": self.torch_gen.get_state(),
+        }
+        if include_memory:
+            state["memory"] = self.memory.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.q.load_state_dict(state["q"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.epsilon = float(state["epsilon"])
+        self._step = int(state["step"])
+        self.rng.bit_generator.state = state["rng"]
+        self.torch_gen.set_state(state["torch_gen"])
+        if "memory" in state:
+            self.memory.load_state_dict(state["memory"])
+
+    def save(self, path: Path, *, include_memory: bool = False) -> None:
+        torch.save(self.state_dict(include_memory=include_memory), path)
+
+    def load(self, path: Path) -> None:
+        self.load_state_dict(torch.load(path, weights_only=False))

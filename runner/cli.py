@@ -1,0 +1,215 @@
+"""The ``runner`` command: compare, train, evaluate.
+
+Only this module turns errors into messages and exit codes: 2 for bad usage or input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from pydantic import ValidationError
+
+from acl_llm.envs import UnknownNameError, get_family
+from acl_llm.teachers import TeacherError
+
+from . import report, rundir
+from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
+from .config import PRESETS, RunConfig, resolve
+
+log = logging.getLogger("acl_llm")
+
+#: Errors that mean "bad input": reported in one line, exit code 2.
+USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
+                OSError)
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="paper-50k", help=f"one of {', '.join(PRESETS)}")
+    p.add_argument("--out", type=Path, required=True, help="run directory to write")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--env", help="env family (default lunar-lander)")
+    p.add_argument("--steps-per-env", type=int, help="P_feedback")
+    p.add_argument("--n-envs", type=int, help="N_envs")
+    p.add_argument("--total-steps", type=int, help="T")
+    p.add_argument("--eval-episodes", type=int, help="episodes per evaluation point")
+    p.add_argument("--eval-every", type=int, help="T_eval: steps between evaluations")
+    p.add_argument("--test-envs", type=int)
+    p.add_argument("--test-episodes", type=int)
+    p.add_argument("--test-seed", type=int)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars, warnings only")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="runner", description="Automatic curriculum learning runs.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
+    _add_common(c)
+    c.add_argument("--teacher", default="rules")
+    c.add_argument("--teacher-option", action="append", default=[], metavar="KEY=JSON",
+                   help="a teacher setting, e.g. harder_step=0.2 (repeatable)")
+    c.add_argument("--baseline", default="random")
+    c.add_argument("--baseline-budget", choices=["same", "fixed"])
+    c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
+    t = sub.add_parser("train", help="train one model on one fixed environment")
+    _add_common(t)
+    t.add_argument("--gravity", type=float)
+    t.add_argument("--wind-power", type=float)
+    t.add_argument("--turbulence-power", type=float)
+    t.add_argument("--params", type=Path, help="JSON file of environment parameters")
+    t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
+    e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
+    e.add_argument("run_dir", type=Path)
+    e.add_argument("--out", type=Path, help="where to write (default: the run directory)")
+    e.add_argument("--test-envs", type=int)
+    e.add_argument("--test-episodes", type=int)
+    e.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def _options(pairs: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--teacher-option {pair!r}: expected KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    keys = ["seed", "env", "steps_per_env", "n_envs", "total_steps", "eval_episodes",
+            "test_envs", "test_episodes", "test_seed"]
+    values = {k: getattr(args, k) for k in keys}
+    if args.eval_every is not None:
+        values["dqn"] = {"eval_every": args.eval_every}
+    return values
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    overrides = _overrides(args)
+    options = _options(args.teacher_option)
+    if args.curriculum is not None:
+        options["curriculum"] = str(args.curriculum)
+    overrides.update(teacher=args.teacher, teacher_options=options, baseline=args.baseline,
+                     baseline_budget=args.baseline_budget)
+    config = resolve(args.preset, overrides)
+    out = rundir.prepare(args.out, force=args.force)
+    summary = compare(config, out, quiet=args.quiet)
+    m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
+    print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
+          f"delta: {summary['delta_mean_return']:+.2f}")
+    print(f"report: {out / 'report.md'}")
+    return 0
+
+
+def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
+    family = get_family(family_name)
+    values: dict[str, Any] = dict(family.default_params)
+    if args.params is not None:
+        values = json.loads(args.params.read_text())
+    for key in ("gravity", "wind_power", "turbulence_power"):
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    return family.params(values).as_dict()
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    overrides = _overrides(args)
+    base = resolve(args.preset, overrides)
+    params = _fixed_params(args, base.env)
+    steps = args.steps or base.steps_per_env
+    stage = {"params": params, "steps": steps}
+    config = resolve(args.preset, {**overrides, "teacher": "replay", "baseline": "none",
+                                   "teacher_options": {"stages": [stage]},
+                                   "steps_per_env": min(steps, base.steps_per_env),
+                                   "total_steps": steps, "n_envs": 1})
+    out = rundir.prepare(args.out, force=args.force)
+    family = get_family(config.env)
+    teacher = build_teacher(family, "replay", config.teacher_options, config.seeds()["teacher"])
+    rundir.create(out)
+    rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+    spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
+    learner, _ = train_model(config, family, spec, out, quiet=args.quiet)
+    evaluate_model(config, family, learner, out)
+    mean = sum(e["mean_return"] for e in rundir.read_json(out / "eval.json")) / config.test_envs
+    print(f"mean test return: {mean:.2f}  ({out / 'eval.json'})")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    run_dir: Path = args.run_dir
+    try:
+        config = RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
+    except FileNotFoundError:
+        raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
+    updates = {k: v for k, v in (("test_envs", args.test_envs),
+                                 ("test_episodes", args.test_episodes)) if v is not None}
+    config = config.model_copy(update=updates)
+    out = args.out or run_dir
+    family = get_family(config.env)
+    models = [m for m in report.MODELS if (run_dir / m / "model.pt").exists()]
+    if not models and (run_dir / "model.pt").exists():
+        models = ["."]
+    if not models:
+        raise rundir.RunDirError(f"{run_dir} holds no model.pt")
+    from .registry import make_learner
+
+    probe = family.make(family.params(family.default_params), 0)
+    for name in models:
+        learner = make_learner(config, probe)
+        learner.load(run_dir / name / "model.pt")
+        evaluate_model(config, family, learner, Path(out) / name)
+    if models != ["."]:
+        summary = report.summarize(Path(out))
+        print(json.dumps({k: v for k, v in summary.items() if k != "model1" and k != "model2"}
+                         | {m: summary[m]["mean_return"] for m in models}))
+    return 0
+
+
+COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if getattr(args, "threads", None):
+        torch.set_num_threads(args.threads)
+    started = time.perf_counter()
+    try:
+        code = COMMANDS[args.command](args)
+    except USAGE_ERRORS as exc:
+        print(f"runner {args.command}: error: {_message(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"runner {args.command}: interrupted", file=sys.stderr)
+        return 130
+    log.info("%s finished in %.1f s", args.command, time.perf_counter() - started)
+    return code
+
+
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, ValidationError):
+        parts = []
+        for err in exc.errors():
+            where = ".".join(str(x) for x in err["loc"]) or exc.title
+            parts.append(f"{where}: {err['msg']} (got {err.get('input')!r})")
+        return "; ".join(parts)
+    return str(exc)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

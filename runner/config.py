@@ -1,0 +1,91 @@
+"""The run configuration, its presets, and how seeds are derived from it."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from acl_llm.learners import DQNConfig
+
+
+class RunConfig(BaseModel):
+    """Everything a `compare` (or `train`) run depends on. Same config, same results."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    preset: str = "paper-50k"
+    env: str = Field("lunar-lander", description="env family name")
+    teacher: str = Field("rules", description="teacher of Model 1")
+    teacher_options: dict[str, Any] = Field(default_factory=dict)
+    baseline: str = Field("random", description="'random' (Model 1's envs shuffled) or a teacher")
+    baseline_options: dict[str, Any] = Field(default_factory=dict)
+    baseline_budget: Literal["same", "fixed"] = Field(
+        "same", description="random baseline: steps Model 1 spent on each env, or P_feedback each"
+    )
+    steps_per_env: int = Field(50_000, ge=1, description="P_feedback: steps between decisions")
+    n_envs: int = Field(10, ge=1, description="N_envs: environments to train on")
+    total_steps: int = Field(1_000_000, ge=1, description="T: step budget of one model")
+    eval_episodes: int = Field(5, ge=1, description="greedy episodes per evaluation point")
+    test_envs: int = Field(10, ge=1, description="test environments (uniform in the space)")
+    test_episodes: int = Field(100, ge=1, description="episodes per test environment")
+    test_seed: int = Field(2024, ge=0, description="seed of the test set and its episodes")
+    seed: int = Field(0, ge=0, description="seed of learners, teachers and training envs")
+    learner: str = "double-dqn"
+    dqn: DQNConfig = Field(default_factory=DQNConfig)
+
+    @model_validator(mode="after")
+    def _budget_fits(self) -> RunConfig:
+        if self.steps_per_env > self.total_steps:
+            raise ValueError(
+                f"steps_per_env ({self.steps_per_env}) must not exceed total_steps "
+                f"({self.total_steps})"
+            )
+        return self
+
+    def seeds(self) -> dict[str, int]:
+        """Independent seeds for each consumer, derived from `seed`."""
+        names = ["learner", "envs", "teacher", "baseline"]
+        children = np.random.SeedSequence(self.seed).spawn(len(names))
+        return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
+
+
+_PAPER = {"n_envs": 10, "total_steps": 1_000_000, "eval_episodes": 5, "test_envs": 10,
+          "test_episodes": 100}
+
+#: Named starting points; flags override single values. ``paper-*`` follow Table I.
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper-50k": {**_PAPER, "steps_per_env": 50_000},
+    "paper-100k": {**_PAPER, "steps_per_env": 100_000},
+    "paper-300k": {**_PAPER, "steps_per_env": 300_000},
+    "smoke": {
+        "steps_per_env": 1_500,
+        "n_envs": 3,
+        "total_steps": 4_500,
+        "eval_episodes": 2,
+        "test_envs": 3,
+        "test_episodes": 4,
+        "dqn": {"learning_starts": 500, "eval_every": 500, "eps_decay": 0.999,
+                "buffer_size": 10_000, "target_update_every": 250},
+    },
+}
+
+
+class UnknownPresetError(ValueError):
+    pass
+
+
+def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """The preset's values with ``overrides`` on top (``dqn`` merged key by key)."""
+    if preset not in PRESETS:
+        raise UnknownPresetError(
+            f"unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})"
+        )
+    values: dict[str, Any] = {**PRESETS[preset], "preset": preset}
+    for key, value in (overrides or {}).items():
+        if key == "dqn":
+            values["dqn"] = {**values.get("dqn", {}), **value}
+        elif value is not None:
+            values[key] = value
+    return RunConfig.model_validate(values)

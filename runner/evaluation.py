@@ -1,0 +1,57 @@
+"""Evaluation of a trained learner on the test set."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from acl_llm.envs import EnvFamily, EnvParams
+from acl_llm.learners import run_episodes
+from acl_llm.learners.evaluate import Policy
+
+
+def _width(episodes: int, most: int = 10) -> int:
+    """Copies per test env: the largest divisor of ``episodes`` not above ``most``."""
+    return max(d for d in range(1, min(episodes, most) + 1) if episodes % d == 0)
+
+
+def evaluate_test_set(
+    family: EnvFamily,
+    policy: Policy,
+    test_set: Sequence[EnvParams],
+    episodes: int,
+    seed: int,
+) -> list[dict[str, Any]]:
+    """Greedy returns on every test environment: params, mean/max/min/std, episodes.
+
+    Each test env runs as several seeded copies in lock-step; the seeds depend only on
+    ``seed`` and the env's position, so every model meets the very same episodes.
+    """
+    width = _width(episodes)
+    envs = []
+    for i, params in enumerate(test_set):
+        for j in range(width):
+            child = np.random.SeedSequence([seed, i, j]).generate_state(1)[0]
+            envs.append(family.make(params, int(child)))
+    returns, lengths = run_episodes(policy, envs, episodes // width)
+    results = []
+    for i, params in enumerate(test_set):
+        r = returns[i * width : (i + 1) * width].ravel()
+        n = lengths[i * width : (i + 1) * width].ravel()
+        results.append(
+            {
+                "params": params.as_dict(),
+                "mean_return": float(r.mean()),
+                "max_return": float(r.max()),
+                "min_return": float(r.min()),
+                "std_return": float(r.std()),
+                "mean_length": float(n.mean()),
+                "episodes": int(r.size),
+                "returns": [float(x) for x in r],
+            }
+        )
+    for env in envs:
+        env.close()
+    return results

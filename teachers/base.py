@@ -1,0 +1,125 @@
+"""The teacher contract.
+
+A teacher picks the parameters of the environment a learner trains on. The runner asks
+it at decision points and it answers with parameters: the same parameters mean "keep
+training here", others mean "switch to this environment" (the learner keeps its
+weights). A teacher sees only `Feedback` (numbers and parameters), never the learner.
+
+Two kinds of decision point exist, named by `Teacher.decides`:
+
+* ``"chunk"``: after every `Teacher.horizon` environment steps (LLM, rules, random
+  order, replay). The feedback holds the metrics rows logged so far.
+* ``"episode"``: at every episode end (ALP-GMM, domain randomization). The feedback
+  holds the return of the episode that just ended.
+
+A teacher keeps its own state; `state_dict`/`load_state_dict` save and restore it.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from acl_llm.envs import EnvFamily, EnvParams
+
+
+class TeacherError(RuntimeError):
+    """A teacher cannot answer (e.g. a replay asked for more than was recorded)."""
+
+
+@dataclass(frozen=True)
+class EnvRecord:
+    """One environment of the curriculum so far: its parameters and how it went."""
+
+    index: int
+    params: EnvParams
+    steps: int
+    final_return: float | None = None
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """What a teacher reads at a decision point.
+
+    Attributes:
+        step: learner steps over the whole run.
+        env_index: index of the current environment in the curriculum (0-based).
+        params: the current environment's parameters.
+        steps_in_env: steps spent on the current environment so far.
+        rows: every metrics row of the run so far (keys as in ``metrics.jsonl``: step,
+            env_index, eval_return_mean/max/min, eval_length_mean, loss,
+            q_mean/max/min, epsilon).
+        history: the environments trained before the current one, oldest first.
+        episode_return: for ``"episode"`` teachers, the return of the episode that ended.
+        episode_length: its length.
+    """
+
+    step: int
+    env_index: int
+    params: EnvParams
+    steps_in_env: int
+    rows: tuple[dict[str, float], ...] = ()
+    history: tuple[EnvRecord, ...] = ()
+    episode_return: float | None = None
+    episode_length: int | None = None
+
+    def current_rows(self) -> list[dict[str, float]]:
+        """Metrics rows of the current environment only."""
+        return [r for r in self.rows if int(r["env_index"]) == self.env_index]
+
+
+class TeacherConfig(BaseModel):
+    """Base of a teacher's settings; subclasses add fields. Unknown keys are refused."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+@dataclass
+class Teacher(ABC):
+    """Base class of every teacher.
+
+    Subclasses set `Config` (their pydantic settings) and implement `initial` and
+    `next`. They are built as ``Teacher(family, config, rng)`` by the runner.
+    """
+
+    Config: ClassVar[type[TeacherConfig]] = TeacherConfig
+    #: Which decision points the teacher wants: ``"chunk"`` or ``"episode"``.
+    decides: ClassVar[Literal["chunk", "episode"]] = "chunk"
+
+    family: EnvFamily
+    config: TeacherConfig = field(default_factory=TeacherConfig)
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+    def __post_init__(self) -> None:  # noqa: B027 - optional hook, not abstract
+        """Validate settings or set up state; called after the dataclass fields are set."""
+
+    @abstractmethod
+    def initial(self) -> EnvParams:
+        """The parameters of the first environment."""
+
+    @abstractmethod
+    def next(self, feedback: Feedback) -> EnvParams:
+        """The parameters to train on next: ``feedback.params`` to keep, others to switch."""
+
+    def horizon(self, default: int) -> int:
+        """Steps to train before the next ``"chunk"`` decision (``default``: P_feedback)."""
+        return default
+
+    def done(self) -> bool:
+        """True when the teacher has nothing more to give (the run then ends)."""
+        return False
+
+    def summary(self) -> dict[str, Any]:
+        """Figures the teacher wants in ``summary.json`` (calls, tokens, failures...)."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly; the default holds the generator."""
+        return {"rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]

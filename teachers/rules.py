@@ -1,0 +1,75 @@
+"""A rule-based teacher that applies the paper's rules to the evaluation returns.
+
+* The return is high (>= ``high_return``) or has converged at a decent level: harder.
+* The return is not rising and stays low: easier.
+* Otherwise (still learning): keep.
+
+Difficulty moves along each parameter's "harder" direction by a share of its range,
+so every proposal stays within the bounds of the family's parameter space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+from acl_llm.envs import EnvParams
+
+from .base import Feedback, Teacher, TeacherConfig
+
+
+class RuleConfig(TeacherConfig):
+    start_level: float = Field(0.2, ge=0, le=1, description="initial difficulty of every parameter")
+    harder_step: float = Field(0.15, gt=0, le=1, description="share of the range to go harder")
+    easier_step: float = Field(0.1, gt=0, le=1, description="share of the range to go easier")
+    high_return: float = Field(200.0, description="return that counts as mastered")
+    low_return: float = Field(0.0, description="a flat return below this is 'not learning'")
+    window: int = Field(3, ge=2, description="evaluation rows that define 'recent'")
+    converge_tol: float = Field(10.0, ge=0, description="recent std and rise below this: converged")
+
+
+class RuleTeacher(Teacher):
+    """The paper's rules, written as code."""
+
+    Config = RuleConfig
+
+    def initial(self) -> EnvParams:
+        cfg = self._cfg
+        level = np.full(len(self.family.space.specs), cfg.start_level)
+        return self.family.space.from_difficulty(level)  # type: ignore[return-value]
+
+    def next(self, feedback: Feedback) -> EnvParams:
+        verdict = self.judge([r["eval_return_mean"] for r in feedback.current_rows()])
+        space = self.family.space
+        level = space.difficulty(feedback.params)
+        if verdict == "harder":
+            level = level + self._cfg.harder_step
+        elif verdict == "easier":
+            level = level - self._cfg.easier_step
+        else:
+            return feedback.params
+        proposal = space.from_difficulty(level)
+        return proposal  # type: ignore[return-value]
+
+    def judge(self, returns: list[float]) -> str:
+        """``"harder"``, ``"easier"`` or ``"keep"`` for a series of evaluation returns."""
+        cfg = self._cfg
+        finite = [r for r in returns if np.isfinite(r)]
+        if len(finite) < cfg.window:
+            return "keep"
+        recent = np.array(finite[-cfg.window :])
+        if recent.mean() >= cfg.high_return:
+            return "harder"
+        earlier = np.array(finite[: -cfg.window]) if len(finite) > cfg.window else recent[:1]
+        rise = recent.mean() - earlier.mean()
+        flat = rise < cfg.converge_tol and recent.std() < max(cfg.converge_tol, 1e-9) * 3
+        if flat and recent.mean() >= cfg.low_return:
+            return "harder"
+        if rise <= 0 and recent.mean() < cfg.low_return:
+            return "easier"
+        return "keep"
+
+    @property
+    def _cfg(self) -> RuleConfig:
+        assert isinstance(self.config, RuleConfig)
+        return self.config

@@ -82,11 +82,18 @@ class Learner(ABC):
 
     @abstractmethod
     def save(self, path: Path, *, include_memory: bool = False) -> None:
-        """Write the learner to ``path`` (weights, optimizer, exploration, counters)."""
+        """Write the learner to ``path`` (weights, optimizer, exploration, counters).
+
+        ``include_memory`` makes it a full checkpoint: also the replay memory and the
+        running episode (its observation and return so far), so that training can go on
+        exactly as if never stopped.
+        """
 
     @abstractmethod
     def load(self, path: Path) -> None:
-        """Restore what `save` wrote."""
+        """Restore what `save` wrote. After loading a full checkpoint, the next `train`
+        call carries on the saved episode on the env it is given, which the caller must
+        have rebuilt in the same state (see ``acl_llm.runner.checkpoint.RecordingEnv``)."""
 
     @property
     @abstractmethod

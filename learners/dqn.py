@@ -97,6 +97,7 @@ class DoubleDQN(Learner):
         self._ep_return = 0.0
         self._ep_length = 0
         self._stats: list[tuple[float, float, float, float]] = []
+        self._saved_episode: dict[str, Any] | None = None
 
     @classmethod
     def for_env(cls, env: gym.Env, config: DQNConfig | None = None) -> DoubleDQN:
@@ -130,7 +131,9 @@ class DoubleDQN(Learner):
     ) -> TrainLog:
         cfg = self.config
         log = TrainLog()
-        if env is not self._env:
+        if self._saved_episode is not None:
+            self._continue_episode(env)
+        elif env is not self._env:
             self._start_episode(env)
         for _ in range(steps):
             obs = self._obs
@@ -167,6 +170,15 @@ class DoubleDQN(Learner):
         obs, _ = env.reset()
         self._obs = np.asarray(obs, dtype=np.float32)
         self._ep_return, self._ep_length = 0.0, 0
+
+    def _continue_episode(self, env: gym.Env) -> None:
+        """After `load`: carry on the saved episode on ``env``, rebuilt in the same state."""
+        saved, self._saved_episode = self._saved_episode, None
+        assert saved is not None
+        self._env = env
+        self._obs = np.asarray(saved["obs"], dtype=np.float32)
+        self._ep_return, self._ep_length = float(saved["return"]), int(saved["length"])
+        self._stats = [tuple(s) for s in saved["stats"]]
 
     def _update(self) -> tuple[float, float, float, float]:
         cfg = self.config
@@ -218,6 +230,9 @@ class DoubleDQN(Learner):
             "rng": self.rng.bit_generator.state,
             "torch_gen": self.torch_gen.get_state(),
         }
+        if include_memory and self._obs is not None:
+            state["episode"] = {"obs": self._obs.copy(), "return": self._ep_return,
+                                "length": self._ep_length, "stats": list(self._stats)}
         if include_memory:
             state["memory"] = self.memory.state_dict()
         return state
@@ -232,6 +247,8 @@ class DoubleDQN(Learner):
         self.torch_gen.set_state(state["torch_gen"])
         if "memory" in state:
             self.memory.load_state_dict(state["memory"])
+        self._env, self._obs = None, None
+        self._saved_episode = state.get("episode")
 
     def save(self, path: Path, *, include_memory: bool = False) -> None:
         torch.save(self.state_dict(include_memory=include_memory), path)

@@ -1,0 +1,113 @@
+"""Checkpoints that let a run continue exactly where it stopped.
+
+A checkpoint is a folder ``ckpt-<step>/`` inside the model's ``checkpoint/`` folder,
+written completely before the pointer file ``checkpoint/latest.json`` is replaced
+(atomically) to name it. A kill at any moment leaves the pointer naming the last
+complete checkpoint. Older folders are removed after the pointer moves.
+
+Environments cannot be pickled (Box2D), so `RecordingEnv` keeps what rebuilds one
+exactly: its seed, the state of its generator at the last reset, and the actions taken
+since. Rebuilding replays those actions on a fresh environment.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+
+from .rundir import write_json
+
+POINTER = "latest.json"
+
+
+class RecordingEnv(gym.Wrapper):
+    """Records the generator state at every reset and the actions since, for `rebuild`."""
+
+    def __init__(self, env: gym.Env, seed: int) -> None:
+        super().__init__(env)
+        self.seed = seed
+        self._reset_state: dict[str, Any] | None = None  # None: the seeded first reset
+        self._actions: list[int] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            raise ValueError("RecordingEnv is seeded once, when it is built")
+        self._reset_state = generator_state(self.env)
+        self._actions = []
+        return self.env.reset(options=options)
+
+    def step(self, action: Any):
+        self._actions.append(int(action))
+        return self.env.step(action)
+
+    def snapshot(self) -> dict[str, Any]:
+        return {"seed": self.seed, "reset_state": self._reset_state,
+                "actions": list(self._actions)}
+
+    @classmethod
+    def rebuild(cls, make: Callable[[int], gym.Env], snapshot: dict[str, Any]) -> RecordingEnv:
+        """A new env in the state ``snapshot`` described (``make(seed)`` builds and seeds)."""
+        env = cls(make(snapshot["seed"]), snapshot["seed"])
+        if snapshot["reset_state"] is not None:
+            env.reset()  # records this reset; then rewind the generator to the recorded state
+            set_generator_state(env.env, snapshot["reset_state"])
+            env.env.reset()
+            env._reset_state = snapshot["reset_state"]
+        for action in snapshot["actions"]:
+            env.step(action)
+        return env
+
+
+def generator_state(env: gym.Env) -> dict[str, Any]:
+    return env.unwrapped.np_random.bit_generator.state
+
+
+def set_generator_state(env: gym.Env, state: dict[str, Any]) -> None:
+    env.unwrapped.np_random.bit_generator.state = state
+
+
+def save(folder: Path, step: int, run_state: dict[str, Any],
+         write_learner: Callable[[Path], None]) -> Path:
+    """Write a complete checkpoint for ``step`` and point ``latest.json`` at it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    name = f"ckpt-{step:012d}"
+    target = folder / name
+    tmp = folder / f".{name}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    write_learner(tmp / "learner.pt")
+    torch.save(run_state, tmp / "run.pt")
+    _fsync_dir(tmp)
+    shutil.rmtree(target, ignore_errors=True)
+    os.replace(tmp, target)
+    write_json(folder / POINTER, {"checkpoint": name, "step": step})
+    for old in folder.glob("ckpt-*"):
+        if old.name != name:
+            shutil.rmtree(old, ignore_errors=True)
+    return target
+
+
+def latest(folder: Path) -> Path | None:
+    """The folder of the last complete checkpoint, or None."""
+    pointer = folder / POINTER
+    if not pointer.exists():
+        return None
+    target = folder / json.loads(pointer.read_text())["checkpoint"]
+    return target if (target / "run.pt").exists() else None
+
+
+def load_run_state(target: Path) -> dict[str, Any]:
+    return torch.load(target / "run.pt", weights_only=False)
+
+
+def _fsync_dir(path: Path) -> None:
+    for item in path.iterdir():
+        with item.open("rb") as fh:
+            os.fsync(fh.fileno())

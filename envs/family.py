@@ -39,6 +39,11 @@ class EnvFamily:
         description: what the environment is, its reward and when episodes end
             (read by prompts).
         solved_return: the return at which the task counts as solved.
+        default_params: a typical parameter set (sizes the learner, CLI defaults).
+        reparametrize: optional fast path, ``(env, params) -> None``: give an env built
+            by ``build`` new parameters in place, so that its next ``reset()`` plays them.
+            Teachers that switch every episode use it through `switch` instead of
+            building a new env each time. Leave it None when a family cannot.
     """
 
     name: str
@@ -47,6 +52,7 @@ class EnvFamily:
     description: str
     solved_return: float
     default_params: dict[str, float] = field(default_factory=dict)
+    reparametrize: Callable[[gym.Env, EnvParams], None] | None = None
 
     @property
     def space(self) -> ParamSpace:
@@ -66,6 +72,18 @@ class EnvFamily:
         env.reset(seed=seed)
         env.action_space.seed(seed)
         return env
+
+    def switch(self, env: gym.Env | None, params: EnvParams, seed: int) -> gym.Env:
+        """An env playing ``params`` from its next reset: ``env`` itself through
+        `reparametrize` when the family has it, else a new one from `make` (``env`` is
+        then closed). ``seed`` seeds a new env only; a reused one keeps its generator."""
+        params = self.params(params)
+        if env is not None and self.reparametrize is not None:
+            self.reparametrize(env, params)
+            return env
+        if env is not None:
+            env.close()
+        return self.make(params, seed)
 
     def test_set(self, n: int = 10, seed: int = 2024) -> list[EnvParams]:
         """``n`` parameter sets drawn uniformly within the bounds; same seed, same set."""

@@ -44,6 +44,21 @@ def build(params: EnvParams) -> gym.Env:
     )
 
 
+def reparametrize(env: gym.Env, params: EnvParams) -> None:
+    """Set new parameters on a built LunarLander; they take effect at its next reset.
+
+    Gymnasium's LunarLander reads ``gravity`` when its ``reset`` builds the Box2D world,
+    and ``wind_power``/``turbulence_power`` at every step, all from attributes of the
+    unwrapped env, so setting those attributes is enough.
+    """
+    p = LunarLanderParams.model_validate(params.model_dump())
+    inner = env.unwrapped
+    for name in ("gravity", "wind_power", "turbulence_power"):
+        if not hasattr(inner, name):
+            raise TypeError(f"{type(inner).__name__} has no attribute {name!r}: not a LunarLander")
+        setattr(inner, name, getattr(p, name))
+
+
 DESCRIPTION = """\
 LunarLander (gymnasium LunarLander-v3, discrete actions, wind always enabled). A lander
 starts at the top centre of the screen with a random push on its centre of mass and must
@@ -64,4 +79,5 @@ FAMILY = EnvFamily(
     description=DESCRIPTION,
     solved_return=200.0,
     default_params={"gravity": -10.0, "wind_power": 0.0, "turbulence_power": 0.0},
+    reparametrize=reparametrize,
 )

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -67,6 +68,19 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--turbulence-power", type=float)
     t.add_argument("--params", type=Path, help="JSON file of environment parameters")
     t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
+    c.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON",
+                   help="a setting of a teacher used as --baseline (repeatable)")
+    s = sub.add_parser("study", help="every teacher against the baseline, over several seeds")
+    _add_common(s)
+    s.add_argument("--teachers", required=True, help="comma-separated teacher names")
+    s.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,7 (default 0-4)")
+    s.add_argument("--baseline", default="random")
+    s.add_argument("--baseline-budget", choices=["same", "fixed"])
+    s.add_argument("--teacher-option", action="append", default=[], metavar="TEACHER.KEY=JSON",
+                   help="a setting of one teacher, e.g. alp-gmm.fit_every=100 (repeatable)")
+    s.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
+    s.add_argument("--workers", type=int, default=1,
+                   help="runs at once, each in its own process (default 1: in this process)")
     e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
     e.add_argument("run_dir", type=Path)
     e.add_argument("--out", type=Path, help="where to write (default: the run directory)")
@@ -104,7 +118,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.curriculum is not None:
         options["curriculum"] = str(args.curriculum)
     overrides.update(teacher=args.teacher, teacher_options=options, baseline=args.baseline,
-                     baseline_budget=args.baseline_budget)
+                     baseline_budget=args.baseline_budget,
+                     baseline_options=_options(args.baseline_option))
     config = resolve(args.preset, overrides)
     out = rundir.prepare(args.out, force=args.force)
     summary = compare(config, out, quiet=args.quiet)
@@ -179,11 +194,46 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate}
+def cmd_study(args: argparse.Namespace) -> int:
+    from .study import StudyConfig, parse_seeds, process_pool, run_sequential, run_study
+
+    if args.seed is not None:
+        raise ValueError("runner study takes --seeds (e.g. 0-4), not --seed")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1 (got {args.workers})")
+    overrides = {k: v for k, v in _overrides(args).items() if k != "seed" and v is not None}
+    if args.baseline_budget is not None:
+        overrides["baseline_budget"] = args.baseline_budget
+    teachers = tuple(t.strip() for t in args.teachers.split(",") if t.strip())
+    per_teacher: dict[str, dict[str, Any]] = {}
+    for pair in args.teacher_option:
+        name, dot, rest = pair.partition(".")
+        if not dot or not name:
+            raise ValueError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
+        per_teacher.setdefault(name, {}).update(_options([rest]))
+    study = StudyConfig(preset=args.preset, teachers=teachers, baseline=args.baseline,
+                        seeds=parse_seeds(args.seeds), overrides=overrides,
+                        teacher_options=per_teacher,
+                        baseline_options=_options(args.baseline_option))
+    backend = run_sequential if args.workers == 1 else process_pool(args.workers, args.threads)
+    result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
+                       command="runner " + shlex.join(args.argv))
+    for g in result["groups"]:
+        d = g["difference"]["mean_return"]
+        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
+        print(f"{g['label']}: {g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
+              f"{g['model2']['mean_return']['mean']:.2f}  difference {d['mean']:+.2f} (p={p})")
+    print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
+    return 0
+
+
+COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
+            "study": cmd_study}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     if getattr(args, "threads", None):

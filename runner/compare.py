@@ -17,7 +17,7 @@ from acl_llm.teachers import Stage, Teacher, get_teacher
 
 from . import report, rundir
 from .config import RunConfig
-from .evaluation import evaluate_test_set
+from .evaluation import evaluate_test_set, validation_set
 from .loop import CurriculumRun
 from .registry import make_learner
 
@@ -33,6 +33,8 @@ class ModelSpec:
     teacher: Teacher
     n_envs: int
     total_steps: int
+    #: Evaluate on the fixed validation set (always so for episode teachers).
+    validation: bool = False
 
 
 def build_teacher(
@@ -66,6 +68,10 @@ def train_model(
     probe = family.make(family.params(family.default_params), 0)
     learner = make_learner(config, probe)
     probe.close()
+    validation, validation_seed = [], 0
+    if spec.validation or spec.teacher.decides == "episode":
+        validation, validation_seed = validation_set(family, config.eval_episodes,
+                                                     config.test_seed)
     run = CurriculumRun(
         family=family,
         learner=learner,
@@ -76,6 +82,8 @@ def train_model(
         total_steps=spec.total_steps,
         eval_episodes=config.eval_episodes,
         eval_every=config.dqn.eval_every,
+        validation_set=validation,
+        validation_seed=validation_seed,
     )
     metrics = out / "metrics.jsonl"
     metrics.write_text("")
@@ -91,6 +99,10 @@ def train_model(
 
         run.run(progress)
     rundir.write_json(out / "curriculum.json", [s.to_json() for s in run.curriculum])
+    try:
+        rundir.write_json(out / "teacher_state.json", spec.teacher.state_dict())
+    except TypeError as exc:  # a teacher whose state is not JSON: the run stands without it
+        log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
     learner.save(out / "model.pt")
     return learner, run
 
@@ -111,6 +123,9 @@ def compare(config: RunConfig, out: Path, *, quiet: bool = False) -> dict[str, A
     teacher1 = build_teacher(family, config.teacher, config.teacher_options, seeds["teacher"])
     if config.baseline != "random":
         get_teacher(config.baseline)  # unknown names fail before anything is written
+    elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
+        raise ValueError(f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
+                         f"environments; {config.teacher} changes them every episode: use 'same'")
     rundir.create(out)
     rundir.write_json(out / "config.json", config.model_dump(mode="json"))
     spec1 = ModelSpec("model1", config.teacher, teacher1, config.n_envs, config.total_steps)
@@ -122,7 +137,10 @@ def compare(config: RunConfig, out: Path, *, quiet: bool = False) -> dict[str, A
         stages = options["stages"]
         budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps
                      for s in stages)
-        spec2 = ModelSpec("model2", "random order", teacher2, len(stages), budget)
+        # Model 1's environments changed every episode: evaluate Model 2 on the same
+        # validation set so the training curves compare.
+        spec2 = ModelSpec("model2", "random order", teacher2, len(stages), budget,
+                          validation=teacher1.decides == "episode")
     else:
         teacher2 = build_teacher(family, config.baseline, config.baseline_options,
                                  seeds["baseline"])

@@ -55,3 +55,15 @@ def evaluate_test_set(
     for env in envs:
         env.close()
     return results
+
+
+def validation_set(family: EnvFamily, n: int, test_seed: int) -> tuple[list[EnvParams], int]:
+    """Fixed evaluation environments for runs whose environment changes every episode.
+
+    ``n`` parameter sets drawn uniformly from the space (like the test set, but from a
+    seed derived from ``test_seed``, so not the test environments themselves) and the
+    seed of their episodes. Every model of every run with the same ``test_seed`` meets
+    the same ones, so training curves compare across teachers and seeds.
+    """
+    draw, episodes = np.random.SeedSequence([test_seed, 1]).generate_state(2)
+    return family.test_set(n, int(draw)), int(episodes)

@@ -2,12 +2,25 @@
 
 `CurriculumRun` holds everything one run owns (learner, teacher, family, generator,
 curriculum so far, metrics rows), so a caller can hold several side by side.
+
+Decision points follow `Teacher.decides`. A ``"chunk"`` teacher is asked after every
+`Teacher.horizon` steps; a ``"episode"`` teacher at every training episode end, with the
+episode's return, and a new proposal starts with the next episode (through
+`EnvFamily.switch`, which re-parametrises the running env when the family can). Either
+way `curriculum` holds one entry per environment played, with the steps spent on it; for
+episode teachers that is one entry per episode whose parameters changed.
+
+Evaluation rows: with a ``validation_set``, every evaluation point plays one greedy
+episode on each of those fixed environments (the runner gives one to episode teachers,
+whose environment changes faster than evaluations come); without one, it plays copies of
+the current environment (rebuilt at each chunk switch; for an episode teacher, copies of
+its first environment).
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -40,9 +53,13 @@ class CurriculumRun:
 
     Attributes:
         steps_per_env: P_feedback, the default chunk between decisions.
-        n_envs: N_envs; the run ends when the teacher asks for one more environment.
+        n_envs: N_envs; the run ends when a chunk teacher asks for one more environment
+            (episode teachers are bounded by ``total_steps`` only).
         total_steps: T; the run ends when the learner has taken this many steps.
-        eval_episodes: copies of the current environment evaluated at each eval point.
+        eval_episodes: copies of the current environment evaluated at each eval point
+            (when no ``validation_set`` is given).
+        validation_set: fixed environments evaluated at each eval point instead.
+        validation_seed: seeds the validation envs (same seed, same episodes).
     """
 
     family: EnvFamily
@@ -54,13 +71,38 @@ class CurriculumRun:
     total_steps: int
     eval_episodes: int
     eval_every: int
+    validation_set: Sequence[EnvParams] = ()
+    validation_seed: int = 0
     curriculum: list[CurriculumEntry] = field(default_factory=list)
     rows: list[dict[str, float]] = field(default_factory=list)
     decisions: int = 0
+    _history: list[EnvRecord] = field(default_factory=list, init=False, repr=False)
+    _env: gym.Env | None = field(default=None, init=False, repr=False)
+    _eval_envs: list[gym.Env] = field(default_factory=list, init=False, repr=False)
+    _first_step: int = field(default=0, init=False, repr=False)
+    _credited: int = field(default=0, init=False, repr=False)
 
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
+        if self.validation_set:
+            self._eval_envs = [
+                self.family.make(p, int(np.random.SeedSequence([self.validation_seed, i])
+                                        .generate_state(1)[0]))
+                for i, p in enumerate(self.validation_set)
+            ]
+        self._first_step = self._credited = self.learner.step
         self._switch(self.teacher.initial())
+        try:
+            self._loop(progress)
+        finally:
+            if len(self.curriculum) > 1 and self.current.steps == 0:
+                # An episode teacher's proposal after the very last episode: never played.
+                self.curriculum.pop()
+            for env in [self._env, *self._eval_envs]:
+                if env is not None:
+                    env.close()
+
+    def _loop(self, progress: ProgressHook | None) -> None:
         while self.steps_done < self.total_steps:
             left = self.total_steps - self.steps_done
             chunk = min(self.teacher.horizon(self.steps_per_env), left)
@@ -78,7 +120,7 @@ class CurriculumRun:
 
     @property
     def steps_done(self) -> int:
-        return sum(s.steps for s in self.curriculum)
+        return self.learner.step - self._first_step
 
     @property
     def current(self) -> CurriculumEntry:
@@ -86,12 +128,22 @@ class CurriculumRun:
 
     def _switch(self, params: EnvParams) -> None:
         params = self.family.params(params)
+        if self.curriculum:
+            i = len(self.curriculum) - 1
+            self._history.append(EnvRecord(index=i, params=self.current.params,
+                                           steps=self.current.steps,
+                                           final_return=self._last_return(i)))
         self.curriculum.append(CurriculumEntry(params))
         seed = int(self.env_rng.integers(2**31 - 1))
-        self._env = self.family.make(params, seed)
-        if self.teacher.decides == "chunk" or not self.curriculum[:-1]:
-            # Episode teachers switch every episode; their runs are evaluated on the
-            # first environment's copies rather than rebuilding copies each episode.
+        if self.teacher.decides == "episode" and self._env is not None:
+            self._env = self.family.switch(self._env, params, seed)
+        else:
+            if self._env is not None:
+                self._env.close()
+            self._env = self.family.make(params, seed)
+        if not self.validation_set and (self.teacher.decides == "chunk" or not self._history):
+            for env in self._eval_envs:
+                env.close()
             self._eval_envs = [
                 self.family.make(params, seed + 1 + i) for i in range(self.eval_episodes)
             ]
@@ -102,17 +154,23 @@ class CurriculumRun:
         left = steps
         while left > 0:
             piece = min(left, self.eval_every)
-            start = self.learner.step
-            self._piece_start = start
             result = self.learner.train(
                 self._env, piece, eval_envs=self._eval_envs, on_episode_end=hook
             )
-            self.current.steps += self.learner.step - self._piece_start
+            self._credit_steps()
             new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
             self.rows.extend(new_rows)
             left -= piece
             if progress:
                 progress(new_rows, piece)
+
+    def _credit_steps(self) -> None:
+        """Add the learner's steps since the last credit to the current environment."""
+        self.current.steps += self._uncredited()
+        self._credited = self.learner.step
+
+    def _uncredited(self) -> int:
+        return self.learner.step - self._credited
 
     def _on_episode_end(self, ret: float, length: int) -> gym.Env | None:
         """Episode teachers decide here; a new environment starts from the next episode."""
@@ -121,26 +179,17 @@ class CurriculumRun:
         self.decisions += 1
         if proposal == self.current.params:
             return None
-        self.current.steps += self.learner.step - self._piece_start
-        self._piece_start = self.learner.step
+        self._credit_steps()
         self._switch(proposal)
         return self._env
 
     def _feedback(self, **episode: float | int) -> Feedback:
-        history = tuple(
-            EnvRecord(
-                index=i,
-                params=s.params,
-                steps=s.steps,
-                final_return=self._last_return(i),
-            )
-            for i, s in enumerate(self.curriculum[:-1])
-        )
+        history = tuple(self._history)
         return Feedback(
             step=self.learner.step,
             env_index=len(self.curriculum) - 1,
             params=self.current.params,
-            steps_in_env=self.current.steps,
+            steps_in_env=self.current.steps + self._uncredited(),
             rows=tuple(self.rows),
             history=history,
             **episode,  # type: ignore[arg-type]

@@ -14,6 +14,9 @@ import numpy as np
 from .rundir import read_json, read_jsonl, write_json
 
 MODELS = ("model1", "model2")
+#: Curricula longer than this (episode teachers: one entry per episode) are summarised
+#: rather than drawn or listed entry by entry.
+LONG_CURRICULUM = 40
 
 
 def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
@@ -60,7 +63,8 @@ def plot_training(out: Path, labels: dict[str, str]) -> Path:
             label="min..max",
         )
         boundary = 0
-        for stage in read_json(out / name / "curriculum.json")[:-1]:
+        stages = read_json(out / name / "curriculum.json")
+        for stage in stages[:-1] if len(stages) <= LONG_CURRICULUM else []:
             boundary += stage["steps"]
             ax.axvline(boundary, color="red", linestyle="--", linewidth=1)
         ax.set_title(f"{name}: {labels.get(name, '')}")
@@ -140,7 +144,11 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
             continue
         lines.append(f"**{name}** ({labels.get(name, '')})")
         lines.append("")
-        for i, c in enumerate(read_json(out / name / "curriculum.json")):
+        stages = read_json(out / name / "curriculum.json")
+        if len(stages) > LONG_CURRICULUM:
+            lines += [_long_curriculum(stages), ""]
+            continue
+        for i, c in enumerate(stages):
             params = ", ".join(f"{k}={v:.3f}" for k, v in c["params"].items())
             lines.append(f"{i}. {params} for {c['steps']} steps")
         lines.append("")
@@ -162,3 +170,16 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _long_curriculum(stages: list[dict[str, Any]]) -> str:
+    """One line for a curriculum of many short environments: count and parameter ranges."""
+    names = list(stages[0]["params"])
+    ranges = ", ".join(
+        f"{n} {min(c['params'][n] for c in stages):.3f}..{max(c['params'][n] for c in stages):.3f}"
+        f" (mean {np.mean([c['params'][n] for c in stages]):.3f})"
+        for n in names
+    )
+    steps = sum(c["steps"] for c in stages)
+    return (f"{len(stages)} environments over {steps} steps (see curriculum.json); "
+            f"parameters: {ranges}")

@@ -1,0 +1,282 @@
+"""Statistics over finished comparison runs: what `runner study` (and later sweeps) report.
+
+Input is any set of finished run directories (each with ``config.json`` and a complete
+``summary.json``). Runs whose configs differ only in ``seed`` form one group; for each
+group and each measure the result holds the per-seed values, their mean with a 95 %
+Student t interval, and the Model 1 - Model 2 difference with its Welch interval and
+Welch's t-test p-value. `write_study` turns the result into ``study.json``,
+``study.md`` and ``study_returns.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from scipy import stats
+
+from acl_llm.envs import get_family
+
+from .config import RunConfig
+from .report import MODELS
+from .rundir import read_json, write_json
+
+#: The measures compared, per model of a run: key -> heading.
+MEASURES = {
+    "mean_return": "mean test return",
+    "mastered_share": "share of test envs mastered",
+    "max_return": "max test return",
+}
+
+#: The paper's single-seed result (LLM teacher minus random order, mean test return).
+PAPER_DELTAS = {"paper-50k": 42.97, "paper-100k": 78.44, "paper-300k": -32.14}
+
+
+def is_complete(run_dir: Path) -> bool:
+    """True when ``run_dir`` holds a config.json and a summary.json with both models."""
+    try:
+        summary = read_json(run_dir / "summary.json")
+        read_json(run_dir / "config.json")
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and "delta_mean_return" in summary and all(
+        isinstance(summary.get(m), dict)
+        and {"mean_return", "max_return", "per_env"} <= summary[m].keys()
+        for m in MODELS
+    )
+
+
+def find_runs(root: Path) -> list[Path]:
+    """Every finished run directory below ``root``, sorted."""
+    return sorted(p.parent for p in Path(root).rglob("summary.json") if is_complete(p.parent))
+
+
+def mean_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
+    """Mean, sample std and Student t interval of ``values`` (no interval for one value)."""
+    x = np.asarray(values, dtype=np.float64)
+    n = len(x)
+    mean = float(x.mean())
+    std = float(x.std(ddof=1)) if n > 1 else None
+    ci = None
+    if std is not None:
+        half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * std / math.sqrt(n)
+        ci = [mean - half, mean + half]
+    return {"mean": mean, "std": std, "n": n, "ci95": ci, "per_seed": [float(v) for v in x]}
+
+
+def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[str, Any]:
+    """``mean(a) - mean(b)`` with its Welch interval, t, degrees of freedom and p-value.
+
+    Interval and test need two values per side and some spread; otherwise they are None.
+    """
+    xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    diff = float(xa.mean() - xb.mean())
+    out: dict[str, Any] = {"mean": diff, "ci95": None, "t": None, "df": None, "p_value": None,
+                           "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]}
+    if len(xa) < 2 or len(xb) < 2:
+        return out
+    va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)
+    se = math.sqrt(va + vb)
+    if se == 0:
+        return out
+    df = (va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1))
+    half = float(stats.t.ppf(0.5 + level / 2, df)) * se
+    test = stats.ttest_ind(xa, xb, equal_var=False)
+    out.update(ci95=[diff - half, diff + half], t=float(test.statistic), df=float(df),
+               p_value=float(test.pvalue))
+    return out
+
+
+def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, float]]:
+    """Per model: mean and max test return and the share of test envs mastered."""
+    summary = read_json(run_dir / "summary.json")
+    out = {}
+    for model in MODELS:
+        s = summary[model]
+        per_env = [e["mean_return"] for e in s["per_env"]]
+        out[model] = {
+            "mean_return": float(s["mean_return"]),
+            "max_return": float(s["max_return"]),
+            "mastered_share": float(np.mean([r >= solved_return for r in per_env])),
+        }
+    return out
+
+
+def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, Any]:
+    """Group finished runs by config (all but the seed) and compute the statistics.
+
+    Run paths in the result are relative to ``root`` when given. Unfinished runs raise
+    ValueError: callers pick finished ones (`is_complete`, `find_runs`).
+    """
+    groups: dict[str, list[tuple[RunConfig, Path]]] = {}
+    for run_dir in run_dirs:
+        if not is_complete(run_dir):
+            raise ValueError(f"{run_dir} is not a finished run (no complete summary.json)")
+        config = RunConfig.model_validate(read_json(run_dir / "config.json"))
+        key = json.dumps(config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
+        groups.setdefault(key, []).append((config, run_dir))
+    result = []
+    for members in groups.values():
+        members.sort(key=lambda m: m[0].seed)
+        config = members[0][0]
+        solved = get_family(config.env).solved_return
+        measures = [run_measures(d, solved) for _, d in members]
+        group: dict[str, Any] = {
+            "teacher": config.teacher,
+            "baseline": "random order" if config.baseline == "random" else config.baseline,
+            "config": config.model_dump(mode="json", exclude={"seed"}),
+            "mastered_at": solved,
+            "seeds": [c.seed for c, _ in members],
+            "runs": [os.path.relpath(d, root) if root else str(d) for _, d in members],
+            "wall_seconds": [_wall_seconds(d) for _, d in members],
+        }
+        for model in MODELS:
+            group[model] = {k: mean_interval([m[model][k] for m in measures]) for k in MEASURES}
+        group["difference"] = {
+            k: welch([m["model1"][k] for m in measures], [m["model2"][k] for m in measures])
+            for k in MEASURES
+        }
+        result.append(group)
+    _label(result)
+    return {"groups": result}
+
+
+def _label(groups: list[dict[str, Any]]) -> None:
+    """``label`` of each group: the teacher's name, numbered when names repeat."""
+    names = [g["teacher"] for g in groups]
+    for i, g in enumerate(groups):
+        same = [j for j, n in enumerate(names) if n == g["teacher"]]
+        g["label"] = g["teacher"] if len(same) == 1 else f"{g['teacher']} #{same.index(i) + 1}"
+
+
+def _wall_seconds(run_dir: Path) -> float | None:
+    path = run_dir / "timing.json"
+    return float(read_json(path)["wall_seconds"]) if path.exists() else None
+
+
+def machine() -> dict[str, Any]:
+    """What the runs ran on, for the record."""
+    return {"platform": platform.platform(), "processor": platform.processor() or None,
+            "cpus": os.cpu_count(), "python": platform.python_version(),
+            "torch": torch.__version__, "torch_threads": torch.get_num_threads()}
+
+
+def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
+    """Write ``study.json``, ``study.md`` and ``study_returns.png`` into ``out``."""
+    write_json(out / "study.json", result)
+    if result["groups"]:
+        plot_study(out / "study_returns.png", result["groups"])
+    (out / "study.md").write_text(study_markdown(result))
+    return result
+
+
+def _cell(stat: dict[str, Any], fmt: str = "{:.2f}") -> str:
+    text = fmt.format(stat["mean"])
+    if stat.get("ci95"):
+        lo, hi = stat["ci95"]
+        text += f" [{fmt.format(lo)}, {fmt.format(hi)}]"
+    return text
+
+
+def study_markdown(result: dict[str, Any]) -> str:
+    """The study as a Markdown page: settings, summary table, per-seed table, plot."""
+    groups = result["groups"]
+    lines = ["# Curriculum study", ""]
+    if result.get("command"):
+        lines += [f"Command: `{result['command']}`", ""]
+    if result.get("machine"):
+        m = result["machine"]
+        lines += [f"Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
+                  f"torch {m['torch']} ({m['torch_threads']} thread(s))."]
+    walls = [w for g in groups for w in g["wall_seconds"] if w is not None]
+    if walls:
+        lines += [f"Wall time of the runs: {sum(walls):.0f} s in total "
+                  f"({len(walls)} runs, {np.mean(walls):.0f} s each on average)."]
+    if result.get("wall_seconds") is not None:
+        lines += [f"Wall time of this invocation: {result['wall_seconds']:.0f} s "
+                  f"({result.get('ran', 0)} runs done, {result.get('reused', 0)} reused)."]
+    lines += [""]
+    for g in groups:
+        c = g["config"]
+        lines.append(f"- **{g['label']}** vs {g['baseline']}: preset `{c['preset']}`, "
+                     f"P_feedback={c['steps_per_env']}, N_envs={c['n_envs']}, "
+                     f"T={c['total_steps']}, test set {c['test_envs']} envs x "
+                     f"{c['test_episodes']} episodes (seed {c['test_seed']}), "
+                     f"seeds {', '.join(map(str, g['seeds']))}.")
+    lines += ["", "Mean over seeds with its 95 % t interval in brackets; the difference is "
+              "teacher minus baseline with Welch's interval and t-test p-value. A test env is "
+              "mastered when its mean return reaches the family's solved return "
+              f"({groups[0]['mastered_at']:g} for this family)." if groups else "", ""]
+    for key, title in MEASURES.items():
+        fmt = "{:.2f}" if key == "mastered_share" else "{:.1f}"
+        lines += [f"## {title[0].upper()}{title[1:]}", "",
+                  "| teacher | baseline | seeds | teacher | baseline | difference | p (Welch) |",
+                  "|---|---|---:|---:|---:|---:|---:|"]
+        for g in groups:
+            d = g["difference"][key]
+            p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
+            lines.append(f"| {g['label']} | {g['baseline']} | {len(g['seeds'])} | "
+                         f"{_cell(g['model1'][key], fmt)} | {_cell(g['model2'][key], fmt)} | "
+                         f"{_cell(d, fmt)} | {p} |")
+        lines.append("")
+    presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
+    for preset in sorted(presets):
+        lines += [f"The paper's single-seed result at `{preset}` (LLM teacher minus random "
+                  f"order, mean test return): {PAPER_DELTAS[preset]:+.2f}.", ""]
+    lines += ["## Per seed", "",
+              "| teacher | seed | teacher mean | baseline mean | difference | teacher mastered "
+              "| baseline mastered | run |", "|---|---:|---:|---:|---:|---:|---:|---|"]
+    for g in groups:
+        for i, seed in enumerate(g["seeds"]):
+            m1, m2 = g["model1"], g["model2"]
+            lines.append(
+                f"| {g['label']} | {seed} | {m1['mean_return']['per_seed'][i]:.1f} | "
+                f"{m2['mean_return']['per_seed'][i]:.1f} | "
+                f"{g['difference']['mean_return']['per_seed'][i]:+.1f} | "
+                f"{m1['mastered_share']['per_seed'][i]:.2f} | "
+                f"{m2['mastered_share']['per_seed'][i]:.2f} | {g['runs'][i]} |")
+    lines += ["", "![study returns](study_returns.png)", ""]
+    return "\n".join(lines)
+
+
+def plot_study(path: Path, groups: list[dict[str, Any]]) -> Path:
+    """One panel per measure: teacher and baseline bars (mean, 95 % interval, seeds as dots)."""
+    fig, axes = plt.subplots(len(MEASURES), 1, figsize=(max(6, 1.8 * len(groups) + 3), 9),
+                             sharex=True)
+    x = np.arange(len(groups))
+    for ax, (key, title) in zip(axes, MEASURES.items(), strict=True):
+        for k, (model, name, color) in enumerate(
+            (("model1", "teacher", "tab:blue"), ("model2", "baseline", "tab:orange"))
+        ):
+            pos = x + (k - 0.5) * 0.38
+            stat = [g[model][key] for g in groups]
+            means = np.array([s["mean"] for s in stat])
+            err = np.array([[s["mean"] - s["ci95"][0], s["ci95"][1] - s["mean"]]
+                            if s["ci95"] else [0.0, 0.0] for s in stat]).T
+            ax.bar(pos, means, 0.36, yerr=err, capsize=4, color=color, alpha=0.7, label=name)
+            for p, s in zip(pos, stat, strict=True):
+                ax.scatter(np.full(len(s["per_seed"]), p), s["per_seed"], color="black", s=10,
+                           zorder=3)
+        if key == "mastered_share":
+            ax.set_ylim(-0.02, 1.02)
+        else:
+            ax.axhline(groups[0]["mastered_at"], color="gray", linestyle=":", linewidth=1)
+        ax.set_ylabel(title)
+        ax.legend(fontsize=8)
+    axes[-1].set_xticks(x, [f"{g['label']}\nvs {g['baseline']}" for g in groups])
+    axes[0].set_title("Teacher and baseline over seeds (bars: mean and 95 % interval)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

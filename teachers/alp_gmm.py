@@ -1,0 +1,144 @@
+"""ALP-GMM: draw tasks where the absolute learning progress is high (Portelas et al. 2019).
+
+Written from the paper's description. After every episode the teacher measures the
+absolute learning progress (ALP) of the task just played: the gap between its return
+and the return of the nearest task played before (nearest in the parameter space scaled
+to the unit cube). Every ``fit_every`` episodes it fits Gaussian mixtures to the latest
+(scaled parameters, ALP) points for each component count in ``k_min..k_max`` and keeps
+the one with the best AIC (or BIC). A new task comes from one component, chosen with
+probability proportional to its mean ALP: its parameter part is sampled and clipped to
+the cube. Before the first fit (the ``bootstrap`` episodes), and for a ``random_share``
+of the draws afterwards, tasks are uniform over the space.
+
+Our choice, not the paper's: before fitting, the ALP column is divided by its largest
+value in the window, so it spans [0, 1] like the parameters whatever the return scale.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from acl_llm.envs import EnvParams
+
+from . import gmm
+from .base import Feedback, Teacher, TeacherConfig, TeacherError
+
+log = logging.getLogger(__name__)
+
+
+class AlpGmmConfig(TeacherConfig):
+    bootstrap: int = Field(250, ge=1, description="uniform episodes before the first fit")
+    fit_every: int = Field(250, ge=1, description="episodes between two fits")
+    window: int = Field(250, ge=2, description="latest (params, ALP) points a fit uses")
+    random_share: float = Field(0.2, ge=0, le=1, description="share of uniform draws")
+    k_min: int = Field(2, ge=1, description="fewest mixture components tried")
+    k_max: int = Field(10, ge=1, description="most mixture components tried")
+    criterion: Literal["aic", "bic"] = Field("aic", description="picks the component count")
+    diagonal: bool = Field(False, description="diagonal instead of full covariances")
+    em_iterations: int = Field(100, ge=1, description="EM iterations per fit at most")
+
+    @model_validator(mode="after")
+    def _k_range(self) -> AlpGmmConfig:
+        if self.k_min > self.k_max:
+            raise ValueError(f"k_min ({self.k_min}) must not exceed k_max ({self.k_max})")
+        return self
+
+
+class AlpGmmTeacher(Teacher):
+    """Absolute learning progress with Gaussian mixtures; decides at every episode."""
+
+    Config = AlpGmmConfig
+    decides = "episode"
+
+    def __post_init__(self) -> None:
+        self._low, self._high = self.family.space.bounds()
+        dim = len(self._low)
+        self._tasks = np.empty((0, dim))  # every task played, scaled to the unit cube
+        self._returns = np.empty(0)  # and its episode return
+        self._points = np.empty((0, dim + 1))  # latest (task, ALP) points, at most `window`
+        self._gmm: gmm.GaussianMixture | None = None
+        self._fits = 0
+
+    def initial(self) -> EnvParams:
+        return self._draw()
+
+    def next(self, feedback: Feedback) -> EnvParams:
+        if feedback.episode_return is None:
+            raise TeacherError("alp-gmm decides per episode: its feedback needs episode_return")
+        self.observe(feedback.params, feedback.episode_return)
+        return self._draw()
+
+    def observe(self, params: EnvParams, episode_return: float) -> float:
+        """Record one episode; returns its ALP and refits when one is due."""
+        cfg = self._cfg
+        task = self._unit(params)
+        alp = 0.0
+        if len(self._tasks):
+            nearest = int(np.argmin(((self._tasks - task) ** 2).sum(axis=1)))
+            alp = abs(float(episode_return) - float(self._returns[nearest]))
+        self._tasks = np.vstack([self._tasks, task])
+        self._returns = np.append(self._returns, float(episode_return))
+        self._points = np.vstack([self._points, np.append(task, alp)])[-cfg.window :]
+        played = len(self._returns)
+        if played >= cfg.bootstrap and (played - cfg.bootstrap) % cfg.fit_every == 0:
+            self._fit()
+        return alp
+
+    def _fit(self) -> None:
+        cfg = self._cfg
+        x = self._points.copy()
+        if len(x) < cfg.k_min * gmm.points_per_component(x.shape[1], cfg.diagonal):
+            log.debug("alp-gmm: %d points are too few for %d components; fit skipped",
+                      len(x), cfg.k_min)
+            return
+        top = x[:, -1].max()
+        if top > 0:
+            x[:, -1] /= top
+        self._gmm = gmm.select(x, range(cfg.k_min, cfg.k_max + 1), self.rng,
+                               criterion=cfg.criterion, diagonal=cfg.diagonal,
+                               max_iter=cfg.em_iterations)
+        self._fits += 1
+
+    def _draw(self) -> EnvParams:
+        dim = len(self._low)
+        model = self._gmm
+        if model is None or self.rng.random() < self._cfg.random_share:
+            task = self.rng.uniform(0.0, 1.0, size=dim)
+        else:
+            alp = np.clip(model.means[:, -1], 0.0, None)
+            probs = alp / alp.sum() if alp.sum() > 0 else model.weights
+            j = int(self.rng.choice(model.k, p=probs))
+            task = self.rng.multivariate_normal(model.means[j, :dim], model.covs[j, :dim, :dim])
+        task = np.clip(task, 0.0, 1.0)
+        return self.family.space.from_array(self._low + task * (self._high - self._low))  # type: ignore[return-value]
+
+    def _unit(self, params: EnvParams) -> np.ndarray:
+        values = self.family.space.to_array(params)
+        return np.clip((values - self._low) / (self._high - self._low), 0.0, 1.0)
+
+    def summary(self) -> dict[str, Any]:
+        return {"episodes_seen": len(self._returns), "gmm_fits": self._fits,
+                "gmm_components": self._gmm.k if self._gmm else 0}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "tasks": self._tasks.tolist(),
+                "returns": self._returns.tolist(), "points": self._points.tolist(),
+                "gmm": self._gmm.to_dict() if self._gmm else None, "fits": self._fits}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        dim = len(self._low)
+        self._tasks = np.asarray(state["tasks"], dtype=np.float64).reshape(-1, dim)
+        self._returns = np.asarray(state["returns"], dtype=np.float64)
+        self._points = np.asarray(state["points"], dtype=np.float64).reshape(-1, dim + 1)
+        self._gmm = gmm.GaussianMixture.from_dict(state["gmm"]) if state["gmm"] else None
+        self._fits = int(state["fits"])
+
+    @property
+    def _cfg(self) -> AlpGmmConfig:
+        assert isinstance(self.config, AlpGmmConfig)
+        return self.config

@@ -82,8 +82,10 @@ def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[s
     """
     xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     diff = float(xa.mean() - xb.mean())
+    paired = len(xa) == len(xb)  # same seeds on both sides: per-seed differences too
     out: dict[str, Any] = {"mean": diff, "ci95": None, "t": None, "df": None, "p_value": None,
-                           "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]}
+                           "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]
+                           if paired else None}
     if len(xa) < 2 or len(xb) < 2:
         return out
     va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)

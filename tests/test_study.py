@@ -1,0 +1,129 @@
+"""`runner study`: a small smoke study end to end, restarts, and its statistics."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from acl_llm.runner import cli
+from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, welch
+from acl_llm.runner.study import parse_seeds
+
+#: The smoke preset made smaller still: 4 comparisons in well under a minute on 2 cores.
+TINY = ["--preset", "smoke", "--total-steps", "1000", "--steps-per-env", "500",
+        "--n-envs", "2", "--eval-every", "500", "--eval-episodes", "1",
+        "--test-envs", "2", "--test-episodes", "2", "--quiet"]
+ALP = ["--teacher-option", "alp-gmm.bootstrap=4", "--teacher-option", "alp-gmm.fit_every=2",
+       "--teacher-option", "alp-gmm.k_min=1", "--teacher-option", "alp-gmm.k_max=2"]
+
+
+def study(out: Path, *extra: str) -> int:
+    return cli.main(["study", *TINY, *ALP, "--teachers", "alp-gmm,dr", "--seeds", "0-1",
+                     "--out", str(out), *extra])
+
+
+def read(out: Path) -> dict:
+    return json.loads((out / "study.json").read_text())
+
+
+def numbers(groups: list[dict]) -> list[dict]:
+    """The groups without their wall times (a redone run takes another time)."""
+    return [{k: v for k, v in g.items() if k != "wall_seconds"} for g in groups]
+
+
+def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    assert study(out) == 0
+    result = read(out)
+    assert (result["ran"], result["reused"]) == (4, 0)
+    assert [g["teacher"] for g in result["groups"]] == ["alp-gmm", "dr"]
+    for g in result["groups"]:
+        assert g["seeds"] == [0, 1]
+        assert g["runs"] == [f"runs/{g['teacher']}/seed-0", f"runs/{g['teacher']}/seed-1"]
+        for run, seed in zip(g["runs"], g["seeds"], strict=True):
+            summary = json.loads((out / run / "summary.json").read_text())
+            assert g["model1"]["mean_return"]["per_seed"][g["seeds"].index(seed)] == \
+                summary["model1"]["mean_return"]
+        for model in ("model1", "model2"):
+            for key in ("mean_return", "mastered_share", "max_return"):
+                stat = g[model][key]
+                assert len(stat["per_seed"]) == 2 and stat["n"] == 2
+                lo, hi = stat["ci95"]
+                assert lo <= stat["mean"] <= hi
+            assert all(0.0 <= v <= 1.0 for v in g[model]["mastered_share"]["per_seed"])
+        diff = g["difference"]["mean_return"]
+        assert diff["mean"] == pytest.approx(g["model1"]["mean_return"]["mean"]
+                                             - g["model2"]["mean_return"]["mean"])
+        assert diff["ci95"][0] <= diff["mean"] <= diff["ci95"][1]
+        assert 0.0 <= diff["p_value"] <= 1.0
+        assert len(diff["per_seed"]) == 2
+    alp_summary = json.loads((out / "runs/alp-gmm/seed-0/summary.json").read_text())
+    assert alp_summary["model1"]["gmm_fits"] > 0  # the mixture was fitted and sampled from
+    page = (out / "study.md").read_text()
+    assert "runner study" in page and "| alp-gmm | random order | 2 |" in page
+    assert (out / "study_returns.png").stat().st_size > 0
+
+    # the same command again reuses every finished run
+    stamp = (out / "runs/dr/seed-1/summary.json").stat().st_mtime_ns
+    assert study(out) == 0
+    again = read(out)
+    assert (again["ran"], again["reused"]) == (0, 4)
+    assert again["groups"] == result["groups"]
+    assert (out / "runs/dr/seed-1/summary.json").stat().st_mtime_ns == stamp
+
+    # an unfinished run (no summary) is redone, the others reused
+    (out / "runs/dr/seed-1/summary.json").unlink()
+    assert study(out) == 0
+    assert (read(out)["ran"], read(out)["reused"]) == (1, 3)
+    assert numbers(read(out)["groups"]) == numbers(result["groups"])  # same seed, same run
+
+    # the aggregate works on any directory of finished runs (what a sweep would call)
+    assert aggregate(find_runs(out / "runs"), root=out)["groups"] == read(out)["groups"]
+
+    # other settings in the same directory are refused rather than mixed in
+    assert study(out, "--test-seed", "7") == 2
+
+
+def test_study_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["study", *TINY, "--teachers", "dr", "--seed", "3",
+                     "--out", str(tmp_path / "a")]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert cli.main(["study", *TINY, "--teachers", "nope", "--out", str(tmp_path / "b")]) == 2
+    assert "unknown teacher 'nope'" in capsys.readouterr().err
+    assert cli.main(["study", *TINY, "--teachers", "dr", "--teacher-option", "dr.box=3",
+                     "--out", str(tmp_path / "c")]) == 2
+    assert "box" in capsys.readouterr().err
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "other.txt").write_text("x")
+    assert cli.main(["study", *TINY, "--teachers", "dr", "--out", str(tmp_path / "d")]) == 2
+    assert "holds no study" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_parse_seeds() -> None:
+    assert parse_seeds("0-4") == (0, 1, 2, 3, 4)
+    assert parse_seeds("3") == (3,)
+    assert parse_seeds("0-1, 7") == (0, 1, 7)
+    for bad in ("4-2", "a", "1,1", "-1"):
+        with pytest.raises(ValueError, match="--seeds"):
+            parse_seeds(bad)
+
+
+def test_intervals_and_welch_test_match_the_textbook() -> None:
+    a, b = [1.0, 2.0, 4.0, 3.5], [0.0, 0.5, 1.5]
+    m = mean_interval(a)
+    half = stats.t.ppf(0.975, 3) * np.std(a, ddof=1) / 2.0
+    assert m["ci95"] == pytest.approx([np.mean(a) - half, np.mean(a) + half])
+    w = welch(a, b)
+    se = np.sqrt(np.var(a, ddof=1) / 4 + np.var(b, ddof=1) / 3)
+    assert w["t"] == pytest.approx((np.mean(a) - np.mean(b)) / se)
+    assert 0.0 < w["p_value"] < 0.1
+    assert w["ci95"][0] < w["mean"] < w["ci95"][1]
+    one = mean_interval([5.0])
+    assert (one["ci95"], one["std"]) == (None, None)
+    assert welch([1.0], [2.0])["p_value"] is None
+    assert welch([1.0, 1.0], [1.0, 1.0])["p_value"] is None  # no spread: no test

@@ -142,6 +142,7 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
             "seeds": [c.seed for c, _ in members],
             "runs": [os.path.relpath(d, root) if root else str(d) for _, d in members],
             "wall_seconds": [_wall_seconds(d) for _, d in members],
+            "train_steps": {m: [_train_steps(d / m) for _, d in members] for m in MODELS},
         }
         for model in MODELS:
             group[model] = {k: mean_interval([m[model][k] for m in measures]) for k in MEASURES}
@@ -160,6 +161,12 @@ def _label(groups: list[dict[str, Any]]) -> None:
     for i, g in enumerate(groups):
         same = [j for j, n in enumerate(names) if n == g["teacher"]]
         g["label"] = g["teacher"] if len(same) == 1 else f"{g['teacher']} #{same.index(i) + 1}"
+
+
+def _train_steps(model_dir: Path) -> int | None:
+    """Steps a model trained (chunk teachers may stop at N_envs before T)."""
+    path = model_dir / "curriculum.json"
+    return sum(int(c["steps"]) for c in read_json(path)) if path.exists() else None
 
 
 def _wall_seconds(run_dir: Path) -> float | None:
@@ -238,7 +245,8 @@ def study_markdown(result: dict[str, Any]) -> str:
                   f"order, mean test return): {PAPER_DELTAS[preset]:+.2f}.", ""]
     lines += ["## Per seed", "",
               "| teacher | seed | teacher mean | baseline mean | difference | teacher mastered "
-              "| baseline mastered | run |", "|---|---:|---:|---:|---:|---:|---:|---|"]
+              "| baseline mastered | steps (teacher / baseline) | run |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for g in groups:
         for i, seed in enumerate(g["seeds"]):
             m1, m2 = g["model1"], g["model2"]
@@ -247,7 +255,9 @@ def study_markdown(result: dict[str, Any]) -> str:
                 f"{m2['mean_return']['per_seed'][i]:.1f} | "
                 f"{g['difference']['mean_return']['per_seed'][i]:+.1f} | "
                 f"{m1['mastered_share']['per_seed'][i]:.2f} | "
-                f"{m2['mastered_share']['per_seed'][i]:.2f} | {g['runs'][i]} |")
+                f"{m2['mastered_share']['per_seed'][i]:.2f} | "
+                f"{g['train_steps']['model1'][i]} / {g['train_steps']['model2'][i]} | "
+                f"{g['runs'][i]} |")
     lines += ["", "![study returns](study_returns.png)", ""]
     return "\n".join(lines)
 

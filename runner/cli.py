@@ -9,6 +9,7 @@ import argparse
 import json
 import logging
 import shlex
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ from acl_llm.teachers import TeacherError
 from . import report, rundir
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
+from .loop import RunInterrupted
 
 log = logging.getLogger("acl_llm")
 
@@ -46,6 +48,12 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-envs", type=int)
     p.add_argument("--test-episodes", type=int)
     p.add_argument("--test-seed", type=int)
+    p.add_argument("--checkpoint-every", type=int,
+                   help="checkpoint every N steps too (always at environment switches)")
+    _add_process(p)
+
+
+def _add_process(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bars, warnings only")
 
@@ -87,6 +95,9 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--test-envs", type=int)
     e.add_argument("--test-episodes", type=int)
     e.add_argument("--quiet", action="store_true")
+    r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
+    r.add_argument("run_dir", type=Path)
+    _add_process(r)
     return ap
 
 
@@ -105,7 +116,7 @@ def _options(pairs: Sequence[str]) -> dict[str, Any]:
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     keys = ["seed", "env", "steps_per_env", "n_envs", "total_steps", "eval_episodes",
-            "test_envs", "test_episodes", "test_seed"]
+            "test_envs", "test_episodes", "test_seed", "checkpoint_every"]
     values = {k: getattr(args, k) for k in keys}
     if args.eval_every is not None:
         values["dqn"] = {"eval_every": args.eval_every}
@@ -122,12 +133,55 @@ def cmd_compare(args: argparse.Namespace) -> int:
                      baseline_options=_options(args.baseline_option))
     config = resolve(args.preset, overrides)
     out = rundir.prepare(args.out, force=args.force)
-    summary = compare(config, out, quiet=args.quiet)
+    with GracefulStop() as stop:
+        summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested)
+    _print_summary(config, summary, out)
+    return 0
+
+
+def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
           f"delta: {summary['delta_mean_return']:+.2f}")
     print(f"report: {out / 'report.md'}")
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    run_dir: Path = args.run_dir
+    try:
+        config = RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
+    except FileNotFoundError:
+        raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
+    with GracefulStop() as stop:
+        summary = compare(config, run_dir, quiet=args.quiet, resume=True,
+                          stop_requested=stop.requested)
+    _print_summary(config, summary, run_dir)
     return 0
+
+
+class GracefulStop:
+    """The first Ctrl-C asks the run to stop at its next safe point (it checkpoints);
+    a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self._asked = False
+        self._previous: Any = None
+
+    def requested(self) -> bool:
+        return self._asked
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self._asked:
+            raise KeyboardInterrupt
+        self._asked = True
+        print("stopping at the next safe point (Ctrl-C again to abort now)...", file=sys.stderr)
+
+    def __enter__(self) -> GracefulStop:
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGINT, self._previous)
 
 
 def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
@@ -157,8 +211,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     rundir.create(out)
     rundir.write_json(out / "config.json", config.model_dump(mode="json"))
     spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
-    learner, _ = train_model(config, family, spec, out, quiet=args.quiet)
-    evaluate_model(config, family, learner, out)
+    model = train_model(config, family, spec, out, quiet=args.quiet)
+    evaluate_model(config, family, model.learner, out)
     mean = sum(e["mean_return"] for e in rundir.read_json(out / "eval.json")) / config.test_envs
     print(f"mean test return: {mean:.2f}  ({out / 'eval.json'})")
     return 0
@@ -228,7 +282,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study}
+            "study": cmd_study, "resume": cmd_resume}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -244,6 +298,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except USAGE_ERRORS as exc:
         print(f"runner {args.command}: error: {_message(exc)}", file=sys.stderr)
         return 2
+    except RunInterrupted as exc:
+        run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
+        print(f"runner {args.command}: {exc}; checkpoint written. Continue with: "
+              f"runner resume {run_dir}", file=sys.stderr)
+        return 130
     except KeyboardInterrupt:
         print(f"runner {args.command}: interrupted", file=sys.stderr)
         return 130

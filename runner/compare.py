@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import logging
+import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,11 +17,14 @@ from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
 from acl_llm.teachers import Stage, Teacher, get_teacher
 
-from . import report, rundir
+from . import checkpoint, report, rundir
 from .config import RunConfig
 from .evaluation import evaluate_test_set, validation_set
 from .loop import CurriculumRun
 from .registry import make_learner
+
+#: Written last when a model has finished training: its presence means "done".
+DONE = "done.json"
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +59,23 @@ def random_order_options(config: RunConfig, curriculum: list[dict[str, Any]]) ->
     }
 
 
+@dataclass
+class TrainedModel:
+    """A finished model: its learner and what the summary needs of its run."""
+
+    learner: Learner
+    curriculum: list[dict[str, Any]]
+    decisions: int
+    teacher_summary: dict[str, Any]
+
+
+def _new_learner(config: RunConfig, family: EnvFamily) -> Learner:
+    probe = family.make(family.params(family.default_params), 0)
+    learner = make_learner(config, probe)
+    probe.close()
+    return learner
+
+
 def train_model(
     config: RunConfig,
     family: EnvFamily,
@@ -61,13 +83,23 @@ def train_model(
     out: Path,
     *,
     quiet: bool = False,
-) -> tuple[Learner, CurriculumRun]:
-    """Train one model with its teacher; write curriculum.json, metrics.jsonl, model.pt."""
+    resume: bool = False,
+    stop_requested: Callable[[], bool] | None = None,
+) -> TrainedModel:
+    """Train one model with its teacher; write curriculum.json, metrics.jsonl, model.pt.
+
+    With ``resume``, a finished model is loaded instead of trained, and an unfinished
+    one continues from its last checkpoint (``out/checkpoint/``), if it has one.
+    """
+    if resume and (out / DONE).exists():
+        learner = _new_learner(config, family)
+        learner.load(out / "model.pt")
+        done = rundir.read_json(out / DONE)
+        return TrainedModel(learner, rundir.read_json(out / "curriculum.json"),
+                            done["decisions"], done["teacher_summary"])
     out.mkdir(parents=True, exist_ok=True)
     seeds = config.seeds()
-    probe = family.make(family.params(family.default_params), 0)
-    learner = make_learner(config, probe)
-    probe.close()
+    learner = _new_learner(config, family)
     validation, validation_seed = [], 0
     if spec.validation or spec.teacher.decides == "episode":
         validation, validation_seed = validation_set(family, config.eval_episodes,
@@ -84,11 +116,28 @@ def train_model(
         eval_every=config.dqn.eval_every,
         validation_set=validation,
         validation_seed=validation_seed,
+        checkpoint_every=config.checkpoint_every,
+        stop_requested=stop_requested,
     )
+    folder = out / "checkpoint"
+
+    def save_checkpoint(r: CurriculumRun) -> None:
+        checkpoint.save(folder, r.learner.step, r.state_dict(),
+                        lambda path: r.learner.save(path, include_memory=True))
+
+    run.on_checkpoint = save_checkpoint
     metrics = out / "metrics.jsonl"
-    metrics.write_text("")
+    latest = checkpoint.latest(folder) if resume else None
+    if latest is not None:
+        learner.load(latest / "learner.pt")
+        run.load_state_dict(checkpoint.load_run_state(latest))
+        log.info("%s: resuming from %s at step %d", spec.name, latest.name, learner.step)
+        metrics.write_text("")
+        rundir.append_jsonl(metrics, run.rows)
+    else:
+        metrics.write_text("")
     with tqdm(total=spec.total_steps, desc=f"{spec.name} ({spec.label})", unit="step",
-              disable=quiet, leave=False) as bar:
+              disable=quiet, leave=False, initial=run.steps_done if latest else 0) as bar:
 
         def progress(rows: list[dict[str, float]], steps: int) -> None:
             rundir.append_jsonl(metrics, rows)
@@ -104,7 +153,12 @@ def train_model(
     except TypeError as exc:  # a teacher whose state is not JSON: the run stands without it
         log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
     learner.save(out / "model.pt")
-    return learner, run
+    result = TrainedModel(learner, [s.to_json() for s in run.curriculum], run.decisions,
+                          spec.teacher.summary())
+    rundir.write_json(out / DONE, {"decisions": result.decisions,
+                                   "teacher_summary": result.teacher_summary})
+    shutil.rmtree(folder, ignore_errors=True)
+    return result
 
 
 def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: Path) -> None:
@@ -115,8 +169,19 @@ def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: 
     rundir.write_json(out / "eval.json", results)
 
 
-def compare(config: RunConfig, out: Path, *, quiet: bool = False) -> dict[str, Any]:
-    """Run Model 1 and Model 2, evaluate both, write the whole run directory."""
+def compare(
+    config: RunConfig,
+    out: Path,
+    *,
+    quiet: bool = False,
+    resume: bool = False,
+    stop_requested: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """Run Model 1 and Model 2, evaluate both, write the whole run directory.
+
+    ``resume`` continues a run directory that a stop or a kill left unfinished: finished
+    models are reused, an unfinished one goes on from its last checkpoint.
+    """
     started = time.perf_counter()
     family = get_family(config.env)
     seeds = config.seeds()
@@ -126,11 +191,13 @@ def compare(config: RunConfig, out: Path, *, quiet: bool = False) -> dict[str, A
     elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
         raise ValueError(f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
                          f"environments; {config.teacher} changes them every episode: use 'same'")
-    rundir.create(out)
-    rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+    if not resume:
+        rundir.create(out)
+        rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+    opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
     spec1 = ModelSpec("model1", config.teacher, teacher1, config.n_envs, config.total_steps)
-    learner1, run1 = train_model(config, family, spec1, out / "model1", quiet=quiet)
-    curriculum1 = [s.to_json() for s in run1.curriculum]
+    model1 = train_model(config, family, spec1, out / "model1", **opts)
+    curriculum1 = model1.curriculum
     if config.baseline == "random":
         options = random_order_options(config, curriculum1)
         teacher2 = build_teacher(family, "random", options, seeds["baseline"])
@@ -146,12 +213,15 @@ def compare(config: RunConfig, out: Path, *, quiet: bool = False) -> dict[str, A
                                  seeds["baseline"])
         spec2 = ModelSpec("model2", config.baseline, teacher2, config.n_envs,
                           config.total_steps)
-    learner2, run2 = train_model(config, family, spec2, out / "model2", quiet=quiet)
-    for learner, name in ((learner1, "model1"), (learner2, "model2")):
-        evaluate_model(config, family, learner, out / name)
+    model2 = train_model(config, family, spec2, out / "model2", **opts)
+    for model, name in ((model1, "model1"), (model2, "model2")):
+        if not (resume and (out / name / "eval.json").exists()):
+            evaluate_model(config, family, model.learner, out / name)
     extra = {
-        "model1": {"teacher": config.teacher, "decisions": run1.decisions, **teacher1.summary()},
-        "model2": {"teacher": spec2.label, "decisions": run2.decisions, **teacher2.summary()},
+        "model1": {"teacher": config.teacher, "decisions": model1.decisions,
+                   **model1.teacher_summary},
+        "model2": {"teacher": spec2.label, "decisions": model2.decisions,
+                   **model2.teacher_summary},
     }
     summary = report.summarize(out, extra)
     labels = {"model1": spec1.label, "model2": spec2.label}

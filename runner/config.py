@@ -32,6 +32,9 @@ class RunConfig(BaseModel):
     test_episodes: int = Field(100, ge=1, description="episodes per test environment")
     test_seed: int = Field(2024, ge=0, description="seed of the test set and its episodes")
     seed: int = Field(0, ge=0, description="seed of learners, teachers and training envs")
+    checkpoint_every: int | None = Field(
+        None, ge=1, description="also checkpoint every this many steps (always at env switches)"
+    )
     learner: str = "double-dqn"
     dqn: DQNConfig = Field(default_factory=DQNConfig)
 

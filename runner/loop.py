@@ -30,10 +30,16 @@ from acl_llm.envs import EnvFamily, EnvParams
 from acl_llm.learners import Learner
 from acl_llm.teachers import EnvRecord, Feedback, Teacher
 
+from .checkpoint import RecordingEnv, generator_state, set_generator_state
+
 log = logging.getLogger(__name__)
 
 #: Called after each piece of training with (new metrics rows, steps just taken).
 ProgressHook = Callable[[list[dict[str, float]], int], None]
+
+
+class RunInterrupted(Exception):
+    """The run stopped at a safe point on request (Ctrl-C); a checkpoint was written."""
 
 
 @dataclass
@@ -60,6 +66,11 @@ class CurriculumRun:
             (when no ``validation_set`` is given).
         validation_set: fixed environments evaluated at each eval point instead.
         validation_seed: seeds the validation envs (same seed, same episodes).
+        on_checkpoint: called with the run at every environment switch of a chunk
+            teacher, every ``checkpoint_every`` steps and when a stop is requested;
+            `state_dict` (plus the learner's full save) continues the run exactly.
+        stop_requested: polled between pieces of training; when it returns True the run
+            checkpoints and raises `RunInterrupted`.
     """
 
     family: EnvFamily
@@ -76,6 +87,12 @@ class CurriculumRun:
     curriculum: list[CurriculumEntry] = field(default_factory=list)
     rows: list[dict[str, float]] = field(default_factory=list)
     decisions: int = 0
+    on_checkpoint: Callable[[CurriculumRun], None] | None = None
+    checkpoint_every: int | None = None
+    stop_requested: Callable[[], bool] | None = None
+    _chunk_left: int = field(default=0, init=False, repr=False)
+    _eval_specs: list[tuple[EnvParams, int]] = field(default_factory=list, init=False,
+                                                     repr=False)
     _history: list[EnvRecord] = field(default_factory=list, init=False, repr=False)
     _env: gym.Env | None = field(default=None, init=False, repr=False)
     _eval_envs: list[gym.Env] = field(default_factory=list, init=False, repr=False)
@@ -84,14 +101,15 @@ class CurriculumRun:
 
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
-        if self.validation_set:
-            self._eval_envs = [
-                self.family.make(p, int(np.random.SeedSequence([self.validation_seed, i])
-                                        .generate_state(1)[0]))
-                for i, p in enumerate(self.validation_set)
-            ]
-        self._first_step = self._credited = self.learner.step
-        self._switch(self.teacher.initial())
+        if not self.curriculum:  # a fresh run; a restored one goes on where it stopped
+            if self.validation_set:
+                self._set_eval_envs([
+                    (p, int(np.random.SeedSequence([self.validation_seed, i])
+                            .generate_state(1)[0]))
+                    for i, p in enumerate(self.validation_set)
+                ])
+            self._first_step = self._credited = self.learner.step
+            self._switch(self.teacher.initial())
         try:
             self._loop(progress)
         finally:
@@ -103,10 +121,13 @@ class CurriculumRun:
                     env.close()
 
     def _loop(self, progress: ProgressHook | None) -> None:
-        while self.steps_done < self.total_steps:
-            left = self.total_steps - self.steps_done
-            chunk = min(self.teacher.horizon(self.steps_per_env), left)
-            self._train(chunk, progress)
+        while True:
+            if self._chunk_left == 0:
+                left = self.total_steps - self.steps_done
+                if left <= 0:
+                    break
+                self._chunk_left = min(self.teacher.horizon(self.steps_per_env), left)
+            self._train(progress)
             if self.steps_done >= self.total_steps or self.teacher.done():
                 break
             if self.teacher.decides == "chunk":
@@ -117,6 +138,7 @@ class CurriculumRun:
                         log.info("N_envs=%d environments trained; stopping", self.n_envs)
                         break
                     self._switch(proposal)
+                    self._checkpoint()
 
     @property
     def steps_done(self) -> int:
@@ -136,33 +158,97 @@ class CurriculumRun:
         self.curriculum.append(CurriculumEntry(params))
         seed = int(self.env_rng.integers(2**31 - 1))
         if self.teacher.decides == "episode" and self._env is not None:
-            self._env = self.family.switch(self._env, params, seed)
+            new = self.family.switch(self._env, params, seed)
+            self._env = new if new is self._env else RecordingEnv(new, seed)
         else:
             if self._env is not None:
                 self._env.close()
-            self._env = self.family.make(params, seed)
+            self._env = RecordingEnv(self.family.make(params, seed), seed)
         if not self.validation_set and (self.teacher.decides == "chunk" or not self._history):
-            for env in self._eval_envs:
-                env.close()
-            self._eval_envs = [
-                self.family.make(params, seed + 1 + i) for i in range(self.eval_episodes)
-            ]
+            self._set_eval_envs([(params, seed + 1 + i) for i in range(self.eval_episodes)])
         log.debug("environment %d: %s", len(self.curriculum) - 1, params)
 
-    def _train(self, steps: int, progress: ProgressHook | None) -> None:
+    def _set_eval_envs(self, specs: list[tuple[EnvParams, int]]) -> None:
+        for env in self._eval_envs:
+            env.close()
+        self._eval_specs = specs
+        self._eval_envs = [self.family.make(p, seed) for p, seed in specs]
+
+    def _train(self, progress: ProgressHook | None) -> None:
+        """Train the rest of the current chunk, in pieces of at most one eval period."""
         hook = self._on_episode_end if self.teacher.decides == "episode" else None
-        left = steps
-        while left > 0:
-            piece = min(left, self.eval_every)
+        every = self.checkpoint_every
+        while self._chunk_left > 0:
+            piece = min(self._chunk_left, self.eval_every)
+            if every:
+                piece = min(piece, every - self.steps_done % every)
+            assert self._env is not None
             result = self.learner.train(
                 self._env, piece, eval_envs=self._eval_envs, on_episode_end=hook
             )
             self._credit_steps()
             new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
             self.rows.extend(new_rows)
-            left -= piece
+            self._chunk_left -= piece
             if progress:
                 progress(new_rows, piece)
+            if self.stop_requested is not None and self.stop_requested():
+                self._checkpoint()
+                raise RunInterrupted(f"stopped at step {self.steps_done}")
+            if every and self.steps_done % every == 0:
+                self._checkpoint()
+
+    def _checkpoint(self) -> None:
+        if self.on_checkpoint is not None:
+            self.on_checkpoint(self)
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def state_dict(self) -> dict[str, object]:
+        """Everything but the learner needed to continue exactly (see `load_state_dict`)."""
+        assert isinstance(self._env, RecordingEnv)
+        return {
+            "curriculum": [c.to_json() for c in self.curriculum],
+            "rows": list(self.rows),
+            "decisions": self.decisions,
+            "history": [
+                {"index": h.index, "params": h.params.as_dict(), "steps": h.steps,
+                 "final_return": h.final_return}
+                for h in self._history
+            ],
+            "chunk_left": self._chunk_left,
+            "first_step": self._first_step,
+            "credited": self._credited,
+            "env_rng": self.env_rng.bit_generator.state,
+            "teacher": self.teacher.state_dict(),
+            "env": {"params": self.current.params.as_dict(), **self._env.snapshot()},
+            "eval_envs": [
+                {"params": p.as_dict(), "seed": seed, "state": generator_state(env)}
+                for (p, seed), env in zip(self._eval_specs, self._eval_envs, strict=True)
+            ],
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        """Restore a run saved by `state_dict`; the learner must be restored alongside
+        (from the full save written at the same moment); then call `run` to go on."""
+        s: dict = state  # type: ignore[assignment]
+        fam = self.family
+        self.curriculum = [CurriculumEntry(fam.params(c["params"]), c["steps"])
+                           for c in s["curriculum"]]
+        self.rows = list(s["rows"])
+        self.decisions = s["decisions"]
+        self._history = [EnvRecord(index=h["index"], params=fam.params(h["params"]),
+                                   steps=h["steps"], final_return=h["final_return"])
+                         for h in s["history"]]
+        self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
+        self._credited = s["credited"]
+        self.env_rng.bit_generator.state = s["env_rng"]
+        self.teacher.load_state_dict(s["teacher"])
+        env = s["env"]
+        params = fam.params(env["params"])
+        self._env = RecordingEnv.rebuild(lambda seed: fam.make(params, seed), env)
+        self._set_eval_envs([(fam.params(e["params"]), e["seed"]) for e in s["eval_envs"]])
+        for spec, env_ in zip(s["eval_envs"], self._eval_envs, strict=True):
+            set_generator_state(env_, spec["state"])
 
     def _credit_steps(self) -> None:
         """Add the learner's steps since the last credit to the current environment."""

@@ -146,12 +146,17 @@ def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> Non
     print(f"report: {out / 'report.md'}")
 
 
-def cmd_resume(args: argparse.Namespace) -> int:
-    run_dir: Path = args.run_dir
+def _run_config(run_dir: Path) -> RunConfig:
+    """The configuration a run directory was written with."""
     try:
-        config = RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
+        return RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
     except FileNotFoundError:
         raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    run_dir: Path = args.run_dir
+    config = _run_config(run_dir)
     with GracefulStop() as stop:
         summary = compare(config, run_dir, quiet=args.quiet, resume=True,
                           stop_requested=stop.requested)
@@ -220,10 +225,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
-    try:
-        config = RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
-    except FileNotFoundError:
-        raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
+    config = _run_config(run_dir)
     updates = {k: v for k, v in (("test_envs", args.test_envs),
                                  ("test_episodes", args.test_episodes)) if v is not None}
     config = config.model_copy(update=updates)

@@ -31,6 +31,11 @@ USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirEr
                 OSError)
 
 
+#: compare flags passed on as teacher options when given.
+LLM_FLAGS = ("model", "api_base", "temperature", "max_tokens", "timeout", "response_format",
+             "prompts", "transcript", "strict")
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="paper-50k", help=f"one of {', '.join(PRESETS)}")
     p.add_argument("--out", type=Path, required=True, help="run directory to write")
@@ -60,6 +65,20 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--baseline", default="random")
     c.add_argument("--baseline-budget", choices=["same", "fixed"])
     c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
+    llm = c.add_argument_group("LLM teacher (--teacher llm) and transcript replay")
+    llm.add_argument("--model", help="litellm model string, e.g. gpt-4o-mini, "
+                     "ollama_chat/NAME, openai/NAME with --api-base, mock/rules (default)")
+    llm.add_argument("--api-base", help="URL of an OpenAI-compatible server")
+    llm.add_argument("--temperature", type=float)
+    llm.add_argument("--max-tokens", type=int, help="answer length cap")
+    llm.add_argument("--timeout", type=float, help="seconds per request")
+    llm.add_argument("--response-format",
+                     choices=["auto", "json_schema", "json_object_schema", "json_object", "none"])
+    llm.add_argument("--prompts", type=Path, help="directory of the five prompt templates")
+    llm.add_argument("--transcript", type=Path,
+                     help="transcript.jsonl of an LLM run, for --teacher replay")
+    llm.add_argument("--strict", action="store_true",
+                     help="replay: fail when a rebuilt prompt differs from the recorded one")
     t = sub.add_parser("train", help="train one model on one fixed environment")
     _add_common(t)
     t.add_argument("--gravity", type=float)
@@ -103,6 +122,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     options = _options(args.teacher_option)
     if args.curriculum is not None:
         options["curriculum"] = str(args.curriculum)
+    for key in LLM_FLAGS:
+        value = getattr(args, key)
+        if value is not None and value is not False:
+            options[key] = str(value) if isinstance(value, Path) else value
     overrides.update(teacher=args.teacher, teacher_options=options, baseline=args.baseline,
                      baseline_budget=args.baseline_budget)
     config = resolve(args.preset, overrides)

@@ -66,6 +66,7 @@ def train_model(
     probe = family.make(family.params(family.default_params), 0)
     learner = make_learner(config, probe)
     probe.close()
+    spec.teacher.run_dir = out
     run = CurriculumRun(
         family=family,
         learner=learner,

@@ -130,10 +130,15 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
         lines += ["", f"Wall time: {wall_seconds:.1f} s."]
     for name in MODELS:
         extra = {k: v for k, v in summary.get(name, {}).items()
-                 if k not in ("mean_return", "max_return", "per_env")}
+                 if k not in ("mean_return", "max_return", "per_env")
+                 and not isinstance(v, list | dict)}
         if extra:
             lines += ["", f"{name} teacher figures: " + ", ".join(
                 f"{k}={v}" for k, v in extra.items())]
+    for name in MODELS:
+        calls = summary.get(name, {}).get("calls")
+        if calls:
+            lines += ["", f"### {name}: LLM calls", "", *_table(calls)]
     lines += ["", "## Curricula", ""]
     for name in MODELS:
         if not (out / name / "curriculum.json").exists():
@@ -162,3 +167,10 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _table(rows: list[dict[str, Any]]) -> list[str]:
+    """A markdown table of dicts sharing the first one's keys."""
+    keys = list(rows[0])
+    return ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys),
+            *("| " + " | ".join(f"{r.get(k)}" for k in keys) + " |" for r in rows)]

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -84,6 +85,10 @@ class Teacher(ABC):
 
     Subclasses set `Config` (their pydantic settings) and implement `initial` and
     `next`. They are built as ``Teacher(family, config, rng)`` by the runner.
+
+    ``run_dir`` is where the teacher may write files of its own (e.g. the LLM teacher's
+    transcript): the runner sets it to the model's run directory before calling
+    `initial`; it stays None when nothing should be written.
     """
 
     Config: ClassVar[type[TeacherConfig]] = TeacherConfig
@@ -93,6 +98,7 @@ class Teacher(ABC):
     family: EnvFamily
     config: TeacherConfig = field(default_factory=TeacherConfig)
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    run_dir: Path | None = None
 
     def __post_init__(self) -> None:  # noqa: B027 - optional hook, not abstract
         """Validate settings or set up state; called after the dataclass fields are set."""

@@ -53,23 +53,27 @@ class RuleTeacher(Teacher):
 
     def judge(self, returns: list[float]) -> str:
         """``"harder"``, ``"easier"`` or ``"keep"`` for a series of evaluation returns."""
-        cfg = self._cfg
-        finite = [r for r in returns if np.isfinite(r)]
-        if len(finite) < cfg.window:
-            return "keep"
-        recent = np.array(finite[-cfg.window :])
-        if recent.mean() >= cfg.high_return:
-            return "harder"
-        earlier = np.array(finite[: -cfg.window]) if len(finite) > cfg.window else recent[:1]
-        rise = recent.mean() - earlier.mean()
-        flat = rise < cfg.converge_tol and recent.std() < max(cfg.converge_tol, 1e-9) * 3
-        if flat and recent.mean() >= cfg.low_return:
-            return "harder"
-        if rise <= 0 and recent.mean() < cfg.low_return:
-            return "easier"
-        return "keep"
+        return judge_returns(returns, self._cfg)
 
     @property
     def _cfg(self) -> RuleConfig:
         assert isinstance(self.config, RuleConfig)
         return self.config
+
+
+def judge_returns(returns: list[float], cfg: RuleConfig) -> str:
+    """The rules on a series of evaluation returns: ``"harder"``, ``"easier"`` or ``"keep"``."""
+    finite = [r for r in returns if np.isfinite(r)]
+    if len(finite) < cfg.window:
+        return "keep"
+    recent = np.array(finite[-cfg.window :])
+    if recent.mean() >= cfg.high_return:
+        return "harder"
+    earlier = np.array(finite[: -cfg.window]) if len(finite) > cfg.window else recent[:1]
+    rise = recent.mean() - earlier.mean()
+    flat = rise < cfg.converge_tol and recent.std() < max(cfg.converge_tol, 1e-9) * 3
+    if flat and recent.mean() >= cfg.low_return:
+        return "harder"
+    if rise <= 0 and recent.mean() < cfg.low_return:
+        return "easier"
+    return "keep"

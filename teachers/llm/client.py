@@ -1,0 +1,297 @@
+"""One call path to any LLM: ``LLMClient.complete(messages) -> Completion``.
+
+litellm is imported lazily, here only, with ``LITELLM_LOCAL_MODEL_COST_MAP=True`` set
+first (unless the environment already says otherwise) so that importing it fetches
+nothing: no network traffic happens unless a remote model is called. The offline mock
+provider (``mock/...`` models) is registered at the same time.
+
+Transport errors (timeouts, rate limits, 5xx answers, refused connections) are retried
+with tenacity: exponential backoff with full jitter drawn from the client's own
+generator, at least as long as a ``Retry-After`` header asks, a bounded number of times.
+Other errors (authentication, bad request...) are not retried. Either way a call that
+cannot be completed raises `LLMCallError`; the caller decides what to do.
+
+API keys are never handled here: litellm reads them from the provider's environment
+variable, or ``api_key_env`` names the variable to read at call time.
+"""
+
+from __future__ import annotations
+
+import email.utils
+import logging
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any, Literal
+from urllib.parse import urlsplit
+
+import numpy as np
+import tenacity
+
+from ..base import TeacherError
+
+log = logging.getLogger(__name__)
+
+ResponseFormat = Literal["auto", "json_schema", "json_object_schema", "json_object", "none"]
+MOCK_PREFIX = "mock/"
+#: Sent as the key to an OpenAI-compatible server at ``api_base`` when no key is set:
+#: local servers ignore it, and the OpenAI client refuses to run without one.
+NO_KEY = "no-key"
+
+
+def load_litellm() -> ModuleType:
+    """litellm, imported offline on first use, with the ``mock`` provider registered."""
+    os.environ.setdefault("LITELLM_LOCAL_MODEL_COST_MAP", "True")
+    import litellm
+
+    litellm.suppress_debug_info = True  # it would print banners on stdout
+    if not os.environ.get("LITELLM_LOG"):  # its INFO lines would flood the run's log
+        for name in ("LiteLLM", "LiteLLM Router", "LiteLLM Proxy"):
+            logging.getLogger(name).setLevel(logging.WARNING)
+    from .mock import register
+
+    register(litellm)
+    return litellm
+
+
+class LLMCallError(TeacherError):
+    """A call failed for good (after retries, or at once for errors not worth retrying)."""
+
+    def __init__(self, message: str, *, retries: int, transient: bool) -> None:
+        super().__init__(message)
+        self.retries = retries
+        self.transient = transient
+
+
+@dataclass(frozen=True)
+class Completion:
+    """What one call returned."""
+
+    text: str
+    prompt_tokens: int
+    completion_tokens: int
+    cost_usd: float
+    priced: bool
+    latency_s: float
+    retries: int
+
+
+@dataclass(frozen=True)
+class ClientSettings:
+    model: str
+    api_base: str | None = None
+    api_key_env: str | None = None
+    temperature: float | None = None
+    max_tokens: int | None = None
+    timeout: float = 60.0
+    response_format: ResponseFormat = "auto"
+    retry_attempts: int = 3
+    backoff_base: float = 1.0
+    backoff_max: float = 30.0
+    retry_after_max: float = 120.0
+    seed: int | None = None
+
+
+def is_mock(model: str) -> bool:
+    return model.startswith(MOCK_PREFIX)
+
+
+def redact_url(url: str | None) -> str | None:
+    """``url`` without user name or password (safe to record)."""
+    if url is None:
+        return None
+    parts = urlsplit(url)
+    if parts.username is None and parts.password is None:
+        return url
+    host = parts.hostname or ""
+    netloc = f"{host}:{parts.port}" if parts.port else host
+    return parts._replace(netloc=netloc).geturl()
+
+
+def is_transient(exc: BaseException) -> bool:
+    """Worth retrying: timeouts, rate limits, refused or broken connections, 5xx."""
+    import openai
+
+    if isinstance(exc, openai.APITimeoutError | openai.APIConnectionError | openai.RateLimitError):
+        return True
+    status = getattr(exc, "status_code", None)
+    return isinstance(exc, openai.APIStatusError) and isinstance(status, int) and status >= 500
+
+
+def retry_after(exc: BaseException) -> float | None:
+    """Seconds a ``Retry-After`` (or ``retry-after-ms``) header of the error asks to wait."""
+    headers: Any = getattr(getattr(exc, "response", None), "headers", None) or getattr(
+        exc, "headers", None)
+    if not headers:
+        return None
+    millis = headers.get("retry-after-ms")
+    if millis is not None:
+        try:
+            return max(float(millis) / 1000.0, 0.0)
+        except ValueError:
+            pass
+    value = headers.get("retry-after")
+    if value is None:
+        return None
+    try:
+        return max(float(value), 0.0)
+    except ValueError:
+        when = email.utils.parsedate_to_datetime(value) if value.strip() else None
+        return None if when is None else max(when.timestamp() - time.time(), 0.0)
+
+
+class BackoffWait:
+    """tenacity wait: full-jitter exponential backoff, never shorter than Retry-After."""
+
+    def __init__(self, settings: ClientSettings, rng: np.random.Generator) -> None:
+        self.settings = settings
+        self.rng = rng
+
+    def __call__(self, state: tenacity.RetryCallState) -> float:
+        s = self.settings
+        ceiling = min(s.backoff_max, s.backoff_base * 2 ** (state.attempt_number - 1))
+        wait = float(self.rng.uniform(0.0, ceiling)) if ceiling > 0 else 0.0
+        exc = state.outcome.exception() if state.outcome else None
+        asked = retry_after(exc) if exc is not None else None
+        if asked is not None:
+            wait = max(wait, min(asked, s.retry_after_max))
+        return wait
+
+
+class LLMClient:
+    """Calls one model through ``litellm.completion``; see the module docstring."""
+
+    def __init__(self, settings: ClientSettings, rng: np.random.Generator,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self.settings = settings
+        self.rng = rng
+        self.sleep = sleep
+        self.litellm = load_litellm()
+        self.check_model()
+        self.format_kind = self._format_kind()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def check_model(self) -> None:
+        """Raise `TeacherError` for a model string litellm cannot route."""
+        s = self.settings
+        if is_mock(s.model):
+            from .mock import parse_model
+
+            try:
+                parse_model(s.model)
+            except ValueError as exc:
+                raise TeacherError(f"model {s.model!r}: {exc}") from None
+            return
+        try:
+            self.litellm.get_llm_provider(s.model, api_base=s.api_base)
+        except self.litellm.exceptions.BadRequestError:
+            raise TeacherError(
+                f"model {s.model!r} names no provider litellm knows; use e.g. "
+                "'openai/NAME' (with --api-base for any OpenAI-compatible server), "
+                "'ollama_chat/NAME', 'hosted_vllm/NAME', a hosted model like 'gpt-4o-mini', "
+                "or a mock like 'mock/rules'"
+            ) from None
+        if s.api_key_env is not None and not os.environ.get(s.api_key_env):
+            raise TeacherError(f"api_key_env {s.api_key_env!r} is not set in the environment")
+
+    def _format_kind(self) -> str:
+        s = self.settings
+        if s.response_format != "auto":
+            return s.response_format
+        lm = self.litellm
+        provider = lm.get_llm_provider(s.model)[1]
+        if lm.supports_response_schema(model=s.model, custom_llm_provider=provider):
+            return "json_schema"
+        supported = lm.get_supported_openai_params(model=s.model, custom_llm_provider=provider)
+        return "json_object" if supported and "response_format" in supported else "none"
+
+    def response_format(self, schema: dict[str, Any]) -> dict[str, Any] | None:
+        """The ``response_format`` argument for this model and answer schema."""
+        kind = self.format_kind
+        if kind == "json_schema":
+            return {"type": "json_schema",
+                    "json_schema": {"name": "environment_parameters", "schema": schema,
+                                    "strict": True}}
+        if kind == "json_object_schema":  # llama.cpp's server reads the schema here
+            return {"type": "json_object", "schema": schema}
+        if kind == "json_object":
+            return {"type": "json_object"}
+        return None
+
+    def count_tokens(self, messages: list[dict[str, str]]) -> int:
+        """Tokens of ``messages`` for this model, by litellm's token counter."""
+        return int(self.litellm.token_counter(model=self.settings.model, messages=messages))
+
+    # -- the call -------------------------------------------------------------------------
+    def complete(self, messages: list[dict[str, str]], schema: dict[str, Any]) -> Completion:
+        """The model's answer to ``messages``; raises `LLMCallError` when it cannot be had."""
+        kwargs = self._kwargs(messages, schema)
+        retrying = tenacity.Retrying(
+            stop=tenacity.stop_after_attempt(1 + self.settings.retry_attempts),
+            wait=BackoffWait(self.settings, self.rng),
+            retry=tenacity.retry_if_exception(is_transient),
+            sleep=self.sleep,
+            before_sleep=self._log_retry,
+            reraise=True,
+        )
+        tries = 0
+        import openai
+
+        try:
+            for attempt in retrying:
+                with attempt:
+                    tries = attempt.retry_state.attempt_number
+                    if is_mock(self.settings.model):
+                        kwargs["metadata"] = {"retry": tries - 1}
+                    started = time.perf_counter()
+                    response = self.litellm.completion(**kwargs)
+                    latency = time.perf_counter() - started
+        except openai.OpenAIError as exc:
+            raise LLMCallError(f"{type(exc).__name__}: {exc}", retries=max(tries - 1, 0),
+                               transient=is_transient(exc)) from exc
+        return self._completion(response, messages, latency, tries - 1)
+
+    def _kwargs(self, messages: list[dict[str, str]], schema: dict[str, Any]) -> dict[str, Any]:
+        s = self.settings
+        kwargs: dict[str, Any] = {"model": s.model, "messages": messages, "timeout": s.timeout,
+                                  "num_retries": 0}
+        for key in ("temperature", "max_tokens", "seed", "api_base"):
+            value = getattr(s, key)
+            if value is not None:
+                kwargs[key] = value
+        fmt = self.response_format(schema)
+        if fmt is not None:
+            kwargs["response_format"] = fmt
+        if s.api_key_env is not None:
+            kwargs["api_key"] = os.environ.get(s.api_key_env)
+        elif s.api_base and s.model.startswith("openai/") and not os.environ.get(
+                "OPENAI_API_KEY"):
+            kwargs["api_key"] = NO_KEY
+        return kwargs
+
+    def _completion(self, response: Any, messages: list[dict[str, str]], latency: float,
+                    retries: int) -> Completion:
+        lm = self.litellm
+        text = response.choices[0].message.content or ""
+        usage = getattr(response, "usage", None)
+        prompt = int(getattr(usage, "prompt_tokens", 0) or 0) or self.count_tokens(messages)
+        completion = int(getattr(usage, "completion_tokens", 0) or 0)
+        if not completion and text:
+            completion = int(lm.token_counter(model=self.settings.model, text=text))
+        try:
+            cost = float(lm.completion_cost(completion_response=response,
+                                            model=self.settings.model))
+            priced = True
+        except lm.exceptions.ModelNotMappedError:
+            log.debug("no price known for %s; its calls count 0", self.settings.model)
+            cost, priced = 0.0, False
+        return Completion(text=text, prompt_tokens=prompt, completion_tokens=completion,
+                          cost_usd=cost, priced=priced, latency_s=latency, retries=retries)
+
+    def _log_retry(self, state: tenacity.RetryCallState) -> None:
+        exc = state.outcome.exception() if state.outcome else None
+        wait = state.next_action.sleep if state.next_action else 0.0
+        log.warning("LLM call to %s failed (%s); retry %d/%d in %.2f s", self.settings.model,
+                    type(exc).__name__, state.attempt_number, self.settings.retry_attempts, wait)

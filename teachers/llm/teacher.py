@@ -1,0 +1,210 @@
+"""The paper's teacher: an LLM reads the training report and picks the next environment.
+
+At each decision the teacher builds the prompt (`PromptBuilder`), asks the model
+(`LLMClient.complete`, retried on transport errors) and validates the answer with the
+family's parameter model (`parse_params`). An invalid answer is sent back with the
+reason and the model asked again, at most ``repair_attempts`` times. When no valid
+answer comes, the teacher keeps the current environment (the family's default
+parameters at the very start), logs a warning and records the failure: an LLM failure
+never ends a run. Every exchange goes to ``transcript.jsonl`` in ``run_dir``.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Literal
+from urllib.parse import urlsplit
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from acl_llm.envs import EnvParams
+
+from ..base import Feedback, Teacher, TeacherConfig
+from .client import ClientSettings, LLMCallError, LLMClient, is_mock, redact_url
+from .feedback import FeedbackOptions
+from .parse import AnswerError, parse_params
+from .prompts import PromptBuilder, PromptSet, response_schema
+from .transcript import FILENAME, Transcript, summarize
+
+log = logging.getLogger(__name__)
+
+#: Default token budget of one request's prompt (system + user messages), counted with
+#: litellm's token counter for the model.
+TOKEN_BUDGET = 3000
+
+
+class LLMConfig(TeacherConfig):
+    """Settings of the LLM teacher (``--teacher-option KEY=VALUE`` or the CLI flags)."""
+
+    model: str = Field("mock/rules", description="any litellm model string, or mock/...")
+    api_base: str | None = Field(None, description="URL of an OpenAI-compatible server")
+    api_key_env: str | None = Field(
+        None, description="environment variable holding the API key (default: the "
+        "provider's own, read by litellm)")
+    temperature: float | None = Field(0.2, ge=0, le=2, description="None: model default")
+    max_tokens: int | None = Field(512, ge=1, description="answer length cap")
+    timeout: float = Field(60.0, gt=0, description="seconds per request")
+    response_format: Literal["auto", "json_schema", "json_object_schema", "json_object",
+                             "none"] = Field(
+        "auto", description="auto: JSON schema where litellm says the model supports it, "
+        "else JSON mode where supported, else none; json_object_schema is llama.cpp's form")
+    repair_attempts: int = Field(2, ge=0, description="re-asks after an invalid answer")
+    retry_attempts: int = Field(3, ge=0, description="retries after a transport error")
+    backoff_base: float = Field(1.0, ge=0, description="first backoff ceiling, seconds")
+    backoff_max: float = Field(30.0, ge=0, description="largest backoff ceiling, seconds")
+    retry_after_max: float = Field(120.0, ge=0, description="cap on a Retry-After wait")
+    prompts: Path | None = Field(None, description="directory of the five prompt templates")
+    downsample: float = Field(0.1, gt=0, le=1, description="share of metric points shown")
+    min_points: int = Field(5, ge=1, description="metric points shown at least")
+    token_budget: int = Field(TOKEN_BUDGET, ge=64, description="prompt tokens per request")
+    keep_tolerance: float = Field(
+        1e-3, ge=0, lt=0.5, description="an answer this close to the current parameters "
+        "(share of each range) counts as keeping them")
+    seed: int | None = Field(None, description="seed sent to the model (mocks: drawn if unset)")
+
+    @field_validator("api_base")
+    @classmethod
+    def _no_credentials(cls, value: str | None) -> str | None:
+        if value is not None and (urlsplit(value).username or urlsplit(value).password):
+            raise ValueError("api_base must not hold credentials; keys come from the "
+                             "environment only")
+        return value
+
+
+class LLMTeacher(Teacher):
+    """Asks an LLM through litellm; see the module docstring."""
+
+    Config = LLMConfig
+
+    def __post_init__(self) -> None:
+        cfg = self._cfg
+        client_seed, mock_seed = (int(x) for x in self.rng.integers(2**31 - 1, size=2))
+        self.prompts = PromptSet.load(cfg.prompts)
+        seed = cfg.seed if cfg.seed is not None or not is_mock(cfg.model) else mock_seed
+        self.client = LLMClient(
+            ClientSettings(model=cfg.model, api_base=cfg.api_base, api_key_env=cfg.api_key_env,
+                           temperature=cfg.temperature, max_tokens=cfg.max_tokens,
+                           timeout=cfg.timeout, response_format=cfg.response_format,
+                           retry_attempts=cfg.retry_attempts, backoff_base=cfg.backoff_base,
+                           backoff_max=cfg.backoff_max, retry_after_max=cfg.retry_after_max,
+                           seed=seed),
+            rng=np.random.default_rng(client_seed),
+        )
+        self.builder = make_builder(self.family, self.prompts, cfg.downsample, cfg.min_points,
+                                    cfg.token_budget, self.client.count_tokens)
+        self.schema = response_schema(self.family.space)
+        self.transcript: Transcript | None = None
+        self._decision = 0
+
+    # -- the Teacher interface ----------------------------------------------------------------
+    def initial(self) -> EnvParams:
+        return self._decide("initial", self.builder.initial_messages(), None)
+
+    def next(self, feedback: Feedback) -> EnvParams:
+        return self._decide("next", self.builder.next_messages(feedback), feedback)
+
+    def summary(self) -> dict[str, Any]:
+        return summarize(self._records().records)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "decision": self._decision,
+                "client_rng": self.client.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self._decision = int(state["decision"])
+        self.client.rng.bit_generator.state = state["client_rng"]
+
+    # -- one decision ---------------------------------------------------------------------------
+    def _decide(self, kind: str, messages: list[dict[str, str]], feedback: Feedback | None
+                ) -> EnvParams:
+        cfg = self._cfg
+        records = self._records()
+        decision = self._decision
+        self._decision += 1
+        where = {"decision": decision, "kind": kind,
+                 "step": feedback.step if feedback else 0,
+                 "env_index": feedback.env_index if feedback else None}
+        calls: list[int] = []
+        reason = "no valid answer"
+        for attempt in range(cfg.repair_attempts + 1):
+            call = len(records.exchanges)
+            calls.append(call)
+            exchange = {"type": "exchange", "call": call, **where, "attempt": attempt,
+                        "model": cfg.model, "response_format": self.client.format_kind,
+                        "messages": messages}
+            try:
+                done = self.client.complete(messages, self.schema)
+            except LLMCallError as exc:
+                records.append({**exchange, "outcome": "call_error", "raw": None,
+                                "params": None, "error": str(exc), "prompt_tokens": 0,
+                                "completion_tokens": 0, "cost_usd": 0.0, "priced": False,
+                                "latency_s": 0.0, "retries": exc.retries})
+                reason = f"call failed: {exc}"
+                break
+            figures = {"prompt_tokens": done.prompt_tokens,
+                       "completion_tokens": done.completion_tokens, "cost_usd": done.cost_usd,
+                       "priced": done.priced, "latency_s": round(done.latency_s, 6),
+                       "retries": done.retries}
+            try:
+                params = parse_params(done.text, self.family)
+            except AnswerError as exc:
+                records.append({**exchange, "outcome": "invalid", "raw": done.text,
+                                "params": None, "error": str(exc), **figures})
+                reason = f"invalid answer: {exc}"
+                messages = self.builder.repair_messages(messages, done.text, str(exc))
+                continue
+            records.append({**exchange, "outcome": "ok", "raw": done.text,
+                            "params": params.as_dict(), "error": None, **figures})
+            chosen = self._snap(params, feedback)
+            records.append({"type": "decision", **where, "params": chosen.as_dict(),
+                            "source": "llm", "calls": calls})
+            return chosen
+        fallback = feedback.params if feedback else self.family.params(
+            self.family.default_params)
+        log.warning("LLM teacher (%s), decision %d: %s; keeping %s", cfg.model, decision,
+                    reason, "the current environment" if feedback else "default parameters")
+        records.append({"type": "decision", **where, "params": fallback.as_dict(),
+                        "source": "fallback", "calls": calls, "reason": reason})
+        return fallback
+
+    def _snap(self, params: EnvParams, feedback: Feedback | None) -> EnvParams:
+        """The current parameters when ``params`` differ from them by a rounding only."""
+        if feedback is None:
+            return params
+        space = self.family.space
+        gap = np.abs(space.to_array(params) - space.to_array(feedback.params))
+        spans = np.array([s.span for s in space.specs])
+        return feedback.params if bool(np.all(gap <= self._cfg.keep_tolerance * spans)) \
+            else params
+
+    def _records(self) -> Transcript:
+        """The transcript, opened on first use in ``run_dir`` (memory only without one)."""
+        if self.transcript is None:
+            path = self.run_dir / FILENAME if self.run_dir is not None else None
+            self.transcript = Transcript(path)
+            cfg = self._cfg
+            self.transcript.append({
+                "type": "header", "model": cfg.model, "api_base": redact_url(cfg.api_base),
+                "family": self.family.name, "response_format": self.client.format_kind,
+                "prompts": self.prompts.source, "templates": self.prompts.texts,
+                "feedback": {"downsample": cfg.downsample, "min_points": cfg.min_points,
+                             "token_budget": cfg.token_budget},
+                "settings": cfg.model_dump(mode="json", exclude={"prompts", "api_base"}),
+            })
+        return self.transcript
+
+    @property
+    def _cfg(self) -> LLMConfig:
+        assert isinstance(self.config, LLMConfig)
+        return self.config
+
+
+def make_builder(family: Any, prompts: PromptSet, downsample: float, min_points: int,
+                 token_budget: int, count_tokens: Any) -> PromptBuilder:
+    """The prompt builder of a teacher's settings (shared with the transcript replay)."""
+    return PromptBuilder(family, prompts, FeedbackOptions(share=downsample,
+                                                          min_points=min_points),
+                         token_budget, count_tokens)

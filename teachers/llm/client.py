@@ -31,6 +31,7 @@ import numpy as np
 import tenacity
 
 from ..base import TeacherError
+from .transcript import redact
 
 log = logging.getLogger(__name__)
 
@@ -249,7 +250,7 @@ class LLMClient:
                     response = self.litellm.completion(**kwargs)
                     latency = time.perf_counter() - started
         except openai.OpenAIError as exc:
-            raise LLMCallError(f"{type(exc).__name__}: {exc}", retries=max(tries - 1, 0),
+            raise LLMCallError(redact(f"{type(exc).__name__}: {exc}"), retries=max(tries - 1, 0),
                                transient=is_transient(exc)) from exc
         return self._completion(response, messages, latency, tries - 1)
 

@@ -17,7 +17,9 @@ Failures are switched on in the model string, e.g.
 ``mock/rules?fail=invalid_json,timeout&rate=0.3&times=1&retry_after=0``:
 
 * ``fail``: modes among `FAILURES` (answers: ``invalid_json``, ``out_of_bounds``,
-  ``empty``; transport: ``timeout``, ``rate_limit``, ``server_error``, ``connection``).
+  ``empty``; transport: ``timeout``, ``rate_limit``, ``server_error``, ``connection``;
+  not retried: ``auth``, a rejected key whose message quotes ``OPENAI_API_KEY`` the way
+  some providers echo keys, to check that nothing written holds it).
 * ``rate``: chance that a call fails, one mode drawn uniformly (default 1).
 * ``times``: fail only the first N calls of a decision (retries and repairs count).
 * ``retry_after``: the Retry-After header of ``rate_limit`` answers, seconds (default 0).
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -46,7 +49,7 @@ from ..rules import RuleConfig, judge_returns
 PROVIDER = "mock"
 BEHAVIOURS = ("rules",)
 FAILURES = ("invalid_json", "out_of_bounds", "empty", "timeout", "rate_limit", "server_error",
-            "connection")
+            "connection", "auth")
 #: Difficulty of the first environment and the steps of harder / easier moves.
 START_LEVEL, HARDER_STEP, EASIER_STEP = 0.2, 0.15, 0.1
 
@@ -201,6 +204,10 @@ def _failure(mode: str, model: str, answer: dict[str, float] | None, spec: MockS
     if mode == "connection":
         raise litellm.APIConnectionError(message="mock: connection refused", model=model,
                                          llm_provider=PROVIDER, request=request)
+    if mode == "auth":
+        key = os.environ.get("OPENAI_API_KEY", "")
+        raise litellm.AuthenticationError(message=f"mock: incorrect API key provided: {key}",
+                                          model=model, llm_provider=PROVIDER)
     if mode == "empty":
         return ""
     text = json.dumps(answer or {"value": 1.0})

@@ -18,10 +18,10 @@ the strict transcript replay both use it, so a replay rebuilds byte-identical pr
 
 from __future__ import annotations
 
+import importlib
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-import importlib
 from pathlib import Path
 from string import Template
 from typing import Any

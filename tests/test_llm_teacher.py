@@ -80,11 +80,12 @@ def test_registered_and_mock_answers_like_the_rules(tmp_path):
 
 
 def test_mock_is_seeded():
-    answers = [[teacher(seed=s).client.complete(teacher(seed=s).builder.initial_messages(),
-                                                {}).text for _ in range(2)] for s in (1, 1)]
-    assert answers[0] == answers[1]
-    styles = {teacher(seed=s).client.complete(teacher(seed=s).builder.initial_messages(),
-                                              {}).text[:3] for s in range(12)}
+    def first_answer(seed):
+        t = teacher(seed=seed)
+        return t.client.complete(t.builder.initial_messages()).text
+
+    assert first_answer(1) == first_answer(1)
+    styles = {first_answer(s)[:3] for s in range(12)}
     assert len(styles) > 1  # bare JSON, fences and prose all occur
 
 
@@ -154,14 +155,14 @@ def test_backoff_honours_retry_after_and_is_bounded():
     client = LLMClient(ClientSettings(model="mock/rules?fail=rate_limit&times=2&retry_after=7",
                                       backoff_base=0.5, backoff_max=1.0, retry_after_max=60),
                        rng=np.random.default_rng(0), sleep=slept.append)
-    client.complete([{"role": "user", "content": "hi"}], {})
+    client.complete([{"role": "user", "content": "hi"}])
     assert slept == [7.0, 7.0]
     slept.clear()
     client = LLMClient(ClientSettings(model="mock/rules?fail=timeout", retry_attempts=4,
                                       backoff_base=0.5, backoff_max=1.0),
                        rng=np.random.default_rng(0), sleep=slept.append)
     with pytest.raises(LLMCallError) as info:
-        client.complete([{"role": "user", "content": "hi"}], {})
+        client.complete([{"role": "user", "content": "hi"}])
     assert info.value.retries == 4 and info.value.transient
     assert len(slept) == 4 and all(0 <= w <= c for w, c in zip(slept, [0.5, 1, 1, 1],
                                                                  strict=True))
@@ -208,8 +209,8 @@ def test_response_format_follows_the_model():
 
     def fmt(model, option="auto"):
         client = LLMClient(ClientSettings(model=model, response_format=option),
-                           rng=np.random.default_rng(0))
-        return client.response_format(schema)
+                           rng=np.random.default_rng(0), schema=schema)
+        return client.response_format()
 
     assert fmt("gpt-4o-mini")["type"] == "json_schema"
     assert fmt("gpt-4o-mini")["json_schema"]["schema"] == schema

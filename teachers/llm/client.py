@@ -1,5 +1,8 @@
 """One call path to any LLM: ``LLMClient.complete(messages) -> Completion``.
 
+The client is built for one model and one answer schema (the JSON schema of the env
+family's parameters, used for the response format).
+
 litellm is imported lazily, here only, with ``LITELLM_LOCAL_MODEL_COST_MAP=True`` set
 first (unless the environment already says otherwise) so that importing it fetches
 nothing: no network traffic happens unless a remote model is called. The offline mock
@@ -165,9 +168,11 @@ class LLMClient:
     """Calls one model through ``litellm.completion``; see the module docstring."""
 
     def __init__(self, settings: ClientSettings, rng: np.random.Generator,
+                 schema: dict[str, Any] | None = None,
                  sleep: Callable[[float], None] = time.sleep) -> None:
         self.settings = settings
         self.rng = rng
+        self.schema = schema or {"type": "object"}
         self.sleep = sleep
         self.litellm = load_litellm()
         self.check_model()
@@ -208,9 +213,9 @@ class LLMClient:
         supported = lm.get_supported_openai_params(model=s.model, custom_llm_provider=provider)
         return "json_object" if supported and "response_format" in supported else "none"
 
-    def response_format(self, schema: dict[str, Any]) -> dict[str, Any] | None:
+    def response_format(self) -> dict[str, Any] | None:
         """The ``response_format`` argument for this model and answer schema."""
-        kind = self.format_kind
+        kind, schema = self.format_kind, self.schema
         if kind == "json_schema":
             return {"type": "json_schema",
                     "json_schema": {"name": "environment_parameters", "schema": schema,
@@ -226,9 +231,9 @@ class LLMClient:
         return int(self.litellm.token_counter(model=self.settings.model, messages=messages))
 
     # -- the call -------------------------------------------------------------------------
-    def complete(self, messages: list[dict[str, str]], schema: dict[str, Any]) -> Completion:
+    def complete(self, messages: list[dict[str, str]]) -> Completion:
         """The model's answer to ``messages``; raises `LLMCallError` when it cannot be had."""
-        kwargs = self._kwargs(messages, schema)
+        kwargs = self._kwargs(messages)
         retrying = tenacity.Retrying(
             stop=tenacity.stop_after_attempt(1 + self.settings.retry_attempts),
             wait=BackoffWait(self.settings, self.rng),
@@ -254,7 +259,7 @@ class LLMClient:
                                transient=is_transient(exc)) from exc
         return self._completion(response, messages, latency, tries - 1)
 
-    def _kwargs(self, messages: list[dict[str, str]], schema: dict[str, Any]) -> dict[str, Any]:
+    def _kwargs(self, messages: list[dict[str, str]]) -> dict[str, Any]:
         s = self.settings
         kwargs: dict[str, Any] = {"model": s.model, "messages": messages, "timeout": s.timeout,
                                   "num_retries": 0}
@@ -262,7 +267,7 @@ class LLMClient:
             value = getattr(s, key)
             if value is not None:
                 kwargs[key] = value
-        fmt = self.response_format(schema)
+        fmt = self.response_format()
         if fmt is not None:
             kwargs["response_format"] = fmt
         if s.api_key_env is not None:

@@ -91,10 +91,10 @@ class LLMTeacher(Teacher):
                            backoff_max=cfg.backoff_max, retry_after_max=cfg.retry_after_max,
                            seed=seed),
             rng=np.random.default_rng(client_seed),
+            schema=response_schema(self.family.space),
         )
         self.builder = make_builder(self.family, self.prompts, cfg.downsample, cfg.min_points,
                                     cfg.token_budget, self.client.count_tokens)
-        self.schema = response_schema(self.family.space)
         self.transcript: Transcript | None = None
         self._decision = 0
 
@@ -136,7 +136,7 @@ class LLMTeacher(Teacher):
                         "model": cfg.model, "response_format": self.client.format_kind,
                         "messages": messages}
             try:
-                done = self.client.complete(messages, self.schema)
+                done = self.client.complete(messages)
             except LLMCallError as exc:
                 records.append({**exchange, "outcome": "call_error", "raw": None,
                                 "params": None, "error": str(exc), "prompt_tokens": 0,
@@ -162,13 +162,20 @@ class LLMTeacher(Teacher):
             records.append({"type": "decision", **where, "params": chosen.as_dict(),
                             "source": "llm", "calls": calls})
             return chosen
-        fallback = feedback.params if feedback else self.family.params(
-            self.family.default_params)
+        fallback = feedback.params if feedback else self._default()
         log.warning("LLM teacher (%s), decision %d: %s; keeping %s", cfg.model, decision,
                     reason, "the current environment" if feedback else "default parameters")
         records.append({"type": "decision", **where, "params": fallback.as_dict(),
                         "source": "fallback", "calls": calls, "reason": reason})
         return fallback
+
+    def _default(self) -> EnvParams:
+        """The first environment when the model gives none: the family's default
+        parameters, or the easiest corner of the space when it has none."""
+        if self.family.default_params:
+            return self.family.params(self.family.default_params)
+        easiest = self.family.space.from_difficulty(np.zeros(len(self.family.space.specs)))
+        return self.family.params(easiest)
 
     def _snap(self, params: EnvParams, feedback: Feedback | None) -> EnvParams:
         """The current parameters when ``params`` differ from them by a rounding only."""
@@ -189,6 +196,7 @@ class LLMTeacher(Teacher):
             self.transcript.append({
                 "type": "header", "model": cfg.model, "api_base": redact_url(cfg.api_base),
                 "family": self.family.name, "response_format": self.client.format_kind,
+                "seed": self.client.settings.seed,
                 "prompts": self.prompts.source, "templates": self.prompts.texts,
                 "feedback": {"downsample": cfg.downsample, "min_points": cfg.min_points,
                              "token_budget": cfg.token_budget},

@@ -104,6 +104,7 @@ def train_model(
     if spec.validation or spec.teacher.decides == "episode":
         validation, validation_seed = validation_set(family, config.eval_episodes,
                                                      config.test_seed)
+    spec.teacher.run_dir = out
     run = CurriculumRun(
         family=family,
         learner=learner,

@@ -25,13 +25,14 @@ from acl_llm.teachers import TeacherError
 from . import report, rundir
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
+from .local_llm import LocalModelError
 from .loop import RunInterrupted
 
 log = logging.getLogger("acl_llm")
 
 #: Errors that mean "bad input": reported in one line, exit code 2.
 USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
-                OSError)
+                OSError, LocalModelError)
 
 
 #: compare flags passed on as teacher options when given.

@@ -16,8 +16,9 @@ from tqdm import tqdm
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
 from acl_llm.teachers import Stage, Teacher, get_teacher
+from acl_llm.teachers.llm import LOCAL_MODEL
 
-from . import checkpoint, report, rundir
+from . import checkpoint, local_llm, report, rundir
 from .config import RunConfig
 from .evaluation import evaluate_test_set, validation_set
 from .loop import CurriculumRun
@@ -170,6 +171,12 @@ def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: 
     rundir.write_json(out / "eval.json", results)
 
 
+def uses_local_model(name: str, options: dict[str, Any]) -> bool:
+    """True when teacher ``name`` with ``options`` asks for the runner's local LLM."""
+    config = get_teacher(name).Config.model_validate(options)
+    return getattr(config, "model", None) == LOCAL_MODEL
+
+
 def compare(
     config: RunConfig,
     out: Path,
@@ -181,40 +188,48 @@ def compare(
     """Run Model 1 and Model 2, evaluate both, write the whole run directory.
 
     ``resume`` continues a run directory that a stop or a kill left unfinished: finished
-    models are reused, an unfinished one goes on from its last checkpoint.
+    models are reused, an unfinished one goes on from its last checkpoint. A teacher
+    asking for model ``local`` gets the embedded LLM, served for the length of the run.
     """
     started = time.perf_counter()
     family = get_family(config.env)
     seeds = config.seeds()
-    teacher1 = build_teacher(family, config.teacher, config.teacher_options, seeds["teacher"])
-    if config.baseline != "random":
-        get_teacher(config.baseline)  # unknown names fail before anything is written
-    elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
-        raise ValueError(f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
-                         f"environments; {config.teacher} changes them every episode: use 'same'")
-    if not resume:
-        rundir.create(out)
-        rundir.write_json(out / "config.json", config.model_dump(mode="json"))
-    opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
-    spec1 = ModelSpec("model1", config.teacher, teacher1, config.n_envs, config.total_steps)
-    model1 = train_model(config, family, spec1, out / "model1", **opts)
-    curriculum1 = model1.curriculum
-    if config.baseline == "random":
-        options = random_order_options(config, curriculum1)
-        teacher2 = build_teacher(family, "random", options, seeds["baseline"])
-        stages = options["stages"]
-        budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps
-                     for s in stages)
-        # Model 1's environments changed every episode: evaluate Model 2 on the same
-        # validation set so the training curves compare.
-        spec2 = ModelSpec("model2", "random order", teacher2, len(stages), budget,
-                          validation=teacher1.decides == "episode")
-    else:
-        teacher2 = build_teacher(family, config.baseline, config.baseline_options,
-                                 seeds["baseline"])
-        spec2 = ModelSpec("model2", config.baseline, teacher2, config.n_envs,
-                          config.total_steps)
-    model2 = train_model(config, family, spec2, out / "model2", **opts)
+    local = [uses_local_model(config.teacher, config.teacher_options),
+             config.baseline != "random"
+             and uses_local_model(config.baseline, config.baseline_options)]
+    with local_llm.serving(any(local), out) as server:
+        options1 = server.options(config.teacher_options) if local[0] else config.teacher_options
+        options2 = (server.options(config.baseline_options) if local[1]
+                    else config.baseline_options)
+        teacher1 = build_teacher(family, config.teacher, options1, seeds["teacher"])
+        if config.baseline != "random":
+            get_teacher(config.baseline)  # unknown names fail before anything is written
+        elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
+            raise ValueError(
+                f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
+                f"environments; {config.teacher} changes them every episode: use 'same'")
+        if not resume:
+            rundir.create(out)
+            rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+        server.settle(out)
+        opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
+        spec1 = ModelSpec("model1", config.teacher, teacher1, config.n_envs, config.total_steps)
+        model1 = train_model(config, family, spec1, out / "model1", **opts)
+        if config.baseline == "random":
+            options = random_order_options(config, model1.curriculum)
+            teacher2 = build_teacher(family, "random", options, seeds["baseline"])
+            stages = options["stages"]
+            budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps
+                         for s in stages)
+            # Model 1's environments changed every episode: evaluate Model 2 on the same
+            # validation set so the training curves compare.
+            spec2 = ModelSpec("model2", "random order", teacher2, len(stages), budget,
+                              validation=teacher1.decides == "episode")
+        else:
+            teacher2 = build_teacher(family, config.baseline, options2, seeds["baseline"])
+            spec2 = ModelSpec("model2", config.baseline, teacher2, config.n_envs,
+                              config.total_steps)
+        model2 = train_model(config, family, spec2, out / "model2", **opts)
     for model, name in ((model1, "model1"), (model2, "model2")):
         if not (resume and (out / name / "eval.json").exists()):
             evaluate_model(config, family, model.learner, out / name)

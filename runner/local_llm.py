@@ -15,7 +15,9 @@ import contextlib
 import ctypes
 import importlib
 import importlib.util
+import json
 import logging
+import os
 import signal
 import socket
 import subprocess
@@ -23,8 +25,10 @@ import sys
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 log = logging.getLogger(__name__)
 
@@ -185,3 +189,60 @@ class LocalLLMServer:
         tb: TracebackType | None,
     ) -> None:
         self.stop()
+
+
+#: The server's log inside the run directory, and its process facts.
+LOG_NAME = "local_llm.log"
+INFO_NAME = "local_llm.json"
+
+
+class Serving:
+    """What `serving` yields: the running server (or none) and how teachers reach it."""
+
+    def __init__(self, server: LocalLLMServer | None) -> None:
+        self.server = server
+
+    def options(self, options: dict[str, Any]) -> dict[str, Any]:
+        """Teacher options with ``model: local`` replaced by this server's address."""
+        if self.server is None:
+            raise LocalModelError("no local server is running")
+        fmt = options.get("response_format", "auto")
+        return {**options, "model": self.server.model, "api_base": self.server.api_base,
+                "response_format": "json_object_schema" if fmt == "auto" else fmt}
+
+    def settle(self, out: Path) -> None:
+        """Move the log into the run directory ``out`` (once it exists); note the pid."""
+        if self.server is None:
+            return
+        target = out / LOG_NAME
+        if self.server.log_path != target:
+            os.replace(self.server.log_path, target)  # the server keeps writing to it
+            self.server.log_path = target
+        assert self.server.process is not None
+        (out / INFO_NAME).write_text(json.dumps(
+            {"pid": self.server.process.pid, "api_base": self.server.api_base,
+             "model": self.server.model, "log": LOG_NAME}, indent=2) + "\n")
+
+
+@contextlib.contextmanager
+def serving(needed: bool, out: Path) -> Iterator[Serving]:
+    """The local server for a run writing to ``out``, when ``needed``; stopped on exit.
+
+    Not installed: `LocalModelError` naming the ways forward, before anything is written.
+    Until `Serving.settle` the log lies beside ``out`` (same filesystem), then inside it.
+    """
+    if not needed:
+        yield Serving(None)
+        return
+    if not local_model_installed():
+        raise LocalModelError(EXTRA_HINT)
+    out = Path(out)
+    log_path = out / LOG_NAME if out.is_dir() else out.parent / f".{out.name}.{LOG_NAME}"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    with LocalLLMServer(log_path) as server:
+        try:
+            yield Serving(server)
+        finally:
+            server.stop()
+            if server.log_path.name.startswith("."):
+                server.log_path.unlink(missing_ok=True)

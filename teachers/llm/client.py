@@ -80,6 +80,8 @@ class Completion:
     priced: bool
     latency_s: float
     retries: int
+    #: The model name the server answered with (its own report of who completed).
+    response_model: str | None = None
 
 
 @dataclass(frozen=True)
@@ -294,7 +296,8 @@ class LLMClient:
             log.debug("no price known for %s; its calls count 0", self.settings.model)
             cost, priced = 0.0, False
         return Completion(text=text, prompt_tokens=prompt, completion_tokens=completion,
-                          cost_usd=cost, priced=priced, latency_s=latency, retries=retries)
+                          cost_usd=cost, priced=priced, latency_s=latency, retries=retries,
+                          response_model=getattr(response, "model", None))
 
     def _log_retry(self, state: tenacity.RetryCallState) -> None:
         exc = state.outcome.exception() if state.outcome else None

@@ -21,7 +21,7 @@ from pydantic import Field, field_validator
 
 from acl_llm.envs import EnvParams
 
-from ..base import Feedback, Teacher, TeacherConfig
+from ..base import Feedback, Teacher, TeacherConfig, TeacherError
 from .client import ClientSettings, LLMCallError, LLMClient, is_mock, redact_url
 from .feedback import FeedbackOptions
 from .parse import AnswerError, parse_params
@@ -35,10 +35,15 @@ log = logging.getLogger(__name__)
 TOKEN_BUDGET = 3000
 
 
+#: The model name the runner replaces by its own local server (see acl_llm.runner.local_llm).
+LOCAL_MODEL = "local"
+
+
 class LLMConfig(TeacherConfig):
     """Settings of the LLM teacher (``--teacher-option KEY=VALUE`` or the CLI flags)."""
 
-    model: str = Field("mock/rules", description="any litellm model string, or mock/...")
+    model: str = Field(LOCAL_MODEL, description="any litellm model string, a mock/... model, "
+                       "or 'local': the embedded model the runner serves ([local] extra)")
     api_base: str | None = Field(None, description="URL of an OpenAI-compatible server")
     api_key_env: str | None = Field(
         None, description="environment variable holding the API key (default: the "
@@ -80,6 +85,11 @@ class LLMTeacher(Teacher):
 
     def __post_init__(self) -> None:
         cfg = self._cfg
+        if cfg.model == LOCAL_MODEL:
+            raise TeacherError(
+                "model 'local' is served by the runner (runner compare --teacher llm "
+                "--model local, with the [local] extra installed); a teacher built by hand "
+                "needs a litellm model string and api_base")
         client_seed, mock_seed = (int(x) for x in self.rng.integers(2**31 - 1, size=2))
         self.prompts = PromptSet.load(cfg.prompts)
         seed = cfg.seed if cfg.seed is not None or not is_mock(cfg.model) else mock_seed
@@ -147,7 +157,7 @@ class LLMTeacher(Teacher):
             figures = {"prompt_tokens": done.prompt_tokens,
                        "completion_tokens": done.completion_tokens, "cost_usd": done.cost_usd,
                        "priced": done.priced, "latency_s": round(done.latency_s, 6),
-                       "retries": done.retries}
+                       "retries": done.retries, "response_model": done.response_model}
             try:
                 params = parse_params(done.text, self.family)
             except AnswerError as exc:

@@ -1,0 +1,116 @@
+"""The embedded local LLM: a real llama-cpp-python server, real HTTP, a real model.
+
+These tests need the ``[local]`` extra (CI installs it); without it they are skipped,
+except the one that checks the message a user without the extra gets.
+"""
+
+import json
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from acl_llm.envs import get_family
+from acl_llm.runner import local_llm
+from acl_llm.runner.cli import main
+
+needs_local = pytest.mark.skipif(not local_llm.local_model_installed(),
+                                 reason="the [local] extra is not installed")
+# Two decisions of the LLM teacher (the initial one and one after 750 steps).
+TINY = ["compare", "--preset", "smoke", "--teacher", "llm", "--model", "local", "--quiet",
+        "--steps-per-env", "750", "--total-steps", "1500", "--test-envs", "2",
+        "--test-episodes", "2", "--teacher-option", "backoff_base=0",
+        "--teacher-option", "retry_attempts=1", "--teacher-option", "repair_attempts=1"]
+CONTRACT = ["config.json", "summary.json", "report.md", "training_curves.png",
+            "test_returns.png", "local_llm.log", "local_llm.json"]
+MODEL_FILES = ["curriculum.json", "metrics.jsonl", "eval.json", "model.pt"]
+
+
+def records(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def check_run_dir(out):
+    for name in CONTRACT:
+        assert (out / name).exists(), name
+    for model in ("model1", "model2"):
+        for name in MODEL_FILES:
+            assert (out / model / name).exists(), f"{model}/{name}"
+    family = get_family("lunar-lander")
+    for model in ("model1", "model2"):
+        for stage in json.loads((out / model / "curriculum.json").read_text()):
+            family.params(stage["params"])  # every environment trained was valid
+
+
+@needs_local
+def test_compare_with_the_local_model(tmp_path):
+    out = tmp_path / "run"
+    assert main([*TINY, "--out", str(out)]) == 0
+    check_run_dir(out)
+    info = json.loads((out / "local_llm.json").read_text())
+    assert gone(info["pid"]), "the server outlived the run"
+    assert info["model"] == f"openai/{local_llm.LOCAL_ALIAS}"
+    assert info["api_base"].startswith("http://127.0.0.1:")
+    exchanges = [r for r in records(out / "model1" / "transcript.jsonl")
+                 if r["type"] == "exchange"]
+    assert exchanges
+    for e in exchanges:
+        # a completion that came from the model: the server named it, it produced tokens
+        assert e["response_model"] == local_llm.LOCAL_ALIAS
+        assert e["completion_tokens"] > 0 and e["raw"]
+        assert e["response_format"] == "json_object_schema"
+    assert "llama" in (out / "local_llm.log").read_text().lower()
+
+
+@needs_local
+def test_server_dying_mid_run_falls_back_and_finishes(tmp_path):
+    out = tmp_path / "run"
+    transcript = out / "model1" / "transcript.jsonl"
+    killed: dict[str, int] = {}
+
+    def kill_after_first_answer() -> None:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            if transcript.exists() and any(r["type"] == "decision" for r in records(transcript)):
+                pid = json.loads((out / "local_llm.json").read_text())["pid"]
+                os.kill(pid, signal.SIGKILL)
+                killed["pid"] = pid
+                return
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=kill_after_first_answer, daemon=True)
+    watcher.start()
+    assert main([*TINY, "--out", str(out)]) == 0
+    watcher.join(timeout=5)
+    assert killed, "the server was never killed"
+    check_run_dir(out)
+    recs = records(transcript)
+    decisions = [r for r in recs if r["type"] == "decision"]
+    assert decisions[0]["source"] == "llm"
+    assert decisions[-1]["source"] == "fallback"  # connection refused after the kill
+    failed = [r for r in recs if r["type"] == "exchange" and r["outcome"] == "call_error"]
+    assert failed and all(r["error"] for r in failed)
+    # every exchange is recorded: each decision's calls point at recorded exchanges
+    calls = {r["call"] for r in recs if r["type"] == "exchange"}
+    assert all(set(d["calls"]) <= calls for d in decisions)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["model1"]["llm_fallbacks"] >= 1
+
+
+def test_without_the_extra_the_message_names_the_ways_forward(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(local_llm, "local_model_installed", lambda: False)
+    out = tmp_path / "run"
+    assert main([*TINY, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "[local]" in err and "mock/rules" in err and "--model openai/" in err
+    assert not out.exists() and not list(tmp_path.iterdir())

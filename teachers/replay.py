@@ -79,7 +79,11 @@ class ReplayTeacher(ScheduleTeacher):
         return False if self._player else super().done()
 
     def summary(self) -> dict[str, Any]:
-        return self._player.summary() if self._player else super().summary()
+        """A transcript replay reports the recorded teacher's figures under its name, so
+        its summary.json is the recorded run's; config.json tells that it was a replay."""
+        if self._player:
+            return {"teacher": "llm", **self._player.summary()}
+        return super().summary()
 
     def state_dict(self) -> dict[str, Any]:
         if self._player:

@@ -74,8 +74,8 @@ def test_smoke_compare_with_the_mock_llm_and_its_strict_replay(tmp_path, monkeyp
         assert (replayed / name / "curriculum.json").read_text() == \
             (recorded / name / "curriculum.json").read_text()
     again = json.loads((replayed / "summary.json").read_text())
-    assert again["model1"].pop("teacher") == "replay" and m1.pop("teacher") == "llm"
     assert again == summary
+    assert json.loads((replayed / "config.json").read_text())["teacher"] == "replay"
 
     written = [p for d in (recorded, replayed) for p in d.rglob("*") if p.is_file()]
     assert len(written) >= 20

@@ -215,6 +215,10 @@ def study_markdown(result: dict[str, Any]) -> str:
     if result.get("wall_seconds") is not None:
         lines += [f"Wall time of this invocation: {result['wall_seconds']:.0f} s "
                   f"({result.get('ran', 0)} runs done, {result.get('reused', 0)} reused)."]
+    if result.get("failed"):  # a sweep's cells that failed
+        lines += ["", f"**{len(result['failed'])} run(s) failed** and are missing below (the "
+                  "same command again retries them):", ""]
+        lines += [f"- `{f['run']}`: {f['error']}" for f in result["failed"]]
     lines += [""]
     for g in groups:
         c = g["config"]

@@ -81,6 +81,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
     s.add_argument("--workers", type=int, default=1,
                    help="runs at once, each in its own process (default 1: in this process)")
+    _add_sweep(sub)
     e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
     e.add_argument("run_dir", type=Path)
     e.add_argument("--out", type=Path, help="where to write (default: the run directory)")
@@ -90,12 +91,39 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _options(pairs: Sequence[str]) -> dict[str, Any]:
+def _add_sweep(sub: Any) -> None:
+    w = sub.add_parser("sweep", help="a grid of comparisons on a process pool or on Ray")
+    w.add_argument("--out", type=Path, required=True, help="sweep directory to write")
+    w.add_argument("--spec", type=Path, help="TOML file holding the grid (instead of its flags)")
+    grid = w.add_argument_group("the grid (or --spec FILE)")
+    grid.add_argument("--teachers", help="comma-separated teacher names")
+    grid.add_argument("--baseline", help="'random' (default) or a teacher")
+    grid.add_argument("--presets", help="comma-separated presets (default paper-50k)")
+    grid.add_argument("--seeds", help="e.g. 0-9 or 0,3,7 (default 0-4)")
+    grid.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
+                      help="a config value of every cell, e.g. dqn.eval_every=500 (repeatable)")
+    grid.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
+                      help="one more axis: each value a cell, e.g. steps_per_env=500,1000")
+    grid.add_argument("--teacher-option", action="append", default=[],
+                      metavar="TEACHER.KEY=JSON")
+    grid.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
+    ex = w.add_argument_group("where cells run (overrides the spec's [executor] table)")
+    ex.add_argument("--executor", choices=["local", "ray"])
+    ex.add_argument("--workers", type=int, help="local: processes at once (default 1)")
+    ex.add_argument("--threads", type=int, help="local: torch threads per cell (default 1)")
+    ex.add_argument("--address", help="ray: the cluster to join (default: start a local Ray)")
+    ex.add_argument("--num-cpus", type=float, help="ray: CPUs per cell (default 1)")
+    ex.add_argument("--max-retries", type=int, help="ray: reruns of a cell whose worker died")
+    w.add_argument("--force", action="store_true", help="redo cells run with other settings")
+    w.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
+
+
+def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"--teacher-option {pair!r}: expected KEY=VALUE")
+            raise ValueError(f"{flag} {pair!r}: expected KEY=VALUE")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -204,16 +232,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in _overrides(args).items() if k != "seed" and v is not None}
     if args.baseline_budget is not None:
         overrides["baseline_budget"] = args.baseline_budget
-    teachers = tuple(t.strip() for t in args.teachers.split(",") if t.strip())
-    per_teacher: dict[str, dict[str, Any]] = {}
-    for pair in args.teacher_option:
-        name, dot, rest = pair.partition(".")
-        if not dot or not name:
-            raise ValueError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
-        per_teacher.setdefault(name, {}).update(_options([rest]))
-    study = StudyConfig(preset=args.preset, teachers=teachers, baseline=args.baseline,
-                        seeds=parse_seeds(args.seeds), overrides=overrides,
-                        teacher_options=per_teacher,
+    study = StudyConfig(preset=args.preset, teachers=_names(args.teachers),
+                        baseline=args.baseline, seeds=parse_seeds(args.seeds),
+                        overrides=overrides, teacher_options=_teacher_options(args.teacher_option),
                         baseline_options=_options(args.baseline_option))
     backend = run_sequential if args.workers == 1 else process_pool(args.workers, args.threads)
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
@@ -227,8 +248,81 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def _teacher_options(pairs: Sequence[str]) -> dict[str, dict[str, Any]]:
+    per_teacher: dict[str, dict[str, Any]] = {}
+    for pair in pairs:
+        name, dot, rest = pair.partition(".")
+        if not dot or not name:
+            raise ValueError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
+        per_teacher.setdefault(name, {}).update(_options([rest]))
+    return per_teacher
+
+
+def _vary(pairs: Sequence[str]) -> dict[str, list[Any]]:
+    """``KEY=[1,2]`` (a JSON list) or ``KEY=1,2`` (each item JSON, else a string)."""
+    out: dict[str, list[Any]] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--vary {pair!r}: expected KEY=V1,V2 or KEY=[JSON, ...]")
+        whole = _options([pair], "--vary")[key]
+        out[key] = whole if isinstance(whole, list) else [
+            _options([f"v={item}"], "--vary")["v"] for item in value.split(",")]
+    return out
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import ExecutorSpec, SweepGrid, load_spec, run_sweep
+
+    grid_flags = {"--teachers": args.teachers, "--baseline": args.baseline,
+                  "--presets": args.presets, "--seeds": args.seeds, "--set": args.set,
+                  "--vary": args.vary, "--teacher-option": args.teacher_option,
+                  "--baseline-option": args.baseline_option}
+    executor: dict[str, Any] = {}
+    if args.spec is not None:
+        given = [flag for flag, value in grid_flags.items() if value]
+        if given:
+            raise ValueError(f"--spec {args.spec} holds the grid: drop {', '.join(given)}")
+        grid, executor = load_spec(args.spec)
+    else:
+        if not args.teachers:
+            raise ValueError("runner sweep needs --teachers (or --spec FILE)")
+        values: dict[str, Any] = {
+            "teachers": _names(args.teachers), "set": _options(args.set, "--set"),
+            "vary": _vary(args.vary), "teacher_options": _teacher_options(args.teacher_option),
+            "baseline_options": _options(args.baseline_option, "--baseline-option")}
+        for key in ("baseline", "seeds"):
+            if getattr(args, key) is not None:
+                values[key] = getattr(args, key)
+        if args.presets is not None:
+            values["presets"] = _names(args.presets)
+        grid = SweepGrid.model_validate(values)
+    flags = {"kind": args.executor, "workers": args.workers, "threads": args.threads,
+             "address": args.address, "num_cpus": args.num_cpus,
+             "max_retries": args.max_retries}
+    spec = ExecutorSpec.model_validate({**executor, **{k: v for k, v in flags.items()
+                                                        if v is not None}})
+    result = run_sweep(grid, spec, args.out, force=args.force, quiet=args.quiet,
+                       command="runner " + shlex.join(args.argv))
+    for g in result["groups"]:
+        d = g["difference"]["mean_return"]
+        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
+        print(f"{g['label']} ({len(g['seeds'])} seeds): {g['model1']['mean_return']['mean']:.2f}"
+              f"  {g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
+              f"difference {d['mean']:+.2f} (p={p})")
+    print(f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
+          f"failed {len(result['failed'])}; report: {args.out / 'study.md'}")
+    for failure in result["failed"]:
+        print(f"failed: {failure['run']}: {failure['error']}")
+    return 1 if result["failed"] else 0
+
+
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study}
+            "study": cmd_study, "sweep": cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -91,6 +91,9 @@ class CurriculumRun:
     checkpoint_every: int | None = None
     stop_requested: Callable[[], bool] | None = None
     _chunk_left: int = field(default=0, init=False, repr=False)
+    #: A chunk has been trained and the teacher not yet asked about it (a checkpoint
+    #: written then must ask first when restored, not train another chunk).
+    _pending: bool = field(default=False, init=False, repr=False)
     _eval_specs: list[tuple[EnvParams, int]] = field(default_factory=list, init=False,
                                                      repr=False)
     _history: list[EnvRecord] = field(default_factory=list, init=False, repr=False)
@@ -122,12 +125,14 @@ class CurriculumRun:
 
     def _loop(self, progress: ProgressHook | None) -> None:
         while True:
-            if self._chunk_left == 0:
-                left = self.total_steps - self.steps_done
-                if left <= 0:
-                    break
-                self._chunk_left = min(self.teacher.horizon(self.steps_per_env), left)
-            self._train(progress)
+            if not self._pending:
+                if self._chunk_left == 0:
+                    left = self.total_steps - self.steps_done
+                    if left <= 0:
+                        break
+                    self._chunk_left = min(self.teacher.horizon(self.steps_per_env), left)
+                self._train(progress)
+            self._pending = False
             if self.steps_done >= self.total_steps or self.teacher.done():
                 break
             if self.teacher.decides == "chunk":
@@ -190,6 +195,7 @@ class CurriculumRun:
             new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
             self.rows.extend(new_rows)
             self._chunk_left -= piece
+            self._pending = self._chunk_left == 0
             if progress:
                 progress(new_rows, piece)
             if self.stop_requested is not None and self.stop_requested():
@@ -216,6 +222,7 @@ class CurriculumRun:
                 for h in self._history
             ],
             "chunk_left": self._chunk_left,
+            "pending": self._pending,
             "first_step": self._first_step,
             "credited": self._credited,
             "env_rng": self.env_rng.bit_generator.state,
@@ -240,6 +247,7 @@ class CurriculumRun:
                                    steps=h["steps"], final_return=h["final_return"])
                          for h in s["history"]]
         self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
+        self._pending = bool(s.get("pending", False))
         self._credited = s["credited"]
         self.env_rng.bit_generator.state = s["env_rng"]
         self.teacher.load_state_dict(s["teacher"])

@@ -8,11 +8,13 @@ first (unless the environment already says otherwise) so that importing it fetch
 nothing: no network traffic happens unless a remote model is called. The offline mock
 provider (``mock/...`` models) is registered at the same time.
 
-Transport errors (timeouts, rate limits, 5xx answers, refused connections) are retried
-with tenacity: exponential backoff with full jitter drawn from the client's own
-generator, at least as long as a ``Retry-After`` header asks, a bounded number of times.
-Other errors (authentication, bad request...) are not retried. Either way a call that
-cannot be completed raises `LLMCallError`; the caller decides what to do.
+Transport errors (timeouts, rate limits, 5xx answers, refused or dropped connections,
+responses without an answer in them) are retried with tenacity: exponential backoff
+with full jitter drawn from the client's own generator, at least as long as a
+``Retry-After`` header asks, a bounded number of times. Other errors (authentication,
+bad request...) are not retried. Either way a call that cannot be completed raises
+`LLMCallError`; the caller decides what to do. Every failed attempt is described in
+``failures`` (of the `Completion` or the `LLMCallError`), so the transcript holds each.
 
 API keys are never handled here: litellm reads them from the provider's environment
 variable, or ``api_key_env`` names the variable to read at call time.
@@ -20,8 +22,11 @@ variable, or ``api_key_env`` names the variable to read at call time.
 
 from __future__ import annotations
 
+import dataclasses
 import email.utils
+import json
 import logging
+import math
 import os
 import time
 from collections.abc import Callable
@@ -63,10 +68,22 @@ def load_litellm() -> ModuleType:
 class LLMCallError(TeacherError):
     """A call failed for good (after retries, or at once for errors not worth retrying)."""
 
-    def __init__(self, message: str, *, retries: int, transient: bool) -> None:
+    def __init__(self, message: str, *, retries: int, transient: bool,
+                 failures: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.retries = retries
         self.transient = transient
+        self.failures = failures
+
+
+class BadResponse(Exception):
+    """A response that holds no answer (no choices, no message): retried like a 5xx."""
+
+
+def describe_failure(exc: BaseException) -> str:
+    """One redacted line naming a failed attempt: ``Kind: first line of the message``."""
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return redact(f"{type(exc).__name__}: {first[:300]}")
 
 
 @dataclass(frozen=True)
@@ -80,6 +97,8 @@ class Completion:
     priced: bool
     latency_s: float
     retries: int
+    #: One line per failed attempt before the answer came (see `describe_failure`).
+    failures: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -115,9 +134,12 @@ def redact_url(url: str | None) -> str | None:
 
 
 def is_transient(exc: BaseException) -> bool:
-    """Worth retrying: timeouts, rate limits, refused or broken connections, 5xx."""
+    """Worth retrying: timeouts, rate limits, refused or broken connections, 5xx,
+    responses without an answer."""
     import openai
 
+    if isinstance(exc, BadResponse):
+        return True
     if isinstance(exc, openai.APITimeoutError | openai.APIConnectionError | openai.RateLimitError):
         return True
     status = getattr(exc, "status_code", None)
@@ -234,12 +256,20 @@ class LLMClient:
     def complete(self, messages: list[dict[str, str]]) -> Completion:
         """The model's answer to ``messages``; raises `LLMCallError` when it cannot be had."""
         kwargs = self._kwargs(messages)
+        failures: list[str] = []
+
+        def before_sleep(state: tenacity.RetryCallState) -> None:
+            exc = state.outcome.exception() if state.outcome else None
+            if exc is not None:
+                failures.append(describe_failure(exc))
+            self._log_retry(state)
+
         retrying = tenacity.Retrying(
             stop=tenacity.stop_after_attempt(1 + self.settings.retry_attempts),
             wait=BackoffWait(self.settings, self.rng),
             retry=tenacity.retry_if_exception(is_transient),
             sleep=self.sleep,
-            before_sleep=self._log_retry,
+            before_sleep=before_sleep,
             reraise=True,
         )
         tries = 0
@@ -254,10 +284,12 @@ class LLMClient:
                     started = time.perf_counter()
                     response = self.litellm.completion(**kwargs)
                     latency = time.perf_counter() - started
-        except openai.OpenAIError as exc:
+                    done = self._completion(response, messages, latency, tries - 1)
+        except (openai.OpenAIError, BadResponse) as exc:
             raise LLMCallError(redact(f"{type(exc).__name__}: {exc}"), retries=max(tries - 1, 0),
-                               transient=is_transient(exc)) from exc
-        return self._completion(response, messages, latency, tries - 1)
+                               transient=is_transient(exc),
+                               failures=(*failures, describe_failure(exc))) from exc
+        return dataclasses.replace(done, failures=tuple(failures))
 
     def _kwargs(self, messages: list[dict[str, str]]) -> dict[str, Any]:
         s = self.settings
@@ -280,10 +312,10 @@ class LLMClient:
     def _completion(self, response: Any, messages: list[dict[str, str]], latency: float,
                     retries: int) -> Completion:
         lm = self.litellm
-        text = response.choices[0].message.content or ""
+        text = answer_text(response)
         usage = getattr(response, "usage", None)
-        prompt = int(getattr(usage, "prompt_tokens", 0) or 0) or self.count_tokens(messages)
-        completion = int(getattr(usage, "completion_tokens", 0) or 0)
+        prompt = count(getattr(usage, "prompt_tokens", 0)) or self.count_tokens(messages)
+        completion = count(getattr(usage, "completion_tokens", 0))
         if not completion and text:
             completion = int(lm.token_counter(model=self.settings.model, text=text))
         try:
@@ -301,3 +333,25 @@ class LLMClient:
         wait = state.next_action.sleep if state.next_action else 0.0
         log.warning("LLM call to %s failed (%s); retry %d/%d in %.2f s", self.settings.model,
                     type(exc).__name__, state.attempt_number, self.settings.retry_attempts, wait)
+
+
+def answer_text(response: Any) -> str:
+    """The text of the response's first choice; `BadResponse` when it holds none.
+    Content that is not a string (some servers send numbers or objects) becomes JSON."""
+    choices = getattr(response, "choices", None)
+    if not choices:
+        raise BadResponse("the response holds no choices")
+    message = getattr(choices[0], "message", None)
+    if message is None:
+        raise BadResponse("the response's first choice holds no message")
+    content = getattr(message, "content", None)
+    if content is None or isinstance(content, str):
+        return content or ""
+    return json.dumps(content, default=str)
+
+
+def count(value: Any) -> int:
+    """A token count from a usage field; 0 for anything that is not a count."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return 0
+    return int(value) if math.isfinite(value) and value > 0 else 0

@@ -64,6 +64,8 @@ PLACEHOLDERS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
 
 #: Put before the output tips when an answer was rejected (then the model answers again).
 REPAIR_INTRO = "Your last answer could not be used: {error}\nAnswer again."
+#: Characters of a rejected answer sent back in a repair request at most.
+REPAIR_ECHO_CHARS = 2000
 
 
 class PromptError(TeacherError):
@@ -252,6 +254,9 @@ class PromptBuilder:
                         ) -> list[Message]:
         """``messages`` plus the rejected answer and a request to answer again."""
         tips = self.prompts.render("code_output_tips", self._static)
+        if len(answer) > REPAIR_ECHO_CHARS:  # a runaway answer is not sent back whole
+            answer = (f"{answer[:REPAIR_ECHO_CHARS]}\n[... answer cut here: "
+                      f"{len(answer)} characters in all]")
         return [*messages, {"role": "assistant", "content": answer},
                 {"role": "user", "content": REPAIR_INTRO.format(error=error) + "\n\n" + tips}]
 

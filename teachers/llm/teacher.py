@@ -7,6 +7,11 @@ reason and the model asked again, at most ``repair_attempts`` times. When no val
 answer comes, the teacher keeps the current environment (the family's default
 parameters at the very start), logs a warning and records the failure: an LLM failure
 never ends a run. Every exchange goes to ``transcript.jsonl`` in ``run_dir``.
+
+The teacher's state counts its decisions and calls. A teacher restored from it (a
+resumed run) reopens the transcript and answers each call the transcript already holds
+(made after the checkpoint, before the run was killed) from the record, without asking
+the model again; the run then continues as if never interrupted.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from .client import ClientSettings, LLMCallError, LLMClient, is_mock, redact_url
 from .feedback import FeedbackOptions
 from .parse import AnswerError, parse_params
 from .prompts import PromptBuilder, PromptSet, response_schema
-from .transcript import FILENAME, Transcript, summarize
+from .transcript import FILENAME, Transcript, redacted, summarize
 
 log = logging.getLogger(__name__)
 
@@ -96,7 +101,9 @@ class LLMTeacher(Teacher):
         self.builder = make_builder(self.family, self.prompts, cfg.downsample, cfg.min_points,
                                     cfg.token_budget, self.client.count_tokens)
         self.transcript: Transcript | None = None
-        self._decision = 0
+        self._decision = 0  # decisions made so far
+        self._call = 0  # calls made so far (exchanges in the transcript)
+        self._resumed = False
 
     # -- the Teacher interface ----------------------------------------------------------------
     def initial(self) -> EnvParams:
@@ -109,19 +116,29 @@ class LLMTeacher(Teacher):
         return summarize(self._records().records)
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "decision": self._decision,
-                "client_rng": self.client.rng.bit_generator.state}
+        state = {**super().state_dict(), "decision": self._decision, "call": self._call,
+                 "client_rng": self.client.rng.bit_generator.state}
+        if self.transcript is not None and self.transcript.path is None:
+            state["records"] = list(self.transcript.records)  # no file to read them back
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from ``state``: the transcript in ``run_dir`` is reopened, not
+        started again, and calls it already holds are answered from it."""
         super().load_state_dict(state)
         self._decision = int(state["decision"])
+        self._call = int(state["call"])
         self.client.rng.bit_generator.state = state["client_rng"]
+        self._resumed = True
+        self.transcript = None
+        if "records" in state:
+            self.transcript = Transcript(None)
+            self.transcript.records = list(state["records"])
 
     # -- one decision ---------------------------------------------------------------------------
     def _decide(self, kind: str, messages: list[dict[str, str]], feedback: Feedback | None
                 ) -> EnvParams:
         cfg = self._cfg
-        records = self._records()
         decision = self._decision
         self._decision += 1
         where = {"decision": decision, "kind": kind,
@@ -130,44 +147,90 @@ class LLMTeacher(Teacher):
         calls: list[int] = []
         reason = "no valid answer"
         for attempt in range(cfg.repair_attempts + 1):
-            call = len(records.exchanges)
+            call = self._call
+            self._call += 1
             calls.append(call)
             exchange = {"type": "exchange", "call": call, **where, "attempt": attempt,
                         "model": cfg.model, "response_format": self.client.format_kind,
                         "messages": messages}
-            try:
-                done = self.client.complete(messages)
-            except LLMCallError as exc:
-                records.append({**exchange, "outcome": "call_error", "raw": None,
-                                "params": None, "error": str(exc), "prompt_tokens": 0,
-                                "completion_tokens": 0, "cost_usd": 0.0, "priced": False,
-                                "latency_s": 0.0, "retries": exc.retries})
-                reason = f"call failed: {exc}"
+            record = self._recorded(exchange) or self._records().append(self._ask(exchange))
+            if record["outcome"] == "call_error":
+                reason = f"call failed: {record['error']}"
                 break
-            figures = {"prompt_tokens": done.prompt_tokens,
-                       "completion_tokens": done.completion_tokens, "cost_usd": done.cost_usd,
-                       "priced": done.priced, "latency_s": round(done.latency_s, 6),
-                       "retries": done.retries}
-            try:
-                params = parse_params(done.text, self.family)
-            except AnswerError as exc:
-                records.append({**exchange, "outcome": "invalid", "raw": done.text,
-                                "params": None, "error": str(exc), **figures})
-                reason = f"invalid answer: {exc}"
-                messages = self.builder.repair_messages(messages, done.text, str(exc))
+            if record["outcome"] == "invalid":
+                reason = f"invalid answer: {record['error']}"
+                messages = self.builder.repair_messages(messages, record["raw"],
+                                                        record["error"])
                 continue
-            records.append({**exchange, "outcome": "ok", "raw": done.text,
-                            "params": params.as_dict(), "error": None, **figures})
-            chosen = self._snap(params, feedback)
-            records.append({"type": "decision", **where, "params": chosen.as_dict(),
-                            "source": "llm", "calls": calls})
+            chosen = self._snap(self.family.params(record["params"]), feedback)
+            self._note({"type": "decision", **where, "params": chosen.as_dict(),
+                        "source": "llm", "calls": calls})
             return chosen
         fallback = feedback.params if feedback else self._default()
         log.warning("LLM teacher (%s), decision %d: %s; keeping %s", cfg.model, decision,
                     reason, "the current environment" if feedback else "default parameters")
-        records.append({"type": "decision", **where, "params": fallback.as_dict(),
-                        "source": "fallback", "calls": calls, "reason": reason})
+        self._note({"type": "decision", **where, "params": fallback.as_dict(),
+                    "source": "fallback", "calls": calls, "reason": reason})
         return fallback
+
+    def _ask(self, exchange: dict[str, Any]) -> dict[str, Any]:
+        """The record of one call: the model asked and its answer validated."""
+        try:
+            done = self.client.complete(exchange["messages"])
+        except LLMCallError as exc:
+            return {**exchange, "outcome": "call_error", "raw": None, "params": None,
+                    "error": str(exc), "prompt_tokens": 0, "completion_tokens": 0,
+                    "cost_usd": 0.0, "priced": False, "latency_s": 0.0,
+                    "retries": exc.retries, "failures": list(exc.failures)}
+        figures = {"prompt_tokens": done.prompt_tokens,
+                   "completion_tokens": done.completion_tokens, "cost_usd": done.cost_usd,
+                   "priced": done.priced, "latency_s": round(done.latency_s, 6),
+                   "retries": done.retries, "failures": list(done.failures)}
+        try:
+            params = parse_params(done.text, self.family)
+        except AnswerError as exc:
+            return {**exchange, "outcome": "invalid", "raw": done.text, "params": None,
+                    "error": str(exc), **figures}
+        return {**exchange, "outcome": "ok", "raw": done.text, "params": params.as_dict(),
+                "error": None, **figures}
+
+    # -- a resumed run: the transcript's calls answered from it --------------------------
+    def _recorded(self, exchange: dict[str, Any]) -> dict[str, Any] | None:
+        """The transcript's record of this call when a resumed run made it before, for
+        the same messages; None when the model must be asked."""
+        records = self._records()
+        found = next((r for r in records.records if r["type"] == "exchange"
+                      and r["call"] == exchange["call"]), None)
+        if found is None:
+            return None
+        same = all(found.get(k) == v for k, v in redacted(exchange).items())
+        if same:
+            log.debug("call %d answered from the transcript", exchange["call"])
+            return found
+        self._forget(exchange["call"], exchange["decision"],
+                     f"call {exchange['call']} was recorded for another request")
+        return None
+
+    def _note(self, decision: dict[str, Any]) -> None:
+        """Append a decision record, unless a resumed run recorded the same one before."""
+        records = self._records()
+        index = decision["decision"]
+        found = next((r for r in records.records if r["type"] == "decision"
+                      and r["decision"] == index), None)
+        if found is not None:
+            if found["params"] == decision["params"] and found["source"] == decision["source"]:
+                return
+            self._forget(self._call, index, f"decision {index} was recorded differently")
+        records.append(decision)
+
+    def _forget(self, call: int, decision: int, why: str) -> None:
+        """Drop the transcript's records from ``call`` and ``decision`` on: the resumed
+        run no longer follows them (settings or code changed since they were made)."""
+        log.warning("transcript %s: %s; dropping the records from there and asking the "
+                    "model again", self._records().path, why)
+        self._records().keep(lambda r: not (
+            (r["type"] == "exchange" and r["call"] >= call)
+            or (r["type"] == "decision" and r["decision"] >= decision)))
 
     def _default(self) -> EnvParams:
         """The first environment when the model gives none: the family's default
@@ -188,10 +251,15 @@ class LLMTeacher(Teacher):
             else params
 
     def _records(self) -> Transcript:
-        """The transcript, opened on first use in ``run_dir`` (memory only without one)."""
+        """The transcript, opened on first use in ``run_dir`` (memory only without one);
+        a resumed teacher reopens the one it wrote before."""
         if self.transcript is None:
             path = self.run_dir / FILENAME if self.run_dir is not None else None
-            self.transcript = Transcript(path)
+            self.transcript = Transcript(path, reuse=self._resumed)
+        if not self.transcript.records:
+            if self._resumed and self._call:
+                log.warning("resuming without the transcript of the first %d calls (%s)",
+                            self._call, self.transcript.path)
             cfg = self._cfg
             self.transcript.append({
                 "type": "header", "model": cfg.model, "api_base": redact_url(cfg.api_base),

@@ -180,6 +180,7 @@ def _run_config(run_dir: Path) -> RunConfig:
 def cmd_resume(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     config = _run_config(run_dir)
+    rundir.prepare(run_dir, force=True)  # writable, before any training
     with GracefulStop() as stop:
         summary = compare(config, run_dir, quiet=args.quiet, resume=True,
                           stop_requested=stop.requested)

@@ -17,7 +17,7 @@ class RunDirError(ValueError):
 def prepare(out: Path, *, force: bool) -> Path:
     """Check that ``out`` can be written (refusing a non-empty one unless ``force``).
 
-    Nothing is created: call `create` once every other check has passed.
+    Nothing is left behind: call `create` once every other check has passed.
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -25,9 +25,23 @@ def prepare(out: Path, *, force: bool) -> Path:
     if out.is_dir() and any(out.iterdir()) and not force:
         raise RunDirError(f"--out {out} is not empty (use --force to write into it)")
     parent = out if out.exists() else _existing_parent(out)
+    if not parent.is_dir():
+        raise RunDirError(f"--out {out}: {parent} is a file, not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise RunDirError(f"--out {out}: {parent} is not writable")
+    _probe(out, parent)
     return out
+
+
+def _probe(out: Path, parent: Path) -> None:
+    """Create and remove a folder in ``parent``: `os.access` says yes to root even
+    where nothing can be created (``/proc``, ``/sys``, read-only mounts)."""
+    try:
+        probe = tempfile.mkdtemp(prefix=".runner-probe-", dir=parent)
+    except OSError as exc:
+        raise RunDirError(f"--out {out} cannot be written: creating a folder in {parent} "
+                          f"failed ({exc.strerror or exc})") from None
+    os.rmdir(probe)
 
 
 def _existing_parent(path: Path) -> Path:

@@ -224,6 +224,24 @@ class LLMClient:
         if s.api_key_env is not None and not os.environ.get(s.api_key_env):
             raise TeacherError(f"api_key_env {s.api_key_env!r} is not set in the environment")
 
+    def check_key(self) -> None:
+        """Raise `TeacherError` when the model is a hosted one whose API key litellm
+        cannot find: every call would fail, and the run train on fallbacks only.
+
+        Checked only where a key is all it takes (the variables litellm names all end
+        in ``_API_KEY``; not for ``api_base`` servers, mocks, or ``api_key_env``)."""
+        s = self.settings
+        if is_mock(s.model) or s.api_base is not None or s.api_key_env is not None:
+            return
+        found = self.litellm.validate_environment(model=s.model)
+        missing = list(found.get("missing_keys") or [])
+        if found.get("keys_in_environment") or not missing or not all(
+                k.endswith("_API_KEY") for k in missing):
+            return
+        raise TeacherError(
+            f"model {s.model!r} needs {' or '.join(missing)} set in the environment "
+            "(or --teacher-option api_key_env=NAME naming the variable that holds the key)")
+
     def _format_kind(self) -> str:
         s = self.settings
         if s.response_format != "auto":

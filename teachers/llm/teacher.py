@@ -98,6 +98,7 @@ class LLMTeacher(Teacher):
             rng=np.random.default_rng(client_seed),
             schema=response_schema(self.family.space),
         )
+        self.client.check_key()
         self.builder = make_builder(self.family, self.prompts, cfg.downsample, cfg.min_points,
                                     cfg.token_budget, self.client.count_tokens)
         self.transcript: Transcript | None = None

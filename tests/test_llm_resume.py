@@ -182,7 +182,8 @@ def test_sigkill_mid_call_then_resume_reuses_the_transcript(tmp_path, monkeypatc
         finally:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
-        server.script = base
+        # A fresh script: asked again, a recorded call would get garbage and need a repair.
+        server.script = first_attempts(GARBAGE)
         server.release()
         pointer = json.loads((out / "model1" / "checkpoint" / "latest.json").read_text())
         assert pointer["step"] == 1000  # the checkpoint before decision 2

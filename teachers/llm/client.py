@@ -8,11 +8,13 @@ first (unless the environment already says otherwise) so that importing it fetch
 nothing: no network traffic happens unless a remote model is called. The offline mock
 provider (``mock/...`` models) is registered at the same time.
 
-Transport errors (timeouts, rate limits, 5xx answers, refused connections) are retried
-with tenacity: exponential backoff with full jitter drawn from the client's own
-generator, at least as long as a ``Retry-After`` header asks, a bounded number of times.
-Other errors (authentication, bad request...) are not retried. Either way a call that
-cannot be completed raises `LLMCallError`; the caller decides what to do.
+Transport errors (timeouts, rate limits, 5xx answers, refused or dropped connections,
+responses without an answer in them) are retried with tenacity: exponential backoff
+with full jitter drawn from the client's own generator, at least as long as a
+``Retry-After`` header asks, a bounded number of times. Other errors (authentication,
+bad request...) are not retried. Either way a call that cannot be completed raises
+`LLMCallError`; the caller decides what to do. Every failed attempt is described in
+``failures`` (of the `Completion` or the `LLMCallError`), so the transcript holds each.
 
 API keys are never handled here: litellm reads them from the provider's environment
 variable, or ``api_key_env`` names the variable to read at call time.
@@ -20,8 +22,11 @@ variable, or ``api_key_env`` names the variable to read at call time.
 
 from __future__ import annotations
 
+import dataclasses
 import email.utils
+import json
 import logging
+import math
 import os
 import time
 from collections.abc import Callable
@@ -63,10 +68,22 @@ def load_litellm() -> ModuleType:
 class LLMCallError(TeacherError):
     """A call failed for good (after retries, or at once for errors not worth retrying)."""
 
-    def __init__(self, message: str, *, retries: int, transient: bool) -> None:
+    def __init__(self, message: str, *, retries: int, transient: bool,
+                 failures: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.retries = retries
         self.transient = transient
+        self.failures = failures
+
+
+class BadResponse(Exception):
+    """A response that holds no answer (no choices, no message): retried like a 5xx."""
+
+
+def describe_failure(exc: BaseException) -> str:
+    """One redacted line naming a failed attempt: ``Kind: first line of the message``."""
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return redact(f"{type(exc).__name__}: {first[:300]}")
 
 
 @dataclass(frozen=True)
@@ -82,6 +99,8 @@ class Completion:
     retries: int
     #: The model name the server answered with (its own report of who completed).
     response_model: str | None = None
+    #: One line per failed attempt before the answer came (see `describe_failure`).
+    failures: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -117,9 +136,12 @@ def redact_url(url: str | None) -> str | None:
 
 
 def is_transient(exc: BaseException) -> bool:
-    """Worth retrying: timeouts, rate limits, refused or broken connections, 5xx."""
+    """Worth retrying: timeouts, rate limits, refused or broken connections, 5xx,
+    responses without an answer."""
     import openai
 
+    if isinstance(exc, BadResponse):
+        return True
     if isinstance(exc, openai.APITimeoutError | openai.APIConnectionError | openai.RateLimitError):
         return True
     status = getattr(exc, "status_code", None)
@@ -204,6 +226,24 @@ class LLMClient:
         if s.api_key_env is not None and not os.environ.get(s.api_key_env):
             raise TeacherError(f"api_key_env {s.api_key_env!r} is not set in the environment")
 
+    def check_key(self) -> None:
+        """Raise `TeacherError` when the model is a hosted one whose API key litellm
+        cannot find: every call would fail, and the run train on fallbacks only.
+
+        Checked only where a key is all it takes (the variables litellm names all end
+        in ``_API_KEY``; not for ``api_base`` servers, mocks, or ``api_key_env``)."""
+        s = self.settings
+        if is_mock(s.model) or s.api_base is not None or s.api_key_env is not None:
+            return
+        found = self.litellm.validate_environment(model=s.model)
+        missing = list(found.get("missing_keys") or [])
+        if found.get("keys_in_environment") or not missing or not all(
+                k.endswith("_API_KEY") for k in missing):
+            return
+        raise TeacherError(
+            f"model {s.model!r} needs {' or '.join(missing)} set in the environment "
+            "(or --teacher-option api_key_env=NAME naming the variable that holds the key)")
+
     def _format_kind(self) -> str:
         s = self.settings
         if s.response_format != "auto":
@@ -236,12 +276,20 @@ class LLMClient:
     def complete(self, messages: list[dict[str, str]]) -> Completion:
         """The model's answer to ``messages``; raises `LLMCallError` when it cannot be had."""
         kwargs = self._kwargs(messages)
+        failures: list[str] = []
+
+        def before_sleep(state: tenacity.RetryCallState) -> None:
+            exc = state.outcome.exception() if state.outcome else None
+            if exc is not None:
+                failures.append(describe_failure(exc))
+            self._log_retry(state)
+
         retrying = tenacity.Retrying(
             stop=tenacity.stop_after_attempt(1 + self.settings.retry_attempts),
             wait=BackoffWait(self.settings, self.rng),
             retry=tenacity.retry_if_exception(is_transient),
             sleep=self.sleep,
-            before_sleep=self._log_retry,
+            before_sleep=before_sleep,
             reraise=True,
         )
         tries = 0
@@ -256,10 +304,12 @@ class LLMClient:
                     started = time.perf_counter()
                     response = self.litellm.completion(**kwargs)
                     latency = time.perf_counter() - started
-        except openai.OpenAIError as exc:
+                    done = self._completion(response, messages, latency, tries - 1)
+        except (openai.OpenAIError, BadResponse) as exc:
             raise LLMCallError(redact(f"{type(exc).__name__}: {exc}"), retries=max(tries - 1, 0),
-                               transient=is_transient(exc)) from exc
-        return self._completion(response, messages, latency, tries - 1)
+                               transient=is_transient(exc),
+                               failures=(*failures, describe_failure(exc))) from exc
+        return dataclasses.replace(done, failures=tuple(failures))
 
     def _kwargs(self, messages: list[dict[str, str]]) -> dict[str, Any]:
         s = self.settings
@@ -282,10 +332,10 @@ class LLMClient:
     def _completion(self, response: Any, messages: list[dict[str, str]], latency: float,
                     retries: int) -> Completion:
         lm = self.litellm
-        text = response.choices[0].message.content or ""
+        text = answer_text(response)
         usage = getattr(response, "usage", None)
-        prompt = int(getattr(usage, "prompt_tokens", 0) or 0) or self.count_tokens(messages)
-        completion = int(getattr(usage, "completion_tokens", 0) or 0)
+        prompt = count(getattr(usage, "prompt_tokens", 0)) or self.count_tokens(messages)
+        completion = count(getattr(usage, "completion_tokens", 0))
         if not completion and text:
             completion = int(lm.token_counter(model=self.settings.model, text=text))
         try:
@@ -304,3 +354,25 @@ class LLMClient:
         wait = state.next_action.sleep if state.next_action else 0.0
         log.warning("LLM call to %s failed (%s); retry %d/%d in %.2f s", self.settings.model,
                     type(exc).__name__, state.attempt_number, self.settings.retry_attempts, wait)
+
+
+def answer_text(response: Any) -> str:
+    """The text of the response's first choice; `BadResponse` when it holds none.
+    Content that is not a string (some servers send numbers or objects) becomes JSON."""
+    choices = getattr(response, "choices", None)
+    if not choices:
+        raise BadResponse("the response holds no choices")
+    message = getattr(choices[0], "message", None)
+    if message is None:
+        raise BadResponse("the response's first choice holds no message")
+    content = getattr(message, "content", None)
+    if content is None or isinstance(content, str):
+        return content or ""
+    return json.dumps(content, default=str)
+
+
+def count(value: Any) -> int:
+    """A token count from a usage field; 0 for anything that is not a count."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return 0
+    return int(value) if math.isfinite(value) and value > 0 else 0

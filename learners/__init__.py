@@ -3,9 +3,10 @@
 Knows gymnasium and torch; not teachers, the runner, or the project's env families.
 """
 
-from .base import METRIC_KEYS, EpisodeHook, Learner, TrainLog
+from .base import METRIC_KEYS, EpisodeHook, Learner, TrainJob, TrainLog
 from .dqn import DoubleDQN, DQNConfig
 from .evaluate import run_episodes, run_episodes_sequential
+from .fast_dqn import FastDQN
 from .replay import ReplayMemory
 
 __all__ = [
@@ -13,8 +14,10 @@ __all__ = [
     "DQNConfig",
     "DoubleDQN",
     "EpisodeHook",
+    "FastDQN",
     "Learner",
     "ReplayMemory",
+    "TrainJob",
     "TrainLog",
     "run_episodes",
     "run_episodes_sequential",

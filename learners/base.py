@@ -48,6 +48,17 @@ METRIC_KEYS = (
 )
 
 
+@dataclass
+class TrainJob:
+    """One `Learner.train` call, to be run by `Learner.train_together`."""
+
+    learner: Learner
+    env: gym.Env
+    steps: int
+    eval_envs: Sequence[gym.Env] = ()
+    on_episode_end: EpisodeHook | None = None
+
+
 class Learner(ABC):
     """An RL agent whose state (weights, memory, exploration) persists across `train` calls.
 
@@ -59,6 +70,29 @@ class Learner(ABC):
     @abstractmethod
     def for_env(cls, env: gym.Env, config: Any = None) -> Learner:
         """A learner sized for ``env``'s observation and action spaces."""
+
+    @classmethod
+    def for_envs(cls, env: gym.Env, configs: Sequence[Any]) -> list[Learner]:
+        """One learner per config, built so that `train_together` can step them together.
+
+        The default builds independent learners; a learner class that batches its
+        networks overrides this and `train_together`.
+        """
+        return [cls.for_env(env, c) for c in configs]
+
+    @staticmethod
+    def train_together(jobs: Sequence[TrainJob]) -> list[TrainLog]:
+        """Run every job (each as its learner's `train` would), returning their logs.
+
+        Each learner must end exactly as if its job had run alone. The default runs the
+        jobs one after another; learners from one `for_envs` call may instead advance
+        in lock-step with batched networks.
+        """
+        return [
+            j.learner.train(j.env, j.steps, eval_envs=j.eval_envs,
+                            on_episode_end=j.on_episode_end)
+            for j in jobs
+        ]
 
     @abstractmethod
     def train(

@@ -56,6 +56,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-seed", type=int)
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
+    p.add_argument("--learner", help="registered learner (default fast-dqn)")
     _add_process(p)
 
 
@@ -89,6 +90,9 @@ def parser() -> argparse.ArgumentParser:
                      help="transcript.jsonl of an LLM run, for --teacher replay")
     llm.add_argument("--strict", action="store_true",
                      help="replay: fail when a rebuilt prompt differs from the recorded one")
+    c.add_argument("--seeds", help="several seeds trained together, e.g. 0-4 or 1,3,7: "
+                   "OUT/seed-S/ per seed, OUT/summary.json with 95 %% intervals")
+    c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
     t = sub.add_parser("train", help="train one model on one fixed environment")
     _add_common(t)
     t.add_argument("--gravity", type=float)
@@ -164,7 +168,7 @@ def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     keys = ["seed", "env", "steps_per_env", "n_envs", "total_steps", "eval_episodes",
-            "test_envs", "test_episodes", "test_seed", "checkpoint_every"]
+            "test_envs", "test_episodes", "test_seed", "checkpoint_every", "learner"]
     values = {k: getattr(args, k) for k in keys}
     if args.eval_every is not None:
         values["dqn"] = {"eval_every": args.eval_every}
@@ -184,6 +188,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                      baseline_budget=args.baseline_budget,
                      baseline_options=_options(args.baseline_option))
     config = resolve(args.preset, overrides)
+    if args.seeds is not None:
+        return _compare_seeds(args, config)
     out = rundir.prepare(args.out, force=args.force)
     with GracefulStop() as stop:
         summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested)
@@ -240,6 +246,25 @@ class GracefulStop:
 
     def __exit__(self, *exc: object) -> None:
         signal.signal(signal.SIGINT, self._previous)
+
+
+def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
+    from .seeds import compare_seeds, parse_seeds
+
+    seeds = parse_seeds(args.seeds)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1 (got {args.workers})")
+    out = rundir.prepare(args.out, force=args.force)
+    summary = compare_seeds(config, seeds, out, workers=args.workers, quiet=args.quiet)
+    for key, label in (("model1", config.teacher), ("model2", config.baseline)):
+        ci = summary[key]["ci95"]
+        interval = f"  95% CI [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
+        print(f"{key} ({label}): {summary[key]['mean_return']:.2f}{interval}")
+    ci = summary["delta"]["ci95"]
+    interval = f"  95% CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
+    print(f"delta: {summary['delta_mean_return']:+.2f}{interval}  ({len(seeds)} seeds)")
+    print(f"report: {out / 'report.md'}")
+    return 0
 
 
 def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:

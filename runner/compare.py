@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,8 +21,9 @@ from acl_llm.teachers.llm import LOCAL_MODEL
 from . import checkpoint, local_llm, report, rundir
 from .config import RunConfig
 from .evaluation import evaluate_test_set, validation_set
-from .loop import CurriculumRun
-from .registry import make_learner
+from .lockstep import run_together
+from .loop import CurriculumRun, ProgressHook
+from .registry import make_learner, make_learners
 
 #: Written last when a model has finished training: its presence means "done".
 DONE = "done.json"
@@ -92,15 +93,59 @@ def train_model(
     With ``resume``, a finished model is loaded instead of trained, and an unfinished
     one continues from its last checkpoint (``out/checkpoint/``), if it has one.
     """
-    if resume and (out / DONE).exists():
-        learner = _new_learner(config, family)
-        learner.load(out / "model.pt")
-        done = rundir.read_json(out / DONE)
-        return TrainedModel(learner, rundir.read_json(out / "curriculum.json"),
-                            done["decisions"], done["teacher_summary"])
+    return train_models([config], family, [spec], [out], quiet=quiet, resume=resume,
+                        stop_requested=stop_requested)[0]
+
+
+def train_models(
+    configs: Sequence[RunConfig],
+    family: EnvFamily,
+    specs: Sequence[ModelSpec],
+    outs: Sequence[Path],
+    *,
+    quiet: bool = False,
+    resume: bool = False,
+    stop_requested: Callable[[], bool] | None = None,
+) -> list[TrainedModel]:
+    """`train_model` for K runs at once, advanced together (runner/lockstep.py).
+
+    The learners are built together (`Learner.for_envs`: `FastDQN` batches their
+    networks); each run ends as it would alone and writes its own ``outs`` entry.
+    """
+    results: list[TrainedModel | None] = [None] * len(configs)
+    todo = []
+    for i, (config, out) in enumerate(zip(configs, outs, strict=True)):
+        if resume and (out / DONE).exists():
+            learner = _new_learner(config, family)
+            learner.load(out / "model.pt")
+            done = rundir.read_json(out / DONE)
+            results[i] = TrainedModel(learner, rundir.read_json(out / "curriculum.json"),
+                                      done["decisions"], done["teacher_summary"])
+        else:
+            todo.append(i)
+    if todo:
+        probe = family.make(family.params(family.default_params), 0)
+        learners = make_learners([configs[i] for i in todo], probe)
+        probe.close()
+        runs = [_new_run(configs[i], family, specs[i], outs[i], learner, resume,
+                         stop_requested) for i, learner in zip(todo, learners, strict=True)]
+        label = specs[todo[0]].label if len({specs[i].label for i in todo}) == 1 else "runs"
+        desc = f"{specs[todo[0]].name} ({label})" + (f" x {len(todo)}" if len(todo) > 1 else "")
+        with tqdm(total=sum(specs[i].total_steps for i in todo), desc=desc, unit="step",
+                  disable=quiet, leave=False, initial=sum(r.steps_done for r in runs)) as bar:
+            hooks = [_progress(outs[i] / "metrics.jsonl", bar) for i in todo]
+            run_together([r.plan(h) for r, h in zip(runs, hooks, strict=True)])
+        for i, run in zip(todo, runs, strict=True):
+            results[i] = _finish_run(specs[i], run, outs[i])
+    return results  # type: ignore[return-value]
+
+
+def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
+             learner: Learner, resume: bool,
+             stop_requested: Callable[[], bool] | None) -> CurriculumRun:
+    """One model's run: checkpoints wired, restored from the last one with ``resume``;
+    its metrics.jsonl holds the rows so far."""
     out.mkdir(parents=True, exist_ok=True)
-    seeds = config.seeds()
-    learner = _new_learner(config, family)
     validation, validation_seed = [], 0
     if spec.validation or spec.teacher.decides == "episode":
         validation, validation_seed = validation_set(family, config.eval_episodes,
@@ -110,7 +155,7 @@ def train_model(
         family=family,
         learner=learner,
         teacher=spec.teacher,
-        env_rng=np.random.default_rng(seeds["envs"]),
+        env_rng=np.random.default_rng(config.seeds()["envs"]),
         steps_per_env=config.steps_per_env,
         n_envs=spec.n_envs,
         total_steps=spec.total_steps,
@@ -129,45 +174,51 @@ def train_model(
 
     run.on_checkpoint = save_checkpoint
     metrics = out / "metrics.jsonl"
+    metrics.write_text("")
     latest = checkpoint.latest(folder) if resume else None
     if latest is not None:
         learner.load(latest / "learner.pt")
         run.load_state_dict(checkpoint.load_run_state(latest))
         log.info("%s: resuming from %s at step %d", spec.name, latest.name, learner.step)
-        metrics.write_text("")
         rundir.append_jsonl(metrics, run.rows)
-    else:
-        metrics.write_text("")
-    with tqdm(total=spec.total_steps, desc=f"{spec.name} ({spec.label})", unit="step",
-              disable=quiet, leave=False, initial=run.steps_done if latest else 0) as bar:
+    return run
 
-        def progress(rows: list[dict[str, float]], steps: int) -> None:
-            rundir.append_jsonl(metrics, rows)
-            bar.update(steps)
-            if rows:
-                bar.set_postfix(env=int(rows[-1]["env_index"]),
-                                ret=f"{rows[-1]['eval_return_mean']:.0f}")
 
-        run.run(progress)
+def _progress(metrics: Path, bar: tqdm) -> ProgressHook:
+    """Append a run's new metrics rows to its metrics.jsonl and move the bar."""
+
+    def progress(rows: list[dict[str, float]], steps: int) -> None:
+        rundir.append_jsonl(metrics, rows)
+        bar.update(steps)
+        if rows:
+            bar.set_postfix(env=int(rows[-1]["env_index"]),
+                            ret=f"{rows[-1]['eval_return_mean']:.0f}")
+
+    return progress
+
+
+def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path) -> TrainedModel:
+    """Write a trained model's files, done.json last; drop its checkpoints."""
     rundir.write_json(out / "curriculum.json", [s.to_json() for s in run.curriculum])
     try:
         rundir.write_json(out / "teacher_state.json", spec.teacher.state_dict())
     except TypeError as exc:  # a teacher whose state is not JSON: the run stands without it
         log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
-    learner.save(out / "model.pt")
-    result = TrainedModel(learner, [s.to_json() for s in run.curriculum], run.decisions,
+    run.learner.save(out / "model.pt")
+    result = TrainedModel(run.learner, [s.to_json() for s in run.curriculum], run.decisions,
                           spec.teacher.summary())
     rundir.write_json(out / DONE, {"decisions": result.decisions,
                                    "teacher_summary": result.teacher_summary})
-    shutil.rmtree(folder, ignore_errors=True)
+    shutil.rmtree(out / "checkpoint", ignore_errors=True)
     return result
 
 
-def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: Path) -> None:
-    """Evaluate on the test set and write eval.json."""
+def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: Path,
+                   workers: int = 1) -> None:
+    """Evaluate on the test set (over ``workers`` processes) and write eval.json."""
     test_set = family.test_set(config.test_envs, config.test_seed)
     results = evaluate_test_set(family, learner.act, test_set, config.test_episodes,
-                                config.test_seed)
+                                config.test_seed, workers)
     rundir.write_json(out / "eval.json", results)
 
 
@@ -184,63 +235,103 @@ def compare(
     quiet: bool = False,
     resume: bool = False,
     stop_requested: Callable[[], bool] | None = None,
+    eval_workers: int = 1,
 ) -> dict[str, Any]:
     """Run Model 1 and Model 2, evaluate both, write the whole run directory.
 
     ``resume`` continues a run directory that a stop or a kill left unfinished: finished
     models are reused, an unfinished one goes on from its last checkpoint. A teacher
     asking for model ``local`` gets the embedded LLM, served for the length of the run.
+    The test set is evaluated over ``eval_workers`` processes (same results).
+    """
+    return compare_many([config], [out], quiet=quiet, resume=resume,
+                        stop_requested=stop_requested, eval_workers=eval_workers)[0]
+
+
+def compare_many(
+    configs: Sequence[RunConfig],
+    outs: Sequence[Path],
+    *,
+    quiet: bool = False,
+    resume: bool = False,
+    stop_requested: Callable[[], bool] | None = None,
+    eval_workers: int = 1,
+) -> list[dict[str, Any]]:
+    """`compare` for K configs (e.g. seeds) of one env family, trained together.
+
+    All Model 1 runs train side by side, then all Model 2 runs (runner/lockstep.py);
+    each config's run directory ends as `compare` alone would write it (wall time
+    aside). One local LLM server, if any teacher asks for it, serves all of them.
     """
     started = time.perf_counter()
-    family = get_family(config.env)
-    seeds = config.seeds()
-    local = [uses_local_model(config.teacher, config.teacher_options),
-             config.baseline != "random"
-             and uses_local_model(config.baseline, config.baseline_options)]
-    with local_llm.serving(any(local), out) as server:
-        options1 = server.options(config.teacher_options) if local[0] else config.teacher_options
-        options2 = (server.options(config.baseline_options) if local[1]
-                    else config.baseline_options)
-        teacher1 = build_teacher(family, config.teacher, options1, seeds["teacher"])
-        if config.baseline != "random":
-            get_teacher(config.baseline)  # unknown names fail before anything is written
-        elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
-            raise ValueError(
-                f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
-                f"environments; {config.teacher} changes them every episode: use 'same'")
+    if len({c.env for c in configs}) != 1:
+        raise ValueError("runs compared together must share one env family")
+    family = get_family(configs[0].env)
+    local = [(uses_local_model(c.teacher, c.teacher_options),
+              c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
+             for c in configs]
+    with local_llm.serving(any(any(x) for x in local), outs[0]) as server:
+        teachers1, options2 = [], []
+        for config, (local1, local2) in zip(configs, local, strict=True):
+            options1 = server.options(config.teacher_options) if local1 else \
+                config.teacher_options
+            options2.append(server.options(config.baseline_options) if local2
+                            else config.baseline_options)
+            teacher1 = build_teacher(family, config.teacher, options1,
+                                     config.seeds()["teacher"])
+            if config.baseline != "random":
+                get_teacher(config.baseline)  # unknown names fail before anything is written
+            elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
+                raise ValueError(
+                    f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
+                    f"environments; {config.teacher} changes them every episode: use 'same'")
+            teachers1.append(teacher1)
         if not resume:
-            rundir.create(out)
-            rundir.write_json(out / "config.json", config.model_dump(mode="json"))
-        server.settle(out)
+            for config, out in zip(configs, outs, strict=True):
+                rundir.create(out)
+                rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+        server.settle(outs[0])
         opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
-        spec1 = ModelSpec("model1", config.teacher, teacher1, config.n_envs, config.total_steps)
-        model1 = train_model(config, family, spec1, out / "model1", **opts)
-        if config.baseline == "random":
-            options = random_order_options(config, model1.curriculum)
-            teacher2 = build_teacher(family, "random", options, seeds["baseline"])
-            stages = options["stages"]
-            budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps
-                         for s in stages)
-            # Model 1's environments changed every episode: evaluate Model 2 on the same
-            # validation set so the training curves compare.
-            spec2 = ModelSpec("model2", "random order", teacher2, len(stages), budget,
-                              validation=teacher1.decides == "episode")
-        else:
-            teacher2 = build_teacher(family, config.baseline, options2, seeds["baseline"])
-            spec2 = ModelSpec("model2", config.baseline, teacher2, config.n_envs,
-                              config.total_steps)
-        model2 = train_model(config, family, spec2, out / "model2", **opts)
-    for model, name in ((model1, "model1"), (model2, "model2")):
-        if not (resume and (out / name / "eval.json").exists()):
-            evaluate_model(config, family, model.learner, out / name)
-    extra = {
-        "model1": {"teacher": config.teacher, "decisions": model1.decisions,
-                   **model1.teacher_summary},
-        "model2": {"teacher": spec2.label, "decisions": model2.decisions,
-                   **model2.teacher_summary},
-    }
-    summary = report.summarize(out, extra)
-    labels = {"model1": spec1.label, "model2": spec2.label}
-    report.write_report(out, config.model_dump(), summary, labels,
-                        wall_seconds=time.perf_counter() - started)
-    return summary
+        specs1 = [ModelSpec("model1", c.teacher, t, c.n_envs, c.total_steps)
+                  for c, t in zip(configs, teachers1, strict=True)]
+        models1 = train_models(configs, family, specs1, [o / "model1" for o in outs], **opts)
+        specs2 = [_baseline_spec(c, family, t, m.curriculum, o)
+                  for c, t, m, o in zip(configs, teachers1, models1, options2, strict=True)]
+        models2 = train_models(configs, family, specs2, [o / "model2" for o in outs], **opts)
+    summaries = []
+    for config, out, spec1, spec2, model1, model2 in zip(
+        configs, outs, specs1, specs2, models1, models2, strict=True
+    ):
+        for model, name in ((model1, "model1"), (model2, "model2")):
+            if not (resume and (out / name / "eval.json").exists()):
+                evaluate_model(config, family, model.learner, out / name, eval_workers)
+        extra = {
+            "model1": {"teacher": config.teacher, "decisions": model1.decisions,
+                       **model1.teacher_summary},
+            "model2": {"teacher": spec2.label, "decisions": model2.decisions,
+                       **model2.teacher_summary},
+        }
+        summary = report.summarize(out, extra)
+        labels = {"model1": spec1.label, "model2": spec2.label}
+        report.write_report(out, config.model_dump(), summary, labels,
+                            wall_seconds=time.perf_counter() - started)
+        summaries.append(summary)
+    return summaries
+
+
+def _baseline_spec(config: RunConfig, family: EnvFamily, teacher1: Teacher,
+                   curriculum1: list[dict[str, Any]], options2: dict[str, Any]) -> ModelSpec:
+    """Model 2: Model 1's environments in random order, or another teacher."""
+    seeds = config.seeds()
+    if config.baseline == "random":
+        options = random_order_options(config, curriculum1)
+        teacher2 = build_teacher(family, "random", options, seeds["baseline"])
+        stages = options["stages"]
+        budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps
+                     for s in stages)
+        # Model 1's environments changed every episode: evaluate Model 2 on the same
+        # validation set so the training curves compare.
+        return ModelSpec("model2", "random order", teacher2, len(stages), budget,
+                         validation=teacher1.decides == "episode")
+    teacher2 = build_teacher(family, config.baseline, options2, seeds["baseline"])
+    return ModelSpec("model2", config.baseline, teacher2, config.n_envs, config.total_steps)

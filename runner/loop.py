@@ -1,7 +1,10 @@
 """Algorithm 2 of the paper, for any teacher and learner.
 
 `CurriculumRun` holds everything one run owns (learner, teacher, family, generator,
-curriculum so far, metrics rows), so a caller can hold several side by side.
+curriculum so far, metrics rows), so a caller can hold several side by side. Its
+`CurriculumRun.plan` is the algorithm as a generator of requests (train the learner,
+ask the teacher), so a driver can advance many runs together (runner/lockstep.py);
+`CurriculumRun.run` drives one run alone.
 
 Decision points follow `Teacher.decides`. A ``"chunk"`` teacher is asked after every
 `Teacher.horizon` steps; a ``"episode"`` teacher at every training episode end, with the
@@ -20,14 +23,16 @@ its first environment).
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from acl_llm.envs import EnvFamily, EnvParams
-from acl_llm.learners import Learner
+from acl_llm.learners import EpisodeHook, Learner, TrainLog
 from acl_llm.teachers import EnvRecord, Feedback, Teacher
 
 from .checkpoint import RecordingEnv, generator_state, set_generator_state
@@ -36,6 +41,46 @@ log = logging.getLogger(__name__)
 
 #: Called after each piece of training with (new metrics rows, steps just taken).
 ProgressHook = Callable[[list[dict[str, float]], int], None]
+
+
+@dataclass
+class TrainCall:
+    """A run asks for ``learner.train(env, steps, ...)``; the answer is the `TrainLog`."""
+
+    learner: Learner
+    env: gym.Env
+    steps: int
+    eval_envs: Sequence[gym.Env] = ()
+    on_episode_end: EpisodeHook | None = None
+
+    def __call__(self) -> TrainLog:
+        return self.learner.train(self.env, self.steps, eval_envs=self.eval_envs,
+                                  on_episode_end=self.on_episode_end)
+
+
+@dataclass
+class TeacherCall:
+    """A run waits for its teacher; ``ask()`` gives the answer (the next parameters)."""
+
+    ask: Callable[[], EnvParams]
+
+    def __call__(self) -> EnvParams:
+        return self.ask()
+
+
+#: Algorithm 2 as requests: each yielded call is answered by sending back its result.
+Plan = Generator[TrainCall | TeacherCall, Any, None]
+
+
+def drive(plan: Plan) -> None:
+    """Answer every request of one plan in turn, until it ends."""
+    answer = None
+    while True:
+        try:
+            request = plan.send(answer)
+        except StopIteration:
+            return
+        answer = request()
 
 
 class RunInterrupted(Exception):
@@ -104,6 +149,10 @@ class CurriculumRun:
 
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
+        drive(self.plan(progress))
+
+    def plan(self, progress: ProgressHook | None = None) -> Plan:
+        """`run` as a generator of `TrainCall` and `TeacherCall` requests."""
         if not self.curriculum:  # a fresh run; a restored one goes on where it stopped
             if self.validation_set:
                 self._set_eval_envs([
@@ -112,9 +161,9 @@ class CurriculumRun:
                     for i, p in enumerate(self.validation_set)
                 ])
             self._first_step = self._credited = self.learner.step
-            self._switch(self.teacher.initial())
+            self._switch((yield TeacherCall(self.teacher.initial)))
         try:
-            self._loop(progress)
+            yield from self._loop(progress)
         finally:
             if len(self.curriculum) > 1 and self.current.steps == 0:
                 # An episode teacher's proposal after the very last episode: never played.
@@ -123,7 +172,7 @@ class CurriculumRun:
                 if env is not None:
                     env.close()
 
-    def _loop(self, progress: ProgressHook | None) -> None:
+    def _loop(self, progress: ProgressHook | None) -> Plan:
         while True:
             if not self._pending:
                 if self._chunk_left == 0:
@@ -131,12 +180,12 @@ class CurriculumRun:
                     if left <= 0:
                         break
                     self._chunk_left = min(self.teacher.horizon(self.steps_per_env), left)
-                self._train(progress)
+                yield from self._train(progress)
             self._pending = False
             if self.steps_done >= self.total_steps or self.teacher.done():
                 break
             if self.teacher.decides == "chunk":
-                proposal = self.teacher.next(self._feedback())
+                proposal = yield TeacherCall(partial(self.teacher.next, self._feedback()))
                 self.decisions += 1
                 if proposal != self.current.params:
                     if len(self.curriculum) >= self.n_envs:
@@ -179,7 +228,7 @@ class CurriculumRun:
         self._eval_specs = specs
         self._eval_envs = [self.family.make(p, seed) for p, seed in specs]
 
-    def _train(self, progress: ProgressHook | None) -> None:
+    def _train(self, progress: ProgressHook | None) -> Plan:
         """Train the rest of the current chunk, in pieces of at most one eval period."""
         hook = self._on_episode_end if self.teacher.decides == "episode" else None
         every = self.checkpoint_every
@@ -188,9 +237,7 @@ class CurriculumRun:
             if every:
                 piece = min(piece, every - self.steps_done % every)
             assert self._env is not None
-            result = self.learner.train(
-                self._env, piece, eval_envs=self._eval_envs, on_episode_end=hook
-            )
+            result = yield TrainCall(self.learner, self._env, piece, self._eval_envs, hook)
             self._credit_steps()
             new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
             self.rows.extend(new_rows)

@@ -18,3 +18,14 @@ def make_learner(config: RunConfig, env: gym.Env) -> Learner:
     seed = config.seeds()["learner"]
     learner_config = config.dqn.model_copy(update={"seed": seed})
     return cls.for_env(env, learner_config)  # type: ignore[attr-defined]
+
+
+def make_learners(configs: list[RunConfig], env: gym.Env) -> list[Learner]:
+    """One learner per config (all naming the same learner), built together so that
+    `Learner.train_together` may batch them; each seeded from its config's seed."""
+    names = {c.learner for c in configs}
+    if len(names) != 1:
+        raise ValueError(f"runs trained together must use one learner, got {sorted(names)}")
+    cls = LEARNERS.get(configs[0].learner)
+    learner_configs = [c.dqn.model_copy(update={"seed": c.seeds()["learner"]}) for c in configs]
+    return cls.for_envs(env, learner_configs)

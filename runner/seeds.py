@@ -1,0 +1,142 @@
+"""One comparison over many seeds: seeds trained together, spread over CPU cores.
+
+``compare_seeds`` splits the seeds into one group per worker process; each worker
+runs `compare_many` on its group (all Model 1 runs of the group side by side, then
+all Model 2 runs) and writes ``OUT/seed-S/`` as `compare` would. The parent then
+writes ``OUT/summary.json`` and ``OUT/report.md``: per-seed results and the mean with
+a 95 % t-interval of each model and of the paired difference.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import rundir
+from .aggregate import mean_interval
+from .compare import compare_many
+from .config import RunConfig
+from .report import MODELS
+from .study import parse_seeds
+
+__all__ = ["compare_seeds", "parse_seeds", "summarize_seeds"]
+
+
+def seed_dir(out: Path, seed: int) -> Path:
+    return out / f"seed-{seed}"
+
+
+def compare_seeds(
+    config: RunConfig,
+    seeds: Sequence[int],
+    out: Path,
+    *,
+    workers: int | None = None,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the summary."""
+    if not seeds:
+        raise ValueError("no seeds to run")
+    started = time.perf_counter()
+    workers = max(1, min(workers or default_workers(), len(seeds)))
+    configs = [config.model_copy(update={"seed": s}) for s in seeds]
+    groups = [list(g) for g in np.array_split(np.arange(len(seeds)), workers)]
+    rundir.create(out)
+    rundir.write_json(out / "sweep.json", {"seeds": list(seeds), "workers": workers,
+                                           "config": config.model_dump(mode="json")})
+    jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
+    if workers == 1:
+        _run_group(*jobs[0], quiet)
+    else:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = [pool.submit(_run_group, c, o, quiet or n > 0)
+                       for n, (c, o) in enumerate(jobs)]
+            for future in futures:
+                future.result()
+    summary = summarize_seeds(out, seeds)
+    write_seeds_report(out, config, summary, workers, time.perf_counter() - started)
+    return summary
+
+
+def default_workers() -> int:
+    """Worker processes by default: one per CPU core."""
+    return multiprocessing.cpu_count()
+
+
+def _run_group(configs: list[RunConfig], outs: list[Path], quiet: bool) -> None:
+    """A worker: one torch thread, the group's seeds trained together."""
+    import torch
+
+    torch.set_num_threads(1)
+    compare_many(configs, outs, quiet=quiet)
+
+
+def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
+    """``OUT/summary.json`` from every ``OUT/seed-S/summary.json``; returns it."""
+    per_seed = []
+    for seed in seeds:
+        s = rundir.read_json(seed_dir(out, seed) / "summary.json")
+        per_seed.append({"seed": seed,
+                         **{m: s[m]["mean_return"] for m in MODELS},
+                         "delta": s["delta_mean_return"]})
+    summary: dict[str, Any] = {
+        "seeds": list(seeds),
+        "per_seed": per_seed,
+    }
+    for m in MODELS:
+        stat = mean_interval([p[m] for p in per_seed])
+        summary[m] = {"mean_return": stat.pop("mean"), **stat}
+    delta = mean_interval([p["delta"] for p in per_seed])  # paired: same seed, same test set
+    summary["delta_mean_return"] = delta.pop("mean")
+    summary["delta"] = delta
+    rundir.write_json(out / "summary.json", summary)
+    return summary
+
+
+def _fmt(mean: float, stat: dict[str, Any]) -> str:
+    if stat["ci95"] is None:
+        return f"{mean:.2f} (one seed: no interval)"
+    lo, hi = stat["ci95"]
+    return f"{mean:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], workers: int,
+                       wall_seconds: float) -> Path:
+    """``OUT/report.md``: the mean and 95 % interval of each model and of the difference."""
+    n = len(summary["seeds"])
+    lines = [
+        "# Curriculum comparison over seeds",
+        "",
+        f"Preset `{config.preset}`, env `{config.env}`, teacher `{config.teacher}` against "
+        f"baseline `{config.baseline}`, learner `{config.learner}`; {n} seeds "
+        f"({', '.join(map(str, summary['seeds']))}), {workers} worker process(es), "
+        f"wall time {wall_seconds:.1f} s. Each seed's full run is in `seed-S/`.",
+        "",
+        "Mean test return over seeds, with the 95 % t-interval of the mean "
+        f"({n - 1} degrees of freedom); the difference is paired by seed.",
+        "",
+        "| | mean test return [95 % CI] | std over seeds |",
+        "|---|---:|---:|",
+    ]
+    rows = (("model1", f"model1 ({config.teacher})", summary["model1"]["mean_return"]),
+            ("model2", f"model2 ({config.baseline})", summary["model2"]["mean_return"]),
+            ("delta", "model1 - model2", summary["delta_mean_return"]))
+    for key, label, mean in rows:
+        stat = summary[key]
+        std = "" if stat["std"] is None else f"{stat['std']:.2f}"
+        lines.append(f"| {label} | {_fmt(mean, stat)} | {std} |")
+    lines += ["", "| seed | model1 | model2 | model1 - model2 | report |",
+              "|---:|---:|---:|---:|---|"]
+    for p in summary["per_seed"]:
+        lines.append(f"| {p['seed']} | {p['model1']:.2f} | {p['model2']:.2f} | "
+                     f"{p['delta']:+.2f} | [seed-{p['seed']}](seed-{p['seed']}/report.md) |")
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

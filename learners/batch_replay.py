@@ -90,4 +90,6 @@ class BatchReplay:
         n = int(state["size"])
         for name in _FIELDS:
             getattr(self, name)[row, :n] = state[name]
+        if self.bias_column:
+            self._pair[:, row, :n, self.obs_dim] = 1.0
         self.pos[row], self.size[row] = int(state["pos"]), n

@@ -89,6 +89,8 @@ class DQNBatch:
         self.ep_return = np.zeros(self.k)
         self.ep_length = np.zeros(self.k, dtype=np.int64)
         self._all = np.arange(self.k)
+        # After loading a full checkpoint: the running episode to carry on, per row.
+        self.saved_episodes: dict[int, dict[str, Any]] = {}
         self._index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # Training statistics since the last metrics row: updates, sum of losses,
         # sum of batch-mean Q, max Q, min Q.
@@ -134,7 +136,9 @@ class DQNBatch:
         if len({j.row for j in jobs}) != len(jobs):
             raise ValueError("one train job per run at a time")
         for j in jobs:
-            if j.env is not self.envs[j.row]:
+            if j.row in self.saved_episodes:
+                self._continue_episode(j.row, j.env)
+            elif j.env is not self.envs[j.row]:
                 self._start_episode(j.row, j.env)
         left = np.array([j.steps for j in jobs], dtype=np.int64)
         active = np.flatnonzero(left > 0)
@@ -154,6 +158,24 @@ class DQNBatch:
         obs, _ = env.reset()
         self.obs[row] = obs
         self.ep_return[row], self.ep_length[row] = 0.0, 0
+
+    def _continue_episode(self, row: int, env: gym.Env) -> None:
+        """After a full load: the saved episode goes on on ``env``, rebuilt in its state."""
+        saved = self.saved_episodes.pop(row)
+        self.envs[row] = env
+        self.obs[row] = saved["obs"]
+        self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
+        (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
+         self.q_min[row]) = saved["stats"]
+
+    def episode_state(self, row: int) -> dict[str, Any] | None:
+        """Run ``row``'s running episode and training statistics, or None before any."""
+        if self.envs[row] is None:
+            return self.saved_episodes.get(row)
+        stats = (int(self.n_updates[row]), float(self.loss_sum[row]), float(self.q_sum[row]),
+                 float(self.q_max[row]), float(self.q_min[row]))
+        return {"obs": self.obs[row].copy(), "return": float(self.ep_return[row]),
+                "length": int(self.ep_length[row]), "stats": stats}
 
     def _step(self, jobs: list[_Job], rows: np.ndarray, sel: np.ndarray | slice) -> None:
         """One environment step (and update) of the runs ``rows`` (``sel`` indexes them)."""
@@ -357,6 +379,9 @@ class FastDQN(Learner):
         }
         if include_memory:
             state["memory"] = b.memory.state_dict(k)
+            episode = b.episode_state(k)
+            if episode is not None:
+                state["episode"] = episode
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -371,6 +396,10 @@ class FastDQN(Learner):
         b.rngs[k].bit_generator.state = state["rng"]
         if "memory" in state:
             b.memory.load_state_dict(k, state["memory"])
+        b.envs[k] = None
+        b.saved_episodes.pop(k, None)
+        if "episode" in state:
+            b.saved_episodes[k] = state["episode"]
 
     def save(self, path: Path, *, include_memory: bool = False) -> None:
         torch.save(self.state_dict(include_memory=include_memory), path)

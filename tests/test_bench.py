@@ -1,0 +1,21 @@
+"""``runner bench`` measures every row (sizes tiny here: the figures mean nothing)."""
+
+from __future__ import annotations
+
+from acl_llm.runner.bench import BenchConfig, format_table, run_bench
+
+
+def test_bench_rows_and_ratios():
+    cfg = BenchConfig(steps=150, runs=2, batched_steps=100, workers=1, learning_starts=64,
+                      eval_envs=2, eval_episodes=1, sb3=False)
+    rows = run_bench(cfg)
+    names = [r.name for r in rows]
+    assert names[0].startswith("raw env") and any("2 runs batched" in n for n in names)
+    assert all(r.rate > 0 and r.steps > 0 for r in rows)
+    plain = next(r for r in rows if r.name.startswith("plain"))
+    assert plain.ratios["x plain"] == 1.0
+    evals = [r for r in rows if r.name.startswith("eval")]
+    assert len(evals) == 3 and evals[1].ratios["x sequential"] == 1.0
+    assert evals[1].steps == evals[2].steps  # the same episodes, played two ways
+    table = format_table(rows)
+    assert "| fast-dqn, 1 run |" in table and "lock-step" in table

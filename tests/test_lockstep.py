@@ -1,0 +1,92 @@
+"""Runs advanced together end as they would alone; their teachers are asked at once."""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acl_llm.learners import DoubleDQN, DQNConfig
+from acl_llm.runner.compare import ModelSpec, build_teacher, train_model, train_models
+from acl_llm.runner.config import resolve
+from acl_llm.runner.lockstep import run_together
+from acl_llm.runner.loop import CurriculumRun
+from acl_llm.teachers import Feedback, Teacher
+
+
+def _config(seed: int):
+    return resolve("smoke", {
+        "learner": "fast-dqn", "seed": seed, "total_steps": 1200, "steps_per_env": 400,
+        "eval_episodes": 1,
+        "dqn": {"eval_every": 200, "learning_starts": 100, "buffer_size": 5000},
+    })
+
+
+def _spec(family, config, teacher: str) -> ModelSpec:
+    t = build_teacher(family, teacher, {}, config.seeds()["teacher"])
+    return ModelSpec("model1", teacher, t, config.n_envs, config.total_steps)
+
+
+def _rows(path: Path) -> list[dict[str, float]]:
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+@pytest.mark.parametrize("teacher", ["rules", "dr"])
+def test_batched_seeds_match_alone(family, tmp_path, teacher):
+    """K=3 seeds trained together: each gets the curriculum and curve it gets alone."""
+    configs = [_config(s) for s in range(3)]
+    for c in configs:
+        train_model(c, family, _spec(family, c, teacher), tmp_path / f"alone-{c.seed}",
+                    quiet=True)
+    trained = train_models(configs, family, [_spec(family, c, teacher) for c in configs],
+                           [tmp_path / f"together-{c.seed}" for c in configs], quiet=True)
+    assert trained[0][0].batch is trained[2][0].batch  # one batch: networks stepped together
+    curricula = []
+    for c in configs:
+        alone, together = tmp_path / f"alone-{c.seed}", tmp_path / f"together-{c.seed}"
+        curriculum = json.loads((alone / "curriculum.json").read_text())
+        assert curriculum == json.loads((together / "curriculum.json").read_text())
+        curricula.append(curriculum)
+        rows_alone = _rows(alone / "metrics.jsonl")
+        rows_together = _rows(together / "metrics.jsonl")
+        assert [r.keys() for r in rows_alone] == [r.keys() for r in rows_together]
+        for key in rows_alone[0]:
+            np.testing.assert_allclose([np.nan if r[key] is None else r[key] for r in rows_alone],
+                                       [np.nan if r[key] is None else r[key]
+                                        for r in rows_together], rtol=1e-6)
+    assert curricula[0] != curricula[1]  # the seeds really differ
+
+
+class _MeetingTeacher(Teacher):
+    """Keeps its environment; every decision waits until all K teachers are deciding."""
+
+    meeting: threading.Barrier
+
+    def initial(self):
+        return self.family.params(self.family.default_params)
+
+    def next(self, feedback: Feedback):
+        self.meeting.wait(timeout=10)  # raises BrokenBarrierError if asked one by one
+        self.asked_at = [*getattr(self, "asked_at", []), feedback.step]
+        return feedback.params
+
+
+def test_teachers_are_asked_concurrently_at_the_same_points(family):
+    """Decisions of K runs go out together (a thread pool), at the same steps."""
+    k = 3
+    meeting = threading.Barrier(k)
+    runs = []
+    for s in range(k):
+        teacher = _MeetingTeacher(family=family, rng=np.random.default_rng(s))
+        teacher.meeting = meeting
+        env = family.make(family.params(family.default_params), s)
+        learner = DoubleDQN.for_env(env, DQNConfig(learning_starts=10_000, seed=s))
+        runs.append(CurriculumRun(family=family, learner=learner, teacher=teacher,
+                                  env_rng=np.random.default_rng(s), steps_per_env=100,
+                                  n_envs=3, total_steps=300, eval_episodes=1, eval_every=1000))
+    run_together([r.plan() for r in runs])
+    assert [r.teacher.asked_at for r in runs] == [[100, 200]] * k
+    assert all(r.learner.step == 300 and r.decisions == 2 for r in runs)

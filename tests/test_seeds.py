@@ -1,0 +1,54 @@
+"""``runner compare --seeds``: per-seed run dirs as a lone compare writes them, and the
+mean with a 95 % t-interval over seeds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from acl_llm.runner.cli import main
+
+TINY = ["--preset", "smoke", "--learner", "fast-dqn", "--total-steps", "600",
+        "--steps-per-env", "300", "--eval-every", "300", "--eval-episodes", "1",
+        "--test-envs", "2", "--test-episodes", "2", "--quiet"]
+
+
+def test_compare_seeds_batched_over_workers(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["compare", *TINY, "--out", str(out), "--seeds", "0-2", "--workers", "2"]) == 0
+    assert "95% CI" in capsys.readouterr().out
+    for seed in range(3):
+        run = out / f"seed-{seed}"
+        for name in ("config.json", "summary.json", "report.md", "training_curves.png"):
+            assert (run / name).exists()
+        for model in ("model1", "model2"):
+            for name in ("curriculum.json", "metrics.jsonl", "eval.json", "model.pt"):
+                assert (run / model / name).exists()
+        assert json.loads((run / "config.json").read_text())["seed"] == seed
+    # A seed of the sweep is the run that seed gives alone.
+    alone = tmp_path / "alone"
+    assert main(["compare", *TINY, "--out", str(alone), "--seed", "2"]) == 0
+    for model in ("model1", "model2"):
+        for name in ("curriculum.json", "eval.json"):
+            assert (json.loads((alone / model / name).read_text())
+                    == json.loads((out / "seed-2" / model / name).read_text()))
+    summary = json.loads((out / "summary.json").read_text())
+    per_seed = summary["per_seed"]
+    assert [p["seed"] for p in per_seed] == [0, 1, 2]
+    m1 = np.array([p["model1"] for p in per_seed])
+    half = stats.t.ppf(0.975, 2) * m1.std(ddof=1) / np.sqrt(3)
+    assert summary["model1"]["mean_return"] == pytest.approx(m1.mean())
+    assert summary["model1"]["ci95"] == pytest.approx([m1.mean() - half, m1.mean() + half])
+    deltas = [p["model1"] - p["model2"] for p in per_seed]
+    assert summary["delta_mean_return"] == pytest.approx(np.mean(deltas))
+    assert len(summary["delta"]["ci95"]) == 2
+    report = (out / "report.md").read_text()
+    assert "95 %" in report and "seed-1/report.md" in report
+
+
+def test_bad_seeds_exit_2(tmp_path, capsys):
+    assert main(["compare", *TINY, "--out", str(tmp_path / "x"), "--seeds", "4-1"]) == 2
+    assert "--seeds" in capsys.readouterr().err

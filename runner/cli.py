@@ -112,7 +112,8 @@ def parser() -> argparse.ArgumentParser:
                    help="a setting of one teacher, e.g. alp-gmm.fit_every=100 (repeatable)")
     s.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
     s.add_argument("--workers", type=int, default=1,
-                   help="runs at once, each in its own process (default 1: in this process)")
+                   help="processes; the seeds of a teacher train together (default 1: in "
+                   "this process)")
     _add_sweep(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
     b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
@@ -340,7 +341,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from .study import StudyConfig, parse_seeds, process_pool, run_sequential, run_study
+    from .seeds import batched_backend
+    from .study import StudyConfig, parse_seeds, run_study
 
     if args.seed is not None:
         raise ValueError("runner study takes --seeds (e.g. 0-4), not --seed")
@@ -353,7 +355,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                         baseline=args.baseline, seeds=parse_seeds(args.seeds),
                         overrides=overrides, teacher_options=_teacher_options(args.teacher_option),
                         baseline_options=_options(args.baseline_option))
-    backend = run_sequential if args.workers == 1 else process_pool(args.workers, args.threads)
+    backend = batched_backend(args.workers)  # seeds of one teacher train together
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:

@@ -35,7 +35,7 @@ class RunConfig(BaseModel):
     checkpoint_every: int | None = Field(
         None, ge=1, description="also checkpoint every this many steps (always at env switches)"
     )
-    learner: str = "double-dqn"
+    learner: str = Field("fast-dqn", description="registered learner (double-dqn: autograd)")
     dqn: DQNConfig = Field(default_factory=DQNConfig)
 
     @model_validator(mode="after")

@@ -5,11 +5,15 @@ runs `compare_many` on its group (all Model 1 runs of the group side by side, th
 all Model 2 runs) and writes ``OUT/seed-S/`` as `compare` would. The parent then
 writes ``OUT/summary.json`` and ``OUT/report.md``: per-seed results and the mean with
 a 95 % t-interval of each model and of the paired difference.
+
+`batched_backend` is the same idea as a `runner study` backend: the study's jobs that
+differ only in their seed train together, spread over the worker processes.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import shutil
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -23,9 +27,9 @@ from .aggregate import mean_interval
 from .compare import compare_many
 from .config import RunConfig
 from .report import MODELS
-from .study import parse_seeds
+from .study import Backend, Job, parse_seeds
 
-__all__ = ["compare_seeds", "parse_seeds", "summarize_seeds"]
+__all__ = ["batched_backend", "compare_seeds", "parse_seeds", "summarize_seeds"]
 
 
 def seed_dir(out: Path, seed: int) -> Path:
@@ -76,6 +80,54 @@ def _run_group(configs: list[RunConfig], outs: list[Path], quiet: bool) -> None:
 
     torch.set_num_threads(1)
     compare_many(configs, outs, quiet=quiet)
+
+
+def batched_backend(workers: int = 1) -> Backend:
+    """A `runner study` backend: jobs differing only in their seed train together.
+
+    Jobs are grouped by `Job.batch_key`; a group is cut into as many pieces as there
+    are workers to spare, and each piece runs as one `compare_many` in a worker process
+    (in this process when ``workers`` is 1). Each run's ``timing.json`` holds its share
+    of its piece's wall time.
+    """
+
+    def backend(jobs: Sequence[Job], quiet: bool) -> None:
+        groups: dict[str, list[Job]] = {}
+        for job in jobs:
+            groups.setdefault(job.batch_key, []).append(job)
+        cuts = max(1, -(-workers // len(groups)))  # ceil(workers / groups)
+        pieces = [[group[i] for i in part]
+                  for group in groups.values()
+                  for part in np.array_split(np.arange(len(group)), min(cuts, len(group)))]
+        if workers == 1:
+            for piece in pieces:
+                _run_jobs(piece, quiet)
+            return
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = [pool.submit(_run_jobs, piece, True) for piece in pieces]
+            try:
+                for future in futures:
+                    future.result()
+            except BaseException:
+                pool.shutdown(cancel_futures=True)  # finished runs stay for a restart
+                raise
+
+    return backend
+
+
+def _run_jobs(jobs: list[Job], quiet: bool) -> None:
+    """Study jobs of one batch, from scratch, with ``timing.json`` for each."""
+    for job in jobs:
+        if job.out.exists():
+            shutil.rmtree(job.out)
+    started = time.perf_counter()
+    _run_group([j.config for j in jobs], [rundir.create(j.out) for j in jobs], quiet)
+    wall = time.perf_counter() - started
+    for job in jobs:
+        rundir.write_json(job.out / "timing.json", {
+            "wall_seconds": wall / len(jobs), "batch_wall_seconds": wall,
+            "runs_in_batch": len(jobs)})
 
 
 def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:

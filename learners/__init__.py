@@ -5,7 +5,7 @@ Knows gymnasium and torch; not teachers, the runner, or the project's env famili
 
 from .base import METRIC_KEYS, EpisodeHook, Learner, TrainJob, TrainLog
 from .dqn import DoubleDQN, DQNConfig
-from .evaluate import run_episodes, run_episodes_sequential
+from .evaluate import run_episodes, run_episodes_parallel, run_episodes_sequential
 from .fast_dqn import FastDQN
 from .replay import ReplayMemory
 
@@ -20,5 +20,6 @@ __all__ = [
     "TrainJob",
     "TrainLog",
     "run_episodes",
+    "run_episodes_parallel",
     "run_episodes_sequential",
 ]

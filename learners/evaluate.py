@@ -7,7 +7,9 @@ the longest chain of episodes, not as the total number of steps.
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -70,3 +72,49 @@ def run_episodes_sequential(
                 lengths[i, k] += 1
                 done = term or trunc
     return returns, lengths
+
+
+def run_episodes_parallel(
+    policy: Policy, envs: Sequence[gym.Env], episodes: int = 1, workers: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """`run_episodes` with the envs split over ``workers`` forked processes.
+
+    Each process plays its share in lock-step; results are those of `run_episodes`
+    (each env's episodes depend on that env alone). The children step copies of the
+    envs: this process's env objects are left as they were, so use it on envs that
+    are thrown away afterwards (a test set), not on envs reused for later episodes.
+    Without ``fork`` (or with one worker) it is `run_episodes` itself.
+    """
+    workers = min(workers, len(envs))
+    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return run_episodes(policy, envs, episodes)
+    ctx = multiprocessing.get_context("fork")
+    parts = [[envs[i] for i in part] for part in np.array_split(np.arange(len(envs)), workers)]
+    children = []
+    for part in parts[1:]:
+        receive, send = ctx.Pipe(duplex=False)
+        child = ctx.Process(target=_play_share, args=(policy, part, episodes, send), daemon=True)
+        child.start()
+        send.close()
+        children.append((child, receive))
+    results = [run_episodes(policy, parts[0], episodes)]
+    for child, receive in children:
+        try:
+            outcome = receive.recv()
+        except EOFError:
+            outcome = ("error", "the process died without an answer")
+        child.join()
+        if outcome[0] == "error":
+            raise RuntimeError(f"evaluation worker failed: {outcome[1]}")
+        results.append(outcome[1])
+    return (np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results]))
+
+
+def _play_share(policy: Policy, envs: list[gym.Env], episodes: int, send: Any) -> None:
+    """A forked child: play its envs and send back the results (or the error)."""
+    try:
+        send.send(("ok", run_episodes(policy, envs, episodes)))
+    except Exception as exc:  # reported to the parent, which raises it
+        send.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        send.close()

@@ -11,7 +11,8 @@ steps, so every measured step includes an update. Rows:
 * fast-dqn: `FastDQN`, one run;
 * fast-dqn K batched: K runs in lock-step, split over worker processes (one per
   core by default), next to the raw env rate of as many processes at once;
-* evaluation: the lock-step evaluator `run_episodes` against
+* evaluation: the lock-step evaluator `run_episodes` (and `run_episodes_parallel`,
+  lock-step in each of the worker processes, as the test set is evaluated) against
   `run_episodes_sequential` (one episode at a time), with the same greedy policy, and
   the sequential loop with that policy run as a torch module (as a plain
   implementation evaluates).
@@ -32,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from acl_llm.envs import get_family
 from acl_llm.learners import DoubleDQN, DQNConfig, FastDQN, TrainJob
-from acl_llm.learners.evaluate import run_episodes, run_episodes_sequential
+from acl_llm.learners.evaluate import run_episodes, run_episodes_parallel, run_episodes_sequential
 
 log = logging.getLogger(__name__)
 
@@ -193,11 +194,15 @@ def eval_rates(cfg: BenchConfig) -> list[Row]:
     def envs() -> list[Any]:
         return [family.make(params, cfg.seed + 10 + i) for i in range(cfg.eval_envs)]
 
+    def parallel(policy: Callable, e: list[Any], episodes: int) -> Any:
+        return run_episodes_parallel(policy, e, episodes, cfg.workers)
+
     rows = []
     for name, runner, policy in (
         ("eval: one episode at a time, torch policy", run_episodes_sequential, torch_policy),
         ("eval: one episode at a time", run_episodes_sequential, learner.act),
         ("eval: lock-step (project)", run_episodes, learner.act),
+        (f"eval: lock-step, {cfg.workers} processes (project)", parallel, learner.act),
     ):
         e = envs()
         start = time.perf_counter()

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import shlex
 import signal
 import sys
@@ -204,7 +205,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return _compare_seeds(args, config)
     out = rundir.prepare(args.out, force=args.force)
     with GracefulStop() as stop:
-        summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested)
+        summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested,
+                          eval_workers=os.cpu_count() or 1)
     _print_summary(config, summary, out)
     return 0
 
@@ -230,7 +232,8 @@ def cmd_resume(args: argparse.Namespace) -> int:
     rundir.prepare(run_dir, force=True)  # writable, before any training
     with GracefulStop() as stop:
         summary = compare(config, run_dir, quiet=args.quiet, resume=True,
-                          stop_requested=stop.requested)
+                          stop_requested=stop.requested,
+                          eval_workers=os.cpu_count() or 1)
     _print_summary(config, summary, run_dir)
     return 0
 
@@ -332,7 +335,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for name in models:
         learner = make_learner(config, probe)
         learner.load(run_dir / name / "model.pt")
-        evaluate_model(config, family, learner, Path(out) / name)
+        evaluate_model(config, family, learner, Path(out) / name, os.cpu_count() or 1)
     if models != ["."]:
         summary = report.summarize(Path(out))
         print(json.dumps({k: v for k, v in summary.items() if k != "model1" and k != "model2"}
@@ -441,8 +444,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    import os
-
     from acl_llm.learners.batch_replay import BatchReplay
 
     from .bench import QUICK, BenchConfig, format_table, rows_json, run_bench

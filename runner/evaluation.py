@@ -8,8 +8,7 @@ from typing import Any
 import numpy as np
 
 from acl_llm.envs import EnvFamily, EnvParams
-from acl_llm.learners import run_episodes
-from acl_llm.learners.evaluate import Policy
+from acl_llm.learners.evaluate import Policy, run_episodes_parallel
 
 
 def _width(episodes: int, most: int = 10) -> int:
@@ -23,11 +22,13 @@ def evaluate_test_set(
     test_set: Sequence[EnvParams],
     episodes: int,
     seed: int,
+    workers: int = 1,
 ) -> list[dict[str, Any]]:
     """Greedy returns on every test environment: params, mean/max/min/std, episodes.
 
     Each test env runs as several seeded copies in lock-step; the seeds depend only on
     ``seed`` and the env's position, so every model meets the very same episodes.
+    ``workers`` > 1 splits the copies over forked processes (same results).
     """
     width = _width(episodes)
     envs = []
@@ -35,7 +36,7 @@ def evaluate_test_set(
         for j in range(width):
             child = np.random.SeedSequence([seed, i, j]).generate_state(1)[0]
             envs.append(family.make(params, int(child)))
-    returns, lengths = run_episodes(policy, envs, episodes // width)
+    returns, lengths = run_episodes_parallel(policy, envs, episodes // width, workers)
     results = []
     for i, params in enumerate(test_set):
         r = returns[i * width : (i + 1) * width].ravel()

@@ -56,7 +56,7 @@ def compare_seeds(
                                            "config": config.model_dump(mode="json")})
     jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
     if workers == 1:
-        _run_group(*jobs[0], quiet)
+        _run_group(*jobs[0], quiet, eval_workers=default_workers())
     else:
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
@@ -74,12 +74,13 @@ def default_workers() -> int:
     return multiprocessing.cpu_count()
 
 
-def _run_group(configs: list[RunConfig], outs: list[Path], quiet: bool) -> None:
+def _run_group(configs: list[RunConfig], outs: list[Path], quiet: bool,
+               eval_workers: int = 1) -> None:
     """A worker: one torch thread, the group's seeds trained together."""
     import torch
 
     torch.set_num_threads(1)
-    compare_many(configs, outs, quiet=quiet)
+    compare_many(configs, outs, quiet=quiet, eval_workers=eval_workers)
 
 
 def batched_backend(workers: int = 1) -> Backend:

@@ -15,7 +15,7 @@ def test_bench_rows_and_ratios():
     plain = next(r for r in rows if r.name.startswith("plain"))
     assert plain.ratios["x plain"] == 1.0
     evals = [r for r in rows if r.name.startswith("eval")]
-    assert len(evals) == 3 and evals[1].ratios["x sequential"] == 1.0
-    assert evals[1].steps == evals[2].steps  # the same episodes, played two ways
+    assert len(evals) == 4 and evals[1].ratios["x sequential"] == 1.0
+    assert evals[1].steps == evals[2].steps == evals[3].steps  # same episodes, other ways
     table = format_table(rows)
     assert "| fast-dqn, 1 run |" in table and "lock-step" in table

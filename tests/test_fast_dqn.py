@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from acl_llm.learners import DoubleDQN, DQNConfig, FastDQN, TrainJob, flat_mlp
+from acl_llm.learners import (
+    DoubleDQN,
+    DQNConfig,
+    FastDQN,
+    TrainJob,
+    flat_mlp,
+    run_episodes,
+    run_episodes_parallel,
+)
 from acl_llm.learners.batch_replay import BatchReplay
 from acl_llm.runner.checkpoint import RecordingEnv
 
@@ -124,6 +132,15 @@ def test_replay_memory_preallocated_and_small():
     assert np.array_equal(pair[1, 2:, :2], small.next_obs[1, [2, 2]])
     assert a[0].tolist() == [3, 4]
     assert r[1].tolist() == [-2.0, -2.0] and d[1].tolist() == [1.0, 1.0]
+
+
+def test_parallel_evaluation_gives_the_lock_step_results(family):
+    params = family.params({"gravity": -8.0, "wind_power": 3.0, "turbulence_power": 0.2})
+    learner = FastDQN.for_env(family.make(params, 0), DQNConfig(seed=1))
+    one = run_episodes(learner.act, [family.make(params, 10 + i) for i in range(3)], 2)
+    two = run_episodes_parallel(learner.act, [family.make(params, 10 + i) for i in range(3)], 2,
+                                workers=2)
+    assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
 
 
 def test_batched_configs_must_agree(family):

@@ -1,9 +1,11 @@
 """``runner bench``: training and evaluation speed, side by side on this machine.
 
-Every figure comes from one run of `run_bench`, measured one after another on the same
-machine, with the same network (hidden 16x16), batch 64 and one gradient step per
-environment step. Training rates are measured after a warm-up of ``learning_starts``
-steps, so every measured step includes an update. Rows:
+Every figure comes from one run of `run_bench` on one machine, with the same network
+(hidden 16x16), batch 64 and one gradient step per environment step. Training rates
+are measured after a warm-up of ``learning_starts`` steps, so every measured step
+includes an update. The contenders of a table run in alternating rounds (and the
+parallel ones in the same worker processes, phase by phase), so that load from other
+work on the machine falls on all of them alike. Rows:
 
 * raw env: LunarLander steps with random actions, no learning (the physical limit);
 * plain PyTorch: `DoubleDQN` (learners/dqn.py), autograd and torch.optim.Adam;
@@ -51,6 +53,7 @@ class BenchConfig(BaseModel):
     eval_envs: int = Field(10, ge=1)
     eval_episodes: int = Field(100, ge=1)
     sb3: bool = Field(True, description="include Stable-Baselines3 when it is installed")
+    rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
     seed: int = 0
 
 
@@ -79,104 +82,131 @@ def _dqn_config(cfg: BenchConfig) -> DQNConfig:
     return DQNConfig(learning_starts=cfg.learning_starts, seed=cfg.seed)
 
 
-def _timed(fn: Callable[[], None]) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
+#: Advances one contender by n steps (warm-up done); rounds of all contenders alternate.
+Stepper = Callable[[int], None]
 
 
-def env_rate(steps: int, seed: int) -> tuple[int, float]:
-    """Raw env steps with random actions: (steps, seconds)."""
+def _random_env(seed: int) -> Stepper:
+    """Raw env steps with random actions."""
     family, params = _params()
     env = family.make(params, seed)
     rng = np.random.default_rng(seed)
 
-    def loop() -> None:
-        for _ in range(steps):
+    def step(n: int) -> None:
+        for _ in range(n):
             _, _, term, trunc, _ = env.step(int(rng.integers(4)))
             if term or trunc:
                 env.reset()
 
-    return steps, _timed(loop)
+    return step
 
 
-def plain_rate(cfg: BenchConfig) -> tuple[int, float]:
+def _learner(cls: type[DoubleDQN] | type[FastDQN], cfg: BenchConfig) -> Stepper:
     family, params = _params()
     env = family.make(params, cfg.seed)
-    learner = DoubleDQN.for_env(env, _dqn_config(cfg))
+    learner = cls.for_env(env, _dqn_config(cfg))
     learner.train(env, cfg.learning_starts)
-    return cfg.steps, _timed(lambda: learner.train(env, cfg.steps))
+
+    def step(n: int) -> None:
+        learner.train(env, n)
+
+    return step
 
 
-def fast_rate(cfg: BenchConfig) -> tuple[int, float]:
-    family, params = _params()
-    env = family.make(params, cfg.seed)
-    learner = FastDQN.for_env(env, _dqn_config(cfg))
-    learner.train(env, cfg.learning_starts)
-    return cfg.steps, _timed(lambda: learner.train(env, cfg.steps))
-
-
-def sb3_rate(cfg: BenchConfig) -> tuple[int, float] | None:
+def _sb3(cfg: BenchConfig) -> Stepper | None:
     """Stable-Baselines3 DQN at one update per step, or None when it is not installed."""
     try:
         from stable_baselines3 import DQN
     except ImportError:
         return None
     family, params = _params()
-    env = family.make(params, cfg.seed)
     d = _dqn_config(cfg)
-    model = DQN("MlpPolicy", env, learning_rate=d.lr, buffer_size=d.buffer_size,
-                learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma,
-                train_freq=1, gradient_steps=1, target_update_interval=d.target_update_every,
+    model = DQN("MlpPolicy", family.make(params, cfg.seed), learning_rate=d.lr,
+                buffer_size=d.buffer_size, learning_starts=d.learning_starts,
+                batch_size=d.batch_size, gamma=d.gamma, train_freq=1, gradient_steps=1,
+                target_update_interval=d.target_update_every,
                 policy_kwargs={"net_arch": list(d.hidden)}, device="cpu", seed=cfg.seed)
     model.learn(total_timesteps=cfg.learning_starts)
-    return cfg.steps, _timed(lambda: model.learn(total_timesteps=cfg.steps,
-                                                 reset_num_timesteps=False))
+
+    def step(n: int) -> None:
+        model.learn(total_timesteps=n, reset_num_timesteps=False)
+
+    return step
 
 
-# -- several processes at once ---------------------------------------------------------
-def _worker(kind: str, runs: int, steps: int, cfg: dict[str, Any], seed: int,
-            barrier: Any, results: Any) -> None:
-    """Set up, wait for every worker, then measure ``runs`` x ``steps`` steps."""
-    torch.set_num_threads(1)
-    bench = BenchConfig.model_validate(cfg)
+def _batched(runs: int, cfg: BenchConfig, seed: int) -> Stepper:
+    """``runs`` fast-dqn runs in lock-step (one `FastDQN.for_envs` batch)."""
     family, params = _params()
-    if kind == "env":
-        barrier.wait()
-        start = time.monotonic()
-        env_rate(steps, seed)
-        results.put((steps, start, time.monotonic()))
-        return
-    d = _dqn_config(bench)
+    d = _dqn_config(cfg)
     envs = [family.make(params, seed + i) for i in range(runs)]
     learners = FastDQN.for_envs(envs[0], [d.model_copy(update={"seed": seed + i})
                                           for i in range(runs)])
-    FastDQN.train_together([TrainJob(ln, e, bench.learning_starts)
-                            for ln, e in zip(learners, envs, strict=True)])
-    barrier.wait()
-    start = time.monotonic()
-    FastDQN.train_together([TrainJob(ln, e, steps) for ln, e in zip(learners, envs, strict=True)])
-    results.put((runs * steps, start, time.monotonic()))
+
+    def step(n: int) -> None:
+        FastDQN.train_together([TrainJob(ln, e, n) for ln, e in zip(learners, envs,
+                                                                     strict=True)])
+
+    step(cfg.learning_starts)
+    return step
 
 
-def parallel_rate(kind: str, cfg: BenchConfig, runs: int, steps: int) -> tuple[int, float]:
-    """Aggregate (steps, seconds) of ``cfg.workers`` processes started together."""
+def interleaved(steppers: dict[str, Stepper], steps: int, rounds: int) -> dict[str, float]:
+    """Seconds each stepper takes for ``steps`` steps, run in alternating rounds, so
+    that load from elsewhere on the machine falls on all of them alike."""
+    seconds = dict.fromkeys(steppers, 0.0)
+    share = [len(p) for p in np.array_split(np.arange(steps), rounds)]
+    for n in share:
+        for name, step in steppers.items():
+            start = time.perf_counter()
+            step(n)
+            seconds[name] += time.perf_counter() - start
+    return seconds
+
+
+# -- several processes at once ---------------------------------------------------------
+def _worker(runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: Any) -> None:
+    """One process of the parallel rows: raw env and ``runs`` batched fast-dqn runs,
+    in alternating rounds, every phase started together with the other workers."""
+    torch.set_num_threads(1)
+    bench = BenchConfig.model_validate(cfg)
+    steppers = {"env": _random_env(seed), "fast": _batched(runs, bench, seed)}
+    steps = {"env": bench.steps, "fast": bench.batched_steps}
+    for r in range(bench.rounds):
+        for name, step in steppers.items():
+            n = len(np.array_split(np.arange(steps[name]), bench.rounds)[r])
+            barrier.wait()
+            start = time.monotonic()
+            step(n)
+            results.put((name, r, n * (runs if name == "fast" else 1), start, time.monotonic()))
+
+
+def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float]]:
+    """Aggregate (steps, seconds) of raw env and batched fast-dqn over ``cfg.workers``
+    processes: per round and phase, from the first start to the last end."""
     ctx = multiprocessing.get_context("spawn")
-    workers = min(cfg.workers, runs)
+    workers = min(cfg.workers, cfg.runs)
     barrier, results = ctx.Barrier(workers), ctx.Queue()
-    shares = [len(s) for s in np.array_split(np.arange(runs), workers)]
-    procs = [ctx.Process(target=_worker, args=(kind, share, steps, cfg.model_dump(),
-                                                cfg.seed + 1000 * w, barrier, results))
+    shares = [len(s) for s in np.array_split(np.arange(cfg.runs), workers)]
+    procs = [ctx.Process(target=_worker, args=(share, cfg.model_dump(), cfg.seed + 1000 * w,
+                                                barrier, results))
              for w, share in enumerate(shares)]
     for p in procs:
         p.start()
-    done = [results.get() for _ in procs]
+    phases: dict[tuple[str, int], list[tuple[int, float, float]]] = {}
+    for _ in range(2 * cfg.rounds * workers):
+        name, r, steps, start, end = results.get()
+        phases.setdefault((name, r), []).append((steps, start, end))
     for p in procs:
         p.join()
         if p.exitcode != 0:
             raise RuntimeError(f"benchmark worker exited with code {p.exitcode}")
-    total = sum(d[0] for d in done)
-    return total, max(d[2] for d in done) - min(d[1] for d in done)
+    out: dict[str, tuple[int, float]] = {}
+    for name in ("env", "fast"):
+        done = [phases[(name, r)] for r in range(cfg.rounds)]
+        out[name] = (sum(s for phase in done for s, _, _ in phase),
+                     sum(max(e for _, _, e in phase) - min(b for _, b, _ in phase)
+                         for phase in done))
+    return out
 
 
 # -- evaluation ----------------------------------------------------------------------
@@ -214,8 +244,7 @@ def eval_rates(cfg: BenchConfig) -> list[Row]:
     return rows
 
 
-def _row(name: str, measured: tuple[int, float], processes: int = 1, note: str = "") -> Row:
-    steps, seconds = measured
+def _row(name: str, steps: int, seconds: float, processes: int = 1, note: str = "") -> Row:
     return Row(name, steps / seconds, steps, seconds, processes, note)
 
 
@@ -223,30 +252,27 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     """Measure every row (see the module docstring) and fill in the ratios."""
     say = progress or (lambda _msg: None)
     torch.set_num_threads(1)
-    rows: list[Row] = []
-    say("raw env")
-    rows.append(_row("raw env (random actions)", env_rate(cfg.steps, cfg.seed)))
-    say("plain PyTorch Double DQN")
-    rows.append(_row("plain PyTorch DDQN (learners/dqn.py)", plain_rate(cfg)))
-    sb3 = sb3_rate(cfg) if cfg.sb3 else None
+    say("setting up the single-process rows")
+    names = {"env": "raw env (random actions)", "plain": "plain PyTorch DDQN (learners/dqn.py)",
+             "sb3": "SB3 DQN train_freq=1 gradient_steps=1", "fast": "fast-dqn, 1 run"}
+    steppers: dict[str, Stepper] = {"env": _random_env(cfg.seed),
+                                    "plain": _learner(DoubleDQN, cfg)}
+    sb3 = _sb3(cfg) if cfg.sb3 else None
     if sb3 is not None:
-        say("Stable-Baselines3 DQN")
-        rows.append(_row("SB3 DQN train_freq=1 gradient_steps=1", sb3))
-    say("fast-dqn, one run")
-    rows.append(_row("fast-dqn, 1 run", fast_rate(cfg)))
+        steppers["sb3"] = sb3
+    steppers["fast"] = _learner(FastDQN, cfg)
+    say(f"single-process rows, {cfg.rounds} interleaved rounds")
+    seconds = interleaved(steppers, cfg.steps, cfg.rounds)
+    rows = [_row(names[k], cfg.steps, seconds[k]) for k in steppers]
     workers = min(cfg.workers, cfg.runs)
-    say(f"raw env, {workers} processes")
-    env_par = _row(f"raw env, {workers} processes", parallel_rate("env", cfg, workers, cfg.steps),
-                   workers)
-    rows.append(env_par)
-    say(f"fast-dqn, {cfg.runs} runs batched")
-    rows.append(_row(f"fast-dqn, {cfg.runs} runs batched", parallel_rate(
-        "fast", cfg, cfg.runs, cfg.batched_steps), workers,
-        f"{workers} processes x {cfg.runs // workers} runs, aggregate"))
+    say(f"{workers} processes: raw env and {cfg.runs} batched runs, interleaved")
+    par = parallel_rates(cfg)
+    env_par = _row(f"raw env, {workers} processes", *par["env"], workers)
+    rows += [env_par, _row(f"fast-dqn, {cfg.runs} runs batched", *par["fast"], workers,
+                           f"{workers} processes x {cfg.runs // workers} runs, aggregate")]
     say("evaluation")
     evals = eval_rates(cfg)
-    by_name = {r.name: r for r in rows}
-    plain = by_name["plain PyTorch DDQN (learners/dqn.py)"].rate
+    plain = rows[1].rate
     sb3_row = next((r for r in rows if r.name.startswith("SB3")), None)
     for r in rows:
         if sb3_row is not None:

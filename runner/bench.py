@@ -5,7 +5,9 @@ Every figure comes from one run of `run_bench` on one machine, with the same net
 are measured after a warm-up of ``learning_starts`` steps, so every measured step
 includes an update. The contenders of a table run in alternating rounds (and the
 parallel ones in the same worker processes, phase by phase), so that load from other
-work on the machine falls on all of them alike. Rows:
+work on the machine falls on all of them alike; beside wall-clock rates the table gives
+steps per CPU-second of the row's processes, which other load on a shared machine
+disturbs less. Rows:
 
 * raw env: LunarLander steps with random actions, no learning (the physical limit);
 * plain PyTorch: `DoubleDQN` (learners/dqn.py), autograd and torch.optim.Adam;
@@ -70,7 +72,14 @@ class Row:
     seconds: float
     processes: int = 1
     note: str = ""
+    #: CPU time the row's processes spent (user + system), whatever else ran beside.
+    cpu_seconds: float | None = None
     ratios: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def cpu_rate(self) -> float | None:
+        """Steps per CPU-second: what one core gives when the row has it to itself."""
+        return self.steps / self.cpu_seconds if self.cpu_seconds else None
 
 
 def _params() -> Any:
@@ -150,17 +159,19 @@ def _batched(runs: int, cfg: BenchConfig, seed: int) -> Stepper:
     return step
 
 
-def interleaved(steppers: dict[str, Stepper], steps: int, rounds: int) -> dict[str, float]:
-    """Seconds each stepper takes for ``steps`` steps, run in alternating rounds, so
-    that load from elsewhere on the machine falls on all of them alike."""
-    seconds = dict.fromkeys(steppers, 0.0)
+def interleaved(steppers: dict[str, Stepper], steps: int, rounds: int
+                ) -> dict[str, tuple[float, float]]:
+    """(wall, CPU) seconds each stepper takes for ``steps`` steps, run in alternating
+    rounds, so that load from elsewhere on the machine falls on all of them alike."""
+    seconds = {name: [0.0, 0.0] for name in steppers}
     share = [len(p) for p in np.array_split(np.arange(steps), rounds)]
     for n in share:
         for name, step in steppers.items():
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             step(n)
-            seconds[name] += time.perf_counter() - start
-    return seconds
+            seconds[name][0] += time.perf_counter() - start
+            seconds[name][1] += time.process_time() - cpu
+    return {name: (w, c) for name, (w, c) in seconds.items()}
 
 
 # -- several processes at once ---------------------------------------------------------
@@ -175,14 +186,15 @@ def _worker(runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: An
         for name, step in steppers.items():
             n = len(np.array_split(np.arange(steps[name]), bench.rounds)[r])
             barrier.wait()
-            start = time.monotonic()
+            start, cpu = time.monotonic(), time.process_time()
             step(n)
-            results.put((name, r, n * (runs if name == "fast" else 1), start, time.monotonic()))
+            results.put((name, r, n * (runs if name == "fast" else 1), start, time.monotonic(),
+                         time.process_time() - cpu))
 
 
-def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float]]:
-    """Aggregate (steps, seconds) of raw env and batched fast-dqn over ``cfg.workers``
-    processes: per round and phase, from the first start to the last end."""
+def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
+    """Aggregate (steps, seconds, CPU seconds) of raw env and batched fast-dqn over
+    ``cfg.workers`` processes: per round and phase, from the first start to the last end."""
     ctx = multiprocessing.get_context("spawn")
     workers = min(cfg.workers, cfg.runs)
     barrier, results = ctx.Barrier(workers), ctx.Queue()
@@ -192,20 +204,21 @@ def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float]]:
              for w, share in enumerate(shares)]
     for p in procs:
         p.start()
-    phases: dict[tuple[str, int], list[tuple[int, float, float]]] = {}
+    phases: dict[tuple[str, int], list[tuple[int, float, float, float]]] = {}
     for _ in range(2 * cfg.rounds * workers):
-        name, r, steps, start, end = results.get()
-        phases.setdefault((name, r), []).append((steps, start, end))
+        name, r, steps, start, end, cpu = results.get()
+        phases.setdefault((name, r), []).append((steps, start, end, cpu))
     for p in procs:
         p.join()
         if p.exitcode != 0:
             raise RuntimeError(f"benchmark worker exited with code {p.exitcode}")
-    out: dict[str, tuple[int, float]] = {}
+    out: dict[str, tuple[int, float, float]] = {}
     for name in ("env", "fast"):
         done = [phases[(name, r)] for r in range(cfg.rounds)]
-        out[name] = (sum(s for phase in done for s, _, _ in phase),
-                     sum(max(e for _, _, e in phase) - min(b for _, b, _ in phase)
-                         for phase in done))
+        out[name] = (sum(s for phase in done for s, _, _, _ in phase),
+                     sum(max(e for _, _, e, _ in phase) - min(b for _, b, _, _ in phase)
+                         for phase in done),
+                     sum(c for phase in done for _, _, _, c in phase))
     return out
 
 
@@ -241,11 +254,13 @@ def eval_rates(cfg: BenchConfig) -> list[Row]:
         steps = int(lengths.sum())
         rows.append(Row(name, steps / seconds, steps, seconds,
                         note=f"{cfg.eval_envs} envs x {cfg.eval_episodes} episodes"))
+    # Forked children's CPU time is not this process's: evaluation rows give wall time.
     return rows
 
 
-def _row(name: str, steps: int, seconds: float, processes: int = 1, note: str = "") -> Row:
-    return Row(name, steps / seconds, steps, seconds, processes, note)
+def _row(name: str, steps: int, seconds: float, cpu: float, processes: int = 1,
+         note: str = "") -> Row:
+    return Row(name, steps / seconds, steps, seconds, processes, note, cpu)
 
 
 def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -> list[Row]:
@@ -263,13 +278,14 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     steppers["fast"] = _learner(FastDQN, cfg)
     say(f"single-process rows, {cfg.rounds} interleaved rounds")
     seconds = interleaved(steppers, cfg.steps, cfg.rounds)
-    rows = [_row(names[k], cfg.steps, seconds[k]) for k in steppers]
+    rows = [_row(names[k], cfg.steps, *seconds[k]) for k in steppers]
     workers = min(cfg.workers, cfg.runs)
     say(f"{workers} processes: raw env and {cfg.runs} batched runs, interleaved")
     par = parallel_rates(cfg)
-    env_par = _row(f"raw env, {workers} processes", *par["env"], workers)
-    rows += [env_par, _row(f"fast-dqn, {cfg.runs} runs batched", *par["fast"], workers,
-                           f"{workers} processes x {cfg.runs // workers} runs, aggregate")]
+    env_par = _row(f"raw env, {workers} processes", *par["env"], processes=workers)
+    rows += [env_par, _row(f"fast-dqn, {cfg.runs} runs batched", *par["fast"],
+                           processes=workers,
+                           note=f"{workers} processes x {cfg.runs // workers} runs, aggregate")]
     say("evaluation")
     evals = eval_rates(cfg)
     plain = rows[1].rate
@@ -280,6 +296,8 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
         r.ratios["x plain"] = r.rate / plain
         raw = env_par.rate if r.processes > 1 else rows[0].rate
         r.ratios["of raw env"] = r.rate / raw
+        if sb3_row is not None and r.cpu_rate and sb3_row.cpu_rate:
+            r.ratios["x SB3 per CPU-s"] = r.cpu_rate / sb3_row.cpu_rate
     for r in evals:
         r.ratios["x sequential"] = r.rate / evals[1].rate
         r.ratios["x sequential torch"] = r.rate / evals[0].rate
@@ -288,15 +306,18 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
 
 def format_table(rows: list[Row]) -> str:
     """A Markdown table of the rows."""
-    lines = ["| what | steps/s | x SB3 | x plain PyTorch | of raw env (same cores) | notes |",
-             "|---|---:|---:|---:|---:|---|"]
+    lines = ["| what | steps/s | x SB3 | x plain PyTorch | of raw env (same cores) | "
+             "steps per CPU-s | x SB3 per CPU-s | notes |",
+             "|---|---:|---:|---:|---:|---:|---:|---|"]
     evals = [r for r in rows if r.name.startswith("eval")]
     for r in rows:
         if r in evals:
             continue
         sb3 = f"{r.ratios['x SB3']:.1f}" if "x SB3" in r.ratios else "-"
+        cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
+        sb3_cpu = f"{r.ratios['x SB3 per CPU-s']:.1f}" if "x SB3 per CPU-s" in r.ratios else "-"
         lines.append(f"| {r.name} | {r.rate:,.0f} | {sb3} | {r.ratios['x plain']:.1f} | "
-                     f"{100 * r.ratios['of raw env']:.0f} % | {r.note} |")
+                     f"{100 * r.ratios['of raw env']:.0f} % | {cpu} | {sb3_cpu} | {r.note} |")
     lines += ["", "| evaluation | env steps/s | x one-at-a-time (same policy) | "
               "x one-at-a-time (torch policy) | notes |", "|---|---:|---:|---:|---|"]
     for r in evals:
@@ -307,5 +328,6 @@ def format_table(rows: list[Row]) -> str:
 
 
 def rows_json(rows: list[Row], cfg: BenchConfig) -> dict[str, Any]:
-    return {"config": cfg.model_dump(), "rows": [asdict(r) for r in rows],
+    return {"config": cfg.model_dump(),
+            "rows": [{**asdict(r), "cpu_rate": r.cpu_rate} for r in rows],
             "cpu_count": multiprocessing.cpu_count()}

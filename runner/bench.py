@@ -234,28 +234,32 @@ def eval_rates(cfg: BenchConfig) -> list[Row]:
         with torch.no_grad():
             return net(torch.as_tensor(obs, dtype=torch.float32)).argmax(dim=1).numpy()
 
-    def envs() -> list[Any]:
-        return [family.make(params, cfg.seed + 10 + i) for i in range(cfg.eval_envs)]
+    def envs(r: int) -> list[Any]:
+        return [family.make(params, cfg.seed + 10 + 100 * r + i) for i in range(cfg.eval_envs)]
 
     def parallel(policy: Callable, e: list[Any], episodes: int) -> Any:
         return run_episodes_parallel(policy, e, episodes, cfg.workers)
 
-    rows = []
-    for name, runner, policy in (
+    evaluators = (
         ("eval: one episode at a time, torch policy", run_episodes_sequential, torch_policy),
         ("eval: one episode at a time", run_episodes_sequential, learner.act),
         ("eval: lock-step (project)", run_episodes, learner.act),
         (f"eval: lock-step, {cfg.workers} processes (project)", parallel, learner.act),
-    ):
-        e = envs()
-        start = time.perf_counter()
-        _, lengths = runner(policy, e, cfg.eval_episodes)
-        seconds = time.perf_counter() - start
-        steps = int(lengths.sum())
-        rows.append(Row(name, steps / seconds, steps, seconds,
-                        note=f"{cfg.eval_envs} envs x {cfg.eval_episodes} episodes"))
+    )
+    steps, seconds = [0] * len(evaluators), [0.0] * len(evaluators)
+    # In alternating rounds, each round on its own freshly seeded envs: every evaluator
+    # plays the very same episodes.
+    for r, episodes in enumerate(np.array_split(np.arange(cfg.eval_episodes), cfg.rounds)):
+        for n, (_, runner, policy) in enumerate(evaluators):
+            e = envs(r)
+            start = time.perf_counter()
+            _, lengths = runner(policy, e, len(episodes))
+            seconds[n] += time.perf_counter() - start
+            steps[n] += int(lengths.sum())
+    note = f"{cfg.eval_envs} envs x {cfg.eval_episodes} episodes"
     # Forked children's CPU time is not this process's: evaluation rows give wall time.
-    return rows
+    return [Row(name, steps[n] / seconds[n], steps[n], seconds[n], note=note)
+            for n, (name, _, _) in enumerate(evaluators)]
 
 
 def _row(name: str, steps: int, seconds: float, cpu: float, processes: int = 1,

@@ -43,7 +43,7 @@ def test_batched_seeds_match_alone(family, tmp_path, teacher):
                     quiet=True)
     trained = train_models(configs, family, [_spec(family, c, teacher) for c in configs],
                            [tmp_path / f"together-{c.seed}" for c in configs], quiet=True)
-    assert trained[0][0].batch is trained[2][0].batch  # one batch: networks stepped together
+    assert trained[0].learner.batch is trained[2].learner.batch  # one batch, stepped together
     curricula = []
     for c in configs:
         alone, together = tmp_path / f"alone-{c.seed}", tmp_path / f"together-{c.seed}"

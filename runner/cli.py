@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import shlex
 import signal
 import sys
@@ -56,6 +57,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-seed", type=int)
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
+    p.add_argument("--learner", help="registered learner (default fast-dqn)")
     _add_process(p)
 
 
@@ -89,6 +91,9 @@ def parser() -> argparse.ArgumentParser:
                      help="transcript.jsonl of an LLM run, for --teacher replay")
     llm.add_argument("--strict", action="store_true",
                      help="replay: fail when a rebuilt prompt differs from the recorded one")
+    c.add_argument("--seeds", help="several seeds trained together, e.g. 0-4 or 1,3,7: "
+                   "OUT/seed-S/ per seed, OUT/summary.json with 95 %% intervals")
+    c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
     t = sub.add_parser("train", help="train one model on one fixed environment")
     _add_common(t)
     t.add_argument("--gravity", type=float)
@@ -108,8 +113,20 @@ def parser() -> argparse.ArgumentParser:
                    help="a setting of one teacher, e.g. alp-gmm.fit_every=100 (repeatable)")
     s.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
     s.add_argument("--workers", type=int, default=1,
-                   help="runs at once, each in its own process (default 1: in this process)")
+                   help="processes; the seeds of a teacher train together (default 1: in "
+                   "this process)")
     _add_sweep(sub)
+    b = sub.add_parser("bench", help="training and evaluation speed, side by side")
+    b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
+    b.add_argument("--steps", type=int, help="measured steps of each single-run row")
+    b.add_argument("--runs", type=int, help="K: runs trained together")
+    b.add_argument("--batched-steps", type=int, help="measured steps of each batched run")
+    b.add_argument("--workers", type=int, help="processes of the batched rows (default 2)")
+    b.add_argument("--eval-envs", type=int)
+    b.add_argument("--eval-episodes", type=int)
+    b.add_argument("--no-sb3", action="store_true", help="leave Stable-Baselines3 out")
+    b.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    b.add_argument("--quiet", action="store_true")
     e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
     e.add_argument("run_dir", type=Path)
     e.add_argument("--out", type=Path, help="where to write (default: the run directory)")
@@ -164,7 +181,7 @@ def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     keys = ["seed", "env", "steps_per_env", "n_envs", "total_steps", "eval_episodes",
-            "test_envs", "test_episodes", "test_seed", "checkpoint_every"]
+            "test_envs", "test_episodes", "test_seed", "checkpoint_every", "learner"]
     values = {k: getattr(args, k) for k in keys}
     if args.eval_every is not None:
         values["dqn"] = {"eval_every": args.eval_every}
@@ -184,9 +201,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
                      baseline_budget=args.baseline_budget,
                      baseline_options=_options(args.baseline_option))
     config = resolve(args.preset, overrides)
+    if args.seeds is not None:
+        return _compare_seeds(args, config)
     out = rundir.prepare(args.out, force=args.force)
     with GracefulStop() as stop:
-        summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested)
+        summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested,
+                          eval_workers=os.cpu_count() or 1)
     _print_summary(config, summary, out)
     return 0
 
@@ -212,7 +232,8 @@ def cmd_resume(args: argparse.Namespace) -> int:
     rundir.prepare(run_dir, force=True)  # writable, before any training
     with GracefulStop() as stop:
         summary = compare(config, run_dir, quiet=args.quiet, resume=True,
-                          stop_requested=stop.requested)
+                          stop_requested=stop.requested,
+                          eval_workers=os.cpu_count() or 1)
     _print_summary(config, summary, run_dir)
     return 0
 
@@ -240,6 +261,25 @@ class GracefulStop:
 
     def __exit__(self, *exc: object) -> None:
         signal.signal(signal.SIGINT, self._previous)
+
+
+def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
+    from .seeds import compare_seeds, parse_seeds
+
+    seeds = parse_seeds(args.seeds)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1 (got {args.workers})")
+    out = rundir.prepare(args.out, force=args.force)
+    summary = compare_seeds(config, seeds, out, workers=args.workers, quiet=args.quiet)
+    for key, label in (("model1", config.teacher), ("model2", config.baseline)):
+        ci = summary[key]["ci95"]
+        interval = f"  95% CI [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
+        print(f"{key} ({label}): {summary[key]['mean_return']:.2f}{interval}")
+    ci = summary["delta"]["ci95"]
+    interval = f"  95% CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
+    print(f"delta: {summary['delta_mean_return']:+.2f}{interval}  ({len(seeds)} seeds)")
+    print(f"report: {out / 'report.md'}")
+    return 0
 
 
 def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
@@ -295,7 +335,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for name in models:
         learner = make_learner(config, probe)
         learner.load(run_dir / name / "model.pt")
-        evaluate_model(config, family, learner, Path(out) / name)
+        evaluate_model(config, family, learner, Path(out) / name, os.cpu_count() or 1)
     if models != ["."]:
         summary = report.summarize(Path(out))
         print(json.dumps({k: v for k, v in summary.items() if k != "model1" and k != "model2"}
@@ -304,7 +344,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from .study import StudyConfig, parse_seeds, process_pool, run_sequential, run_study
+    from .seeds import batched_backend
+    from .study import StudyConfig, parse_seeds, run_study
 
     if args.seed is not None:
         raise ValueError("runner study takes --seeds (e.g. 0-4), not --seed")
@@ -317,7 +358,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                         baseline=args.baseline, seeds=parse_seeds(args.seeds),
                         overrides=overrides, teacher_options=_teacher_options(args.teacher_option),
                         baseline_options=_options(args.baseline_option))
-    backend = run_sequential if args.workers == 1 else process_pool(args.workers, args.threads)
+    backend = batched_backend(args.workers)  # seeds of one teacher train together
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
@@ -402,8 +443,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if result["failed"] else 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from acl_llm.learners.batch_replay import BatchReplay
+
+    from .bench import QUICK, BenchConfig, format_table, rows_json, run_bench
+
+    values: dict[str, Any] = dict(QUICK) if args.quick else {}
+    for key in ("steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes"):
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    if args.no_sb3:
+        values["sb3"] = False
+    config = BenchConfig.model_validate(values)
+    load = os.getloadavg()
+    rows = run_bench(config, progress=lambda what: log.info("measuring %s", what))
+    print(format_table(rows))
+    memory = BatchReplay(1, 1_000_000, 8).nbytes / 1e6
+    print(f"\nreplay memory, 1M LunarLander transitions preallocated: {memory:.0f} MB")
+    print(f"{os.cpu_count()} CPUs; load average before / after: {load[0]:.2f} / "
+          f"{os.getloadavg()[0]:.2f}")
+    if args.json is not None:
+        rundir.write_json(args.json, {**rows_json(rows, config), "replay_1m_mb": memory,
+                                      "load_before": load[0], "load_after": os.getloadavg()[0]})
+    return 0
+
+
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep}
+            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

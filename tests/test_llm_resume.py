@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from llm_feedback import feedback
 from llm_server import HOLD, FakeLLMServer, content, first_attempts
 
 from acl_llm.envs import get_family
@@ -36,15 +37,6 @@ def teacher(run_dir, model="mock/rules?fail=invalid_json&times=1"):
     return t
 
 
-def feedback(params, returns, env_index):
-    rows = tuple({"step": 500.0 * (i + 1), "env_index": float(env_index),
-                  "eval_return_mean": r, "eval_return_max": r + 5, "eval_return_min": r - 5,
-                  "eval_length_mean": 200.0, "loss": 2.0, "q_mean": -1.0, "q_max": 0.0,
-                  "q_min": -3.0, "epsilon": 0.3} for i, r in enumerate(returns))
-    from acl_llm.teachers import Feedback
-
-    return Feedback(step=500 * len(returns), env_index=env_index, params=params,
-                    steps_in_env=500 * len(returns), rows=rows)
 
 
 PATTERNS = [[-300.0, -200.0, -100.0], [-150.0] * 4, [210.0, 220.0, 230.0], [-50.0] * 3]

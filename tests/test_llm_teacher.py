@@ -10,9 +10,10 @@ import math
 import httpx
 import numpy as np
 import pytest
+from llm_feedback import feedback
 
 from acl_llm.envs import get_family
-from acl_llm.teachers import Feedback, TeacherError, get_teacher
+from acl_llm.teachers import TeacherError, get_teacher
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.client import (
     BackoffWait,
@@ -41,13 +42,6 @@ def teacher(model="mock/rules", run_dir=None, seed=0, **options):
     return t
 
 
-def feedback(params, returns, env_index=0):
-    rows = tuple({"step": 500.0 * (i + 1), "env_index": float(env_index),
-                  "eval_return_mean": r, "eval_return_max": r + 5, "eval_return_min": r - 5,
-                  "eval_length_mean": 200.0, "loss": 2.0, "q_mean": -1.0, "q_max": 0.0,
-                  "q_min": -3.0, "epsilon": 0.3} for i, r in enumerate(returns))
-    return Feedback(step=500 * len(returns), env_index=env_index, params=params,
-                    steps_in_env=500 * len(returns), rows=rows)
 
 
 def read(path):

@@ -53,6 +53,19 @@ def build_teacher(
     return cls(family=family, config=config, rng=np.random.default_rng(seed))
 
 
+def check_teacher(family: EnvFamily, name: str, options: dict[str, Any]) -> None:
+    """Fail now on options teacher ``name`` would refuse later (the local model: its extra).
+
+    A teacher asking for the runner's local LLM cannot be built before its server runs,
+    so only its options are validated and the ``[local]`` extra is looked for.
+    """
+    if uses_local_model(name, options):
+        if not local_llm.local_model_installed():
+            raise local_llm.LocalModelError(local_llm.EXTRA_HINT)
+        return
+    build_teacher(family, name, options, 0)
+
+
 def random_order_options(config: RunConfig, curriculum: list[dict[str, Any]]) -> dict[str, Any]:
     """Options of the random-order baseline for Model 1's curriculum."""
     return {

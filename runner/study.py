@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from acl_llm.envs import get_family
 
 from . import aggregate, rundir
-from .compare import build_teacher, compare
+from .compare import check_teacher, compare
 from .config import RunConfig, resolve
 
 log = logging.getLogger(__name__)
@@ -113,9 +113,9 @@ def plan(study: StudyConfig, out: Path) -> list[Job]:
         raise ValueError(f"options given for teacher(s) not in the study: {sorted(unknown)}")
     family = get_family(jobs[0].config.env)
     for job in {j.teacher: j for j in jobs}.values():
-        build_teacher(family, job.teacher, job.config.teacher_options, 0)
+        check_teacher(family, job.teacher, job.config.teacher_options)
         if study.baseline != "random":
-            build_teacher(family, study.baseline, job.config.baseline_options, 0)
+            check_teacher(family, study.baseline, job.config.baseline_options)
     return jobs
 
 

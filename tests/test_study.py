@@ -127,3 +127,20 @@ def test_intervals_and_welch_test_match_the_textbook() -> None:
     assert (one["ci95"], one["std"]) == (None, None)
     assert welch([1.0], [2.0])["p_value"] is None
     assert welch([1.0, 1.0], [1.0, 1.0])["p_value"] is None  # no spread: no test
+
+
+def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch,
+                                           tmp_path: Path) -> None:
+    """`--teachers llm` (model ``local``) is planned without a server; no extra: a message."""
+    from acl_llm.runner import local_llm
+    from acl_llm.runner.study import StudyConfig, plan
+
+    study = StudyConfig(preset="smoke", teachers=("llm", "dr"), seeds=(0, 1),
+                        teacher_options={"llm": {"timeout": 600}})
+    monkeypatch.setattr(local_llm, "local_model_installed", lambda: True)
+    jobs = plan(study, tmp_path)
+    assert [(j.teacher, j.seed) for j in jobs] == [("llm", 0), ("llm", 1), ("dr", 0), ("dr", 1)]
+    assert jobs[0].config.teacher_options == {"timeout": 600}
+    monkeypatch.setattr(local_llm, "local_model_installed", lambda: False)
+    with pytest.raises(local_llm.LocalModelError, match=r"\[local\]"):
+        plan(study, tmp_path)

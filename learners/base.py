@@ -50,13 +50,18 @@ METRIC_KEYS = (
 
 @dataclass
 class TrainJob:
-    """One `Learner.train` call, to be run by `Learner.train_together`."""
+    """One `Learner.train` call: `run` makes it alone, `Learner.train_together` with others."""
 
     learner: Learner
     env: gym.Env
     steps: int
     eval_envs: Sequence[gym.Env] = ()
     on_episode_end: EpisodeHook | None = None
+
+    def run(self) -> TrainLog:
+        """``learner.train(env, steps, ...)``: this job alone."""
+        return self.learner.train(self.env, self.steps, eval_envs=self.eval_envs,
+                                  on_episode_end=self.on_episode_end)
 
 
 class Learner(ABC):
@@ -88,11 +93,7 @@ class Learner(ABC):
         jobs one after another; learners from one `for_envs` call may instead advance
         in lock-step with batched networks.
         """
-        return [
-            j.learner.train(j.env, j.steps, eval_envs=j.eval_envs,
-                            on_episode_end=j.on_episode_end)
-            for j in jobs
-        ]
+        return [j.run() for j in jobs]
 
     @abstractmethod
     def train(

@@ -1,7 +1,7 @@
 """Many runs advanced together: batched training, concurrent teacher decisions.
 
 Each run is a `CurriculumRun.plan`, a generator that asks either to train its learner
-(`TrainCall`) or to hear from its teacher (`TeacherCall`). `run_together` answers them
+(a `TrainJob`) or to hear from its teacher (`TeacherCall`). `run_together` answers them
 so that every run ends exactly as if it had run alone:
 
 * when some runs wait for their teachers, all those teachers are asked at once in a
@@ -19,26 +19,26 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from acl_llm.learners import TrainJob, TrainLog
 
-from .loop import Plan, TeacherCall, TrainCall
+from .loop import Plan, TeacherCall
 
 
 @dataclass
 class _Training:
-    """A `TrainCall` being answered in pieces."""
+    """A `TrainJob` being answered in pieces."""
 
-    call: TrainCall
+    call: TrainJob
     left: int
     log: TrainLog = field(default_factory=TrainLog)
 
 
 def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> None:
     """Drive every plan to its end, in lock-step (see the module docstring)."""
-    pending: dict[int, TrainCall | TeacherCall] = {}
+    pending: dict[int, TrainJob | TeacherCall] = {}
     training: dict[int, _Training] = {}
 
     def advance(i: int, answer: Any) -> None:
@@ -53,13 +53,13 @@ def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> No
         while pending:
             asks = {i: r for i, r in pending.items() if isinstance(r, TeacherCall)}
             if asks:
-                futures = {i: pool.submit(r) for i, r in asks.items()}
+                futures = {i: pool.submit(r.ask) for i, r in asks.items()}
                 for i, future in futures.items():
                     advance(i, future.result())
                 continue
             for i, request in pending.items():
                 if i not in training:
-                    assert isinstance(request, TrainCall)
+                    assert isinstance(request, TrainJob)
                     training[i] = _Training(request, request.steps)
             _train_piece(training)
             for i in [i for i, t in training.items() if t.left == 0]:
@@ -75,8 +75,7 @@ def _train_piece(training: dict[int, _Training]) -> None:
     for t in training.values():
         by_class.setdefault(type(t.call.learner), []).append(t)
     for cls, group in by_class.items():
-        jobs = [TrainJob(t.call.learner, t.call.env, n, t.call.eval_envs, t.call.on_episode_end)
-                for t in group]
+        jobs = [replace(t.call, steps=n) for t in group]
         for t, log in zip(group, cls.train_together(jobs), strict=True):
             t.log.rows.extend(log.rows)
             t.log.episodes.extend(log.episodes)

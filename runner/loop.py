@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from acl_llm.envs import EnvFamily, EnvParams
-from acl_llm.learners import EpisodeHook, Learner, TrainLog
+from acl_llm.learners import Learner, TrainJob
 from acl_llm.teachers import EnvRecord, Feedback, Teacher
 
 from .checkpoint import RecordingEnv, generator_state, set_generator_state
@@ -44,32 +44,15 @@ ProgressHook = Callable[[list[dict[str, float]], int], None]
 
 
 @dataclass
-class TrainCall:
-    """A run asks for ``learner.train(env, steps, ...)``; the answer is the `TrainLog`."""
-
-    learner: Learner
-    env: gym.Env
-    steps: int
-    eval_envs: Sequence[gym.Env] = ()
-    on_episode_end: EpisodeHook | None = None
-
-    def __call__(self) -> TrainLog:
-        return self.learner.train(self.env, self.steps, eval_envs=self.eval_envs,
-                                  on_episode_end=self.on_episode_end)
-
-
-@dataclass
 class TeacherCall:
     """A run waits for its teacher; ``ask()`` gives the answer (the next parameters)."""
 
     ask: Callable[[], EnvParams]
 
-    def __call__(self) -> EnvParams:
-        return self.ask()
 
 
 #: Algorithm 2 as requests: each yielded call is answered by sending back its result.
-Plan = Generator[TrainCall | TeacherCall, Any, None]
+Plan = Generator[TrainJob | TeacherCall, Any, None]
 
 
 def drive(plan: Plan) -> None:
@@ -80,7 +63,7 @@ def drive(plan: Plan) -> None:
             request = plan.send(answer)
         except StopIteration:
             return
-        answer = request()
+        answer = request.run() if isinstance(request, TrainJob) else request.ask()
 
 
 class RunInterrupted(Exception):
@@ -152,7 +135,7 @@ class CurriculumRun:
         drive(self.plan(progress))
 
     def plan(self, progress: ProgressHook | None = None) -> Plan:
-        """`run` as a generator of `TrainCall` and `TeacherCall` requests."""
+        """`run` as a generator of `TrainJob` and `TeacherCall` requests."""
         if not self.curriculum:  # a fresh run; a restored one goes on where it stopped
             if self.validation_set:
                 self._set_eval_envs([
@@ -237,7 +220,7 @@ class CurriculumRun:
             if every:
                 piece = min(piece, every - self.steps_done % every)
             assert self._env is not None
-            result = yield TrainCall(self.learner, self._env, piece, self._eval_envs, hook)
+            result = yield TrainJob(self.learner, self._env, piece, self._eval_envs, hook)
             self._credit_steps()
             new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
             self.rows.extend(new_rows)

@@ -134,6 +134,18 @@ def is_done(job: Job, *, force: bool = False) -> bool:
     return aggregate.is_complete(job.out)
 
 
+def check_out(out: Path, marker: str, kind: str, *, force: bool = False) -> None:
+    """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it)."""
+    if out.is_dir() and any(out.iterdir()) and not (out / marker).exists() and not force:
+        raise rundir.RunDirError(f"--out {out} is not empty and holds no {kind} "
+                                 f"(use --force to write into it)")
+
+
+def unfinished(jobs: Sequence[Job], *, force: bool = False) -> list[Job]:
+    """The jobs whose runs cannot be reused (see `is_done`)."""
+    return [job for job in jobs if not is_done(job, force=force)]
+
+
 def run_job(job: Job, quiet: bool = True, threads: int = 1) -> None:
     """Run one comparison from scratch into ``job.out`` and time it (``timing.json``)."""
     torch.set_num_threads(threads)
@@ -179,11 +191,9 @@ def run_study(study: StudyConfig, out: Path, *, backend: Backend = run_sequentia
     """Run what is missing, then write study.json, study.md and the plot; returns the result."""
     started = time.perf_counter()
     out = Path(out)
-    if out.is_dir() and any(out.iterdir()) and not (out / STUDY_CONFIG).exists() and not force:
-        raise rundir.RunDirError(f"--out {out} is not empty and holds no study "
-                                 f"(use --force to write into it)")
+    check_out(out, STUDY_CONFIG, "study", force=force)
     jobs = plan(study, out)
-    pending = [job for job in jobs if not is_done(job, force=force)]
+    pending = unfinished(jobs, force=force)
     log.info("study: %d runs planned, %d reused, %d to run", len(jobs),
              len(jobs) - len(pending), len(pending))
     rundir.create(out)

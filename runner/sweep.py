@@ -324,11 +324,9 @@ def run_sweep(grid: SweepGrid, executor: ExecutorSpec, out: Path, *, force: bool
     """Run the cells not finished yet, then write the aggregate; returns the result."""
     started = time.perf_counter()
     out = Path(out)
-    if out.is_dir() and any(out.iterdir()) and not (out / SWEEP_CONFIG).exists() and not force:
-        raise rundir.RunDirError(f"--out {out} is not empty and holds no sweep "
-                                 f"(use --force to write into it)")
+    study.check_out(out, SWEEP_CONFIG, "sweep", force=force)
     jobs = plan(grid, out)
-    pending = [job for job in jobs if not study.is_done(job, force=force)]
+    pending = study.unfinished(jobs, force=force)
     log.info("sweep: %d cells, %d finished before, %d to run on %s", len(jobs),
              len(jobs) - len(pending), len(pending), executor.kind)
     execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now

@@ -285,10 +285,12 @@ def compare_many(
              for c in configs]
     with local_llm.serving(any(any(x) for x in local), outs[0]) as server:
         teachers1, options2 = [], []
+        # Model 1's teachers ask at once, then Model 2's: how many may queue at the server
+        sharers = max(1, *(sum(column) for column in zip(*local, strict=True)))
         for config, (local1, local2) in zip(configs, local, strict=True):
-            options1 = server.options(config.teacher_options) if local1 else \
+            options1 = server.options(config.teacher_options, sharers) if local1 else \
                 config.teacher_options
-            options2.append(server.options(config.baseline_options) if local2
+            options2.append(server.options(config.baseline_options, sharers) if local2
                             else config.baseline_options)
             teacher1 = build_teacher(family, config.teacher, options1,
                                      config.seeds()["teacher"])

@@ -30,6 +30,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from acl_llm.teachers.llm import LLMConfig
+
 log = logging.getLogger(__name__)
 
 #: The model name the local server answers to (``--model local`` means ``openai/<this>``).
@@ -202,13 +204,20 @@ class Serving:
     def __init__(self, server: LocalLLMServer | None) -> None:
         self.server = server
 
-    def options(self, options: dict[str, Any]) -> dict[str, Any]:
-        """Teacher options with ``model: local`` replaced by this server's address."""
+    def options(self, options: dict[str, Any], sharers: int = 1) -> dict[str, Any]:
+        """Teacher options with ``model: local`` replaced by this server's address.
+
+        The server answers one request at a time, so when ``sharers`` teachers use it at
+        once a request may wait for all the others: unless the options set ``timeout``,
+        the default is multiplied by ``sharers``.
+        """
         if self.server is None:
             raise LocalModelError("no local server is running")
         fmt = options.get("response_format", "auto")
+        timeout = options.get("timeout", LLMConfig.model_fields["timeout"].default * sharers)
         return {**options, "model": self.server.model, "api_base": self.server.api_base,
-                "response_format": "json_object_schema" if fmt == "auto" else fmt}
+                "response_format": "json_object_schema" if fmt == "auto" else fmt,
+                "timeout": timeout}
 
     def settle(self, out: Path) -> None:
         """Move the log into the run directory ``out`` (once it exists); note the pid."""

@@ -114,3 +114,20 @@ def test_without_the_extra_the_message_names_the_ways_forward(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert "[local]" in err and "mock/rules" in err and "--model openai/" in err
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_shared_server_stretches_the_default_timeout():
+    """One server answers K teachers in turn: the default timeout grows with K."""
+    from types import SimpleNamespace
+
+    from acl_llm.teachers.llm import LLMConfig
+
+    fake = SimpleNamespace(model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1")
+    serving = local_llm.Serving(fake)  # type: ignore[arg-type]
+    default = LLMConfig.model_fields["timeout"].default
+    one = serving.options({"model": "local"})
+    assert one["timeout"] == default and one["api_base"] == fake.api_base
+    assert one["response_format"] == "json_object_schema"
+    assert serving.options({"model": "local"}, sharers=5)["timeout"] == 5 * default
+    assert serving.options({"model": "local", "timeout": 7}, sharers=5)["timeout"] == 7
+    LLMConfig.model_validate(serving.options({"model": "local"}, sharers=5))

@@ -79,15 +79,20 @@ def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[s
     """``mean(a) - mean(b)`` with its Welch interval, t, degrees of freedom and p-value.
 
     Interval and test need two values per side and some spread; otherwise they are None.
+    When both sides have as many values, value i of each coming from the same seed, the
+    per-seed differences are listed and ``p_paired`` is the paired t-test's p-value (the
+    baseline of a seed replays that seed's curriculum, so the pairs are not independent).
     """
     xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     diff = float(xa.mean() - xb.mean())
-    paired = len(xa) == len(xb)  # same seeds on both sides: per-seed differences too
+    paired = len(xa) == len(xb)
     out: dict[str, Any] = {"mean": diff, "ci95": None, "t": None, "df": None, "p_value": None,
                            "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]
-                           if paired else None}
+                           if paired else None, "p_paired": None}
     if len(xa) < 2 or len(xb) < 2:
         return out
+    if paired and np.ptp(xa - xb) > 0:
+        out["p_paired"] = float(stats.ttest_rel(xa, xb).pvalue)
     va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)
     se = math.sqrt(va + vb)
     if se == 0:
@@ -228,20 +233,24 @@ def study_markdown(result: dict[str, Any]) -> str:
                      f"{c['test_episodes']} episodes (seed {c['test_seed']}), "
                      f"seeds {', '.join(map(str, g['seeds']))}.")
     lines += ["", "Mean over seeds with its 95 % t interval in brackets; the difference is "
-              "teacher minus baseline with Welch's interval and t-test p-value. A test env is "
+              "teacher minus baseline with Welch's interval and t-test p-value, and the p-value of "
+              "the paired t-test over seeds (each seed's baseline replays that seed's "
+              "environments). A test env is "
               "mastered when its mean return reaches the family's solved return "
               f"({groups[0]['mastered_at']:g} for this family)." if groups else "", ""]
     for key, title in MEASURES.items():
         fmt = "{:.2f}" if key == "mastered_share" else "{:.1f}"
         lines += [f"## {title[0].upper()}{title[1:]}", "",
-                  "| teacher | baseline | seeds | teacher | baseline | difference | p (Welch) |",
-                  "|---|---|---:|---:|---:|---:|---:|"]
+                  "| teacher | baseline | seeds | teacher | baseline | difference | p (Welch) "
+                  "| p (paired) |",
+                  "|---|---|---:|---:|---:|---:|---:|---:|"]
         for g in groups:
             d = g["difference"][key]
-            p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
+            p, p_paired = ("n/a" if d.get(k) is None else f"{d[k]:.3f}"
+                           for k in ("p_value", "p_paired"))
             lines.append(f"| {g['label']} | {g['baseline']} | {len(g['seeds'])} | "
                          f"{_cell(g['model1'][key], fmt)} | {_cell(g['model2'][key], fmt)} | "
-                         f"{_cell(d, fmt)} | {p} |")
+                         f"{_cell(d, fmt)} | {p} | {p_paired} |")
         lines.append("")
     presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
     for preset in sorted(presets):

@@ -60,6 +60,7 @@ def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
                                              - g["model2"]["mean_return"]["mean"])
         assert diff["ci95"][0] <= diff["mean"] <= diff["ci95"][1]
         assert 0.0 <= diff["p_value"] <= 1.0
+        assert 0.0 <= diff["p_paired"] <= 1.0
         assert len(diff["per_seed"]) == 2
     alp_summary = json.loads((out / "runs/alp-gmm/seed-0/summary.json").read_text())
     assert alp_summary["model1"]["gmm_fits"] > 0  # the mixture was fitted and sampled from
@@ -127,6 +128,18 @@ def test_intervals_and_welch_test_match_the_textbook() -> None:
     assert (one["ci95"], one["std"]) == (None, None)
     assert welch([1.0], [2.0])["p_value"] is None
     assert welch([1.0, 1.0], [1.0, 1.0])["p_value"] is None  # no spread: no test
+    assert w["p_paired"] is None  # 4 values against 3: no pairs
+
+
+def test_paired_test_matches_the_textbook() -> None:
+    a, b = [1.0, 2.0, 4.0, 3.5], [0.5, 1.0, 3.9, 3.0]
+    d = np.subtract(a, b)
+    t = d.mean() / (d.std(ddof=1) / 2.0)
+    w = welch(a, b)
+    assert w["p_paired"] == pytest.approx(2 * stats.t.sf(abs(t), 3))
+    assert w["per_seed"] == pytest.approx(list(d))
+    assert w["p_paired"] < w["p_value"]  # the seed-to-seed spread cancels in the pairs
+    assert welch([1.0, 2.0], [0.0, 1.0])["p_paired"] is None  # equal differences: no test
 
 
 def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch,

@@ -22,7 +22,9 @@ needs_local = pytest.mark.skipif(not local_llm.local_model_installed(),
 TINY = ["compare", "--preset", "smoke", "--teacher", "llm", "--model", "local", "--quiet",
         "--steps-per-env", "750", "--total-steps", "1500", "--test-envs", "2",
         "--test-episodes", "2", "--teacher-option", "backoff_base=0",
-        "--teacher-option", "retry_attempts=1", "--teacher-option", "repair_attempts=1"]
+        "--teacher-option", "retry_attempts=1", "--teacher-option", "repair_attempts=1",
+        # generous: on a loaded machine one answer of the 270M model took over a minute
+        "--teacher-option", "timeout=600"]
 CONTRACT = ["config.json", "summary.json", "report.md", "training_curves.png",
             "test_returns.png", "local_llm.log", "local_llm.json"]
 MODEL_FILES = ["curriculum.json", "metrics.jsonl", "eval.json", "model.pt"]

@@ -28,7 +28,8 @@ from scipy import stats
 
 from acl_llm.envs import get_family
 
-from .config import RunConfig
+from . import teacher_warnings
+from .config import RunConfig, load_run_config
 from .report import MODELS
 from .rundir import read_json, write_json
 
@@ -130,7 +131,7 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
     for run_dir in run_dirs:
         if not is_complete(run_dir):
             raise ValueError(f"{run_dir} is not a finished run (no complete summary.json)")
-        config = RunConfig.model_validate(read_json(run_dir / "config.json"))
+        config = load_run_config(read_json(run_dir / "config.json"))
         key = json.dumps(config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
         groups.setdefault(key, []).append((config, run_dir))
     result = []
@@ -148,6 +149,7 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
             "runs": [os.path.relpath(d, root) if root else str(d) for _, d in members],
             "wall_seconds": [_wall_seconds(d) for _, d in members],
             "train_steps": {m: [_train_steps(d / m) for _, d in members] for m in MODELS},
+            **teacher_warnings.group_notes([d for _, d in members]),
         }
         for model in MODELS:
             group[model] = {k: mean_interval([m[model][k] for m in measures]) for k in MEASURES}
@@ -246,16 +248,19 @@ def study_markdown(result: dict[str, Any]) -> str:
                   "|---|---|---:|---:|---:|---:|---:|---:|"]
         for g in groups:
             d = g["difference"][key]
-            p, p_paired = ("n/a" if d.get(k) is None else f"{d[k]:.3f}"
+            same = teacher_warnings.same_run(g)
+            p, p_paired = ("n/a" if d.get(k) is None or same else f"{d[k]:.3f}"
                            for k in ("p_value", "p_paired"))
-            lines.append(f"| {g['label']} | {g['baseline']} | {len(g['seeds'])} | "
+            lines.append(f"| {teacher_warnings.marked(g)} | {g['baseline']} | {len(g['seeds'])} | "
                          f"{_cell(g['model1'][key], fmt)} | {_cell(g['model2'][key], fmt)} | "
-                         f"{_cell(d, fmt)} | {p} | {p_paired} |")
+                         f"{teacher_warnings.SAME_RUN if same else _cell(d, fmt)} | {p} | "
+                         f"{p_paired} |")
         lines.append("")
     presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
     for preset in sorted(presets):
         lines += [f"The paper's single-seed result at `{preset}` (LLM teacher minus random "
                   f"order, mean test return): {PAPER_DELTAS[preset]:+.2f}.", ""]
+    lines += teacher_warnings.study_lines(groups)
     lines += ["## Per seed", "",
               "| teacher | seed | teacher mean | baseline mean | difference | teacher mastered "
               "| baseline mastered | steps (teacher / baseline) | run |",
@@ -263,10 +268,12 @@ def study_markdown(result: dict[str, Any]) -> str:
     for g in groups:
         for i, seed in enumerate(g["seeds"]):
             m1, m2 = g["model1"], g["model2"]
+            difference = teacher_warnings.SAME_RUN if teacher_warnings.same_run(g, i) else \
+                f"{g['difference']['mean_return']['per_seed'][i]:+.1f}"
             lines.append(
-                f"| {g['label']} | {seed} | {m1['mean_return']['per_seed'][i]:.1f} | "
-                f"{m2['mean_return']['per_seed'][i]:.1f} | "
-                f"{g['difference']['mean_return']['per_seed'][i]:+.1f} | "
+                f"| {teacher_warnings.marked(g, i)} | {seed} | "
+                f"{m1['mean_return']['per_seed'][i]:.1f} | "
+                f"{m2['mean_return']['per_seed'][i]:.1f} | {difference} | "
                 f"{m1['mastered_share']['per_seed'][i]:.2f} | "
                 f"{m2['mastered_share']['per_seed'][i]:.2f} | "
                 f"{g['train_steps']['model1'][i]} / {g['train_steps']['model2'][i]} | "

@@ -23,9 +23,9 @@ from pydantic import ValidationError
 from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.teachers import TeacherError
 
-from . import report, rundir
+from . import report, rundir, teacher_warnings
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
-from .config import PRESETS, RunConfig, resolve
+from .config import PRESETS, RunConfig, load_run_config, resolve
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
 
@@ -214,14 +214,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
-          f"delta: {summary['delta_mean_return']:+.2f}")
+          f"{teacher_warnings.delta_text(summary)}")
     print(f"report: {out / 'report.md'}")
+    teacher_warnings.print_warnings(summary)
 
 
 def _run_config(run_dir: Path) -> RunConfig:
     """The configuration a run directory was written with."""
     try:
-        return RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
+        return load_run_config(rundir.read_json(run_dir / "config.json"))
     except FileNotFoundError:
         raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
 
@@ -279,6 +280,7 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
     interval = f"  95% CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
     print(f"delta: {summary['delta_mean_return']:+.2f}{interval}  ({len(seeds)} seeds)")
     print(f"report: {out / 'report.md'}")
+    teacher_warnings.print_warnings(summary)
     return 0
 
 
@@ -362,10 +364,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        d = g["difference"]["mean_return"]
-        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
-        print(f"{g['label']}: {g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
-              f"{g['model2']['mean_return']['mean']:.2f}  difference {d['mean']:+.2f} (p={p})")
+        print(f"{teacher_warnings.marked(g)}: {g['model1']['mean_return']['mean']:.2f}  "
+              f"{g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
+              f"{teacher_warnings.group_difference(g)}")
     print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
     return 0
 
@@ -431,11 +432,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(grid, spec, args.out, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        d = g["difference"]["mean_return"]
-        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
-        print(f"{g['label']} ({len(g['seeds'])} seeds): {g['model1']['mean_return']['mean']:.2f}"
-              f"  {g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
-              f"difference {d['mean']:+.2f} (p={p})")
+        print(f"{teacher_warnings.marked(g)} ({len(g['seeds'])} seeds): "
+              f"{g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
+              f"{g['model2']['mean_return']['mean']:.2f}  {teacher_warnings.group_difference(g)}")
     print(f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
           f"failed {len(result['failed'])}; report: {args.out / 'study.md'}")
     for failure in result["failed"]:

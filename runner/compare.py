@@ -18,8 +18,8 @@ from acl_llm.learners import Learner
 from acl_llm.teachers import Stage, Teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
-from . import checkpoint, local_llm, report, rundir
-from .config import RunConfig
+from . import checkpoint, local_llm, report, rundir, teacher_warnings
+from .config import RESOLVED, RunConfig
 from .evaluation import evaluate_test_set, validation_set
 from .lockstep import run_together
 from .loop import CurriculumRun, ProgressHook
@@ -283,7 +283,12 @@ def compare_many(
     local = [(uses_local_model(c.teacher, c.teacher_options),
               c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
              for c in configs]
-    with local_llm.serving(any(any(x) for x in local), outs[0]) as server:
+    wanted = []  # the settings of every teacher asking for the local server
+    for c, (local1, local2) in zip(configs, local, strict=True):
+        wanted += [get_teacher(c.teacher).Config.model_validate(c.teacher_options)] * local1
+        wanted += [get_teacher(c.baseline).Config.model_validate(c.baseline_options)] * local2
+    settings = local_llm.ServerSettings.common(wanted)
+    with local_llm.serving(bool(wanted), outs[0], settings) as server:
         teachers1, options2 = [], []
         # Model 1's teachers ask at once, then Model 2's: how many may queue at the server
         sharers = max(1, *(sum(column) for column in zip(*local, strict=True)))
@@ -304,7 +309,7 @@ def compare_many(
         if not resume:
             for config, out in zip(configs, outs, strict=True):
                 rundir.create(out)
-                rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+                rundir.write_json(out / "config.json", _config_record(config, server))
         server.settle(outs[0])
         opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
         specs1 = [ModelSpec("model1", c.teacher, t, c.n_envs, c.total_steps)
@@ -326,12 +331,28 @@ def compare_many(
             "model2": {"teacher": spec2.label, "decisions": model2.decisions,
                        **model2.teacher_summary},
         }
-        summary = report.summarize(out, extra)
+        notes = teacher_warnings.run_notes(
+            config.steps_per_env, config.baseline, config.baseline_budget,
+            [("model1", spec1.label, spec1.teacher.decides, model1.curriculum,
+              model1.teacher_summary),
+             ("model2", spec2.label, spec2.teacher.decides, model2.curriculum,
+              model2.teacher_summary)])
+        summary = report.summarize(out, extra, notes)
         labels = {"model1": spec1.label, "model2": spec2.label}
         report.write_report(out, config.model_dump(), summary, labels,
                             wall_seconds=time.perf_counter() - started)
         summaries.append(summary)
     return summaries
+
+
+def _config_record(config: RunConfig, server: local_llm.Serving) -> dict[str, Any]:
+    """config.json: the settings, and the models the LLM teachers reach (`RESOLVED`)."""
+    resolved = {name: found for name, teacher, options in (
+        ("model1", config.teacher, config.teacher_options),
+        ("model2", config.baseline, config.baseline_options)) if teacher != "random"
+        and (found := server.resolved(teacher, options)) is not None}
+    data = config.model_dump(mode="json")
+    return {**data, RESOLVED: resolved} if resolved else data
 
 
 def _baseline_spec(config: RunConfig, family: EnvFamily, teacher1: Teacher,

@@ -54,6 +54,21 @@ class RunConfig(BaseModel):
         return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
 
+#: config.json's record, beside the settings, of the models a run reached (the GGUF
+#: file behind model 'local', its chat format): written by the runner, not a setting.
+RESOLVED = "resolved"
+
+
+def load_run_config(data: dict[str, Any]) -> RunConfig:
+    """The settings of a run's config.json (without its `RESOLVED` record)."""
+    return RunConfig.model_validate(settings_of(data))
+
+
+def settings_of(data: dict[str, Any]) -> dict[str, Any]:
+    """A config.json's settings: everything but the `RESOLVED` record."""
+    return {k: v for k, v in data.items() if k != RESOLVED}
+
+
 _PAPER = {"n_envs": 10, "total_steps": 1_000_000, "eval_episodes": 5, "test_envs": 10,
           "test_episodes": 100}
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import hashlib
 import importlib
 import importlib.util
 import json
@@ -25,12 +26,15 @@ import sys
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from acl_llm.teachers.llm import LLMConfig
+from acl_llm.teachers import get_teacher
+from acl_llm.teachers.llm import LOCAL_MODEL, LOCAL_SETTINGS, LLMConfig
+from acl_llm.teachers.llm.client import redact_url
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +68,47 @@ def embedded_model_path() -> Path:
     return Path(package.assemble())
 
 
+@dataclass(frozen=True)
+class ServerSettings:
+    """How the server runs its model: the `LLMConfig` fields of model 'local'."""
+
+    gguf: Path | None = None
+    ctx: int = LLMConfig.model_fields["ctx"].default
+    gpu_layers: int | None = None
+    chat_format: str | None = None
+
+    @classmethod
+    def common(cls, configs: Iterable[Any]) -> ServerSettings:
+        """The one setting all ``configs`` (teachers sharing the server) ask for."""
+        found = {cls(**{k: getattr(c, k) for k in LOCAL_SETTINGS}) for c in configs}
+        if len(found) > 1:
+            raise ValueError("teachers sharing the local server must ask for the same "
+                             f"{', '.join(LOCAL_SETTINGS)} (got {len(found)} different ones)")
+        return found.pop() if found else cls()
+
+
+def file_facts(path: Path) -> dict[str, Any]:
+    """Name, size and sha256 of a model file, for the record."""
+    with Path(path).open("rb") as fh:
+        digest = hashlib.file_digest(fh, "sha256").hexdigest()
+    return {"name": Path(path).name, "size": Path(path).stat().st_size, "sha256": digest}
+
+
+#: What llama-cpp-python's server prints about the chat format it picked.
+_CHAT_FORMAT_LINES = (("Guessed chat format: ", None),
+                      ("Using gguf chat template: ", "chat_template.default"),
+                      ("Using fallback chat format: ", None))
+
+
+def chat_format_in_log(text: str) -> str | None:
+    """The chat format the server says it picked (None: it did not say)."""
+    for line in text.splitlines():
+        for prefix, name in _CHAT_FORMAT_LINES:
+            if line.startswith(prefix):
+                return name or line.removeprefix(prefix).strip()
+    return None
+
+
 def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
@@ -83,6 +128,8 @@ class LocalLLMServer:
         log_path: where the server's output goes.
         n_ctx: context length in tokens.
         threads: CPU threads of the server.
+        gpu_layers: layers offloaded to a GPU (None: the server's default).
+        chat_format: llama-cpp-python's chat format (None: the server picks one).
         startup_timeout: seconds to wait for the server to answer.
     """
 
@@ -92,10 +139,12 @@ class LocalLLMServer:
         model_path: Path | None = None,
         *,
         host: str = "127.0.0.1",
-        n_ctx: int = 4096,
+        n_ctx: int = ServerSettings.ctx,
         threads: int = 1,
         seed: int = 0,
         startup_timeout: float = 180.0,
+        gpu_layers: int | None = None,
+        chat_format: str | None = None,
     ) -> None:
         self.log_path = Path(log_path)
         self.model_path = model_path
@@ -104,6 +153,10 @@ class LocalLLMServer:
         self.threads = threads
         self.seed = seed
         self.startup_timeout = startup_timeout
+        self.gpu_layers = gpu_layers
+        self.chat_format = chat_format
+        #: The chat format the running server uses (given, or as its log says).
+        self.chat_format_used: str | None = chat_format
         self.port: int | None = None
         self.process: subprocess.Popen[bytes] | None = None
 
@@ -119,8 +172,8 @@ class LocalLLMServer:
         return f"openai/{LOCAL_ALIAS}"
 
     def start(self) -> LocalLLMServer:
-        model_path = self.model_path or embedded_model_path()
-        if not Path(model_path).is_file():
+        model_path = self.model_path = Path(self.model_path or embedded_model_path())
+        if not model_path.is_file():
             raise LocalModelError(f"model file {model_path} does not exist")
         self.port = free_port(self.host)
         cmd = [
@@ -134,6 +187,10 @@ class LocalLLMServer:
             "--n_threads_batch", str(self.threads),
             "--seed", str(self.seed),
         ]  # fmt: skip
+        if self.gpu_layers is not None:
+            cmd += ["--n_gpu_layers", str(self.gpu_layers)]
+        if self.chat_format is not None:
+            cmd += ["--chat_format", self.chat_format]
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         with self.log_path.open("ab") as out:
             self.process = subprocess.Popen(
@@ -155,6 +212,8 @@ class LocalLLMServer:
             try:
                 with urllib.request.urlopen(f"{self.api_base}/models", timeout=2) as resp:
                     if resp.status == 200:
+                        self.chat_format_used = self.chat_format or chat_format_in_log(
+                            self.log_path.read_text(errors="replace"))
                         return
             except (urllib.error.URLError, OSError):
                 pass
@@ -203,6 +262,7 @@ class Serving:
 
     def __init__(self, server: LocalLLMServer | None) -> None:
         self.server = server
+        self._facts: dict[str, Any] | None = None
 
     def options(self, options: dict[str, Any], sharers: int = 1) -> dict[str, Any]:
         """Teacher options with ``model: local`` replaced by this server's address.
@@ -215,9 +275,27 @@ class Serving:
             raise LocalModelError("no local server is running")
         fmt = options.get("response_format", "auto")
         timeout = options.get("timeout", LLMConfig.model_fields["timeout"].default * sharers)
-        return {**options, "model": self.server.model, "api_base": self.server.api_base,
+        kept = {k: v for k, v in options.items() if k not in LOCAL_SETTINGS}
+        return {**kept, "model": self.server.model, "api_base": self.server.api_base,
                 "response_format": "json_object_schema" if fmt == "auto" else fmt,
                 "timeout": timeout}
+
+    def resolved(self, name: str, options: dict[str, Any]) -> dict[str, Any] | None:
+        """The model teacher ``name`` with ``options`` reaches, for config.json: None for a
+        teacher asking no LLM; for model 'local', the GGUF file served (name, size,
+        sha256), the chat format the server uses and its settings."""
+        config = get_teacher(name).Config.model_validate(options)
+        if not isinstance(config, LLMConfig):
+            return None
+        if config.model != LOCAL_MODEL:
+            return {"model": config.model, "api_base": redact_url(config.api_base)}
+        if self.server is None or self.server.model_path is None:
+            raise LocalModelError("no local server is running")
+        if self._facts is None:
+            self._facts = file_facts(self.server.model_path)
+        return {"model": LOCAL_MODEL, "served_as": self.server.model, "gguf": self._facts,
+                "chat_format": self.server.chat_format_used, "ctx": self.server.n_ctx,
+                "gpu_layers": self.server.gpu_layers}
 
     def settle(self, out: Path) -> None:
         """Move the log into the run directory ``out`` (once it exists); note the pid."""
@@ -230,13 +308,16 @@ class Serving:
         assert self.server.process is not None
         (out / INFO_NAME).write_text(json.dumps(
             {"pid": self.server.process.pid, "api_base": self.server.api_base,
-             "model": self.server.model, "log": LOG_NAME}, indent=2) + "\n")
+             "model": self.server.model, "gguf": str(self.server.model_path),
+             "chat_format": self.server.chat_format_used, "log": LOG_NAME}, indent=2) + "\n")
 
 
 @contextlib.contextmanager
-def serving(needed: bool, out: Path) -> Iterator[Serving]:
+def serving(needed: bool, out: Path, settings: ServerSettings | None = None
+            ) -> Iterator[Serving]:
     """The local server for a run writing to ``out``, when ``needed``; stopped on exit.
 
+    ``settings``: the GGUF file and server settings (default: the shipped Gemma file).
     Not installed: `LocalModelError` naming the ways forward, before anything is written.
     Until `Serving.settle` the log lies beside ``out`` (same filesystem), then inside it.
     """
@@ -248,7 +329,10 @@ def serving(needed: bool, out: Path) -> Iterator[Serving]:
     out = Path(out)
     log_path = out / LOG_NAME if out.is_dir() else out.parent / f".{out.name}.{LOG_NAME}"
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    with LocalLLMServer(log_path) as server:
+    settings = settings or ServerSettings()
+    with LocalLLMServer(log_path, settings.gguf, n_ctx=settings.ctx,
+                        gpu_layers=settings.gpu_layers,
+                        chat_format=settings.chat_format) as server:
         try:
             yield Serving(server)
         finally:

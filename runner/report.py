@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from . import teacher_warnings
 from .rundir import read_json, read_jsonl, write_json
 
 MODELS = ("model1", "model2")
@@ -19,8 +20,10 @@ MODELS = ("model1", "model2")
 LONG_CURRICULUM = 40
 
 
-def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """Write ``summary.json`` from each model's ``eval.json``; returns it."""
+def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None,
+              notes: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write ``summary.json`` from each model's ``eval.json`` (``notes``: top-level keys
+    such as the teacher warnings); returns it."""
     summary: dict[str, Any] = {}
     for name in MODELS:
         path = out / name / "eval.json"
@@ -41,6 +44,7 @@ def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None) -> dict
         summary["delta_mean_return"] = summary["model1"]["mean_return"] - summary["model2"][
             "mean_return"
         ]
+    summary.update(notes or {})
     write_json(out / "summary.json", summary)
     return summary
 
@@ -127,9 +131,7 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
             f"| {name} | {labels.get(name, '')} | {s['mean_return']:.2f} | "
             f"{s['max_return']:.2f} | {len(cur)} | {sum(c['steps'] for c in cur)} |"
         )
-    if "delta_mean_return" in summary:
-        delta = summary["delta_mean_return"]
-        lines += ["", f"Model 1 - Model 2 mean test return: **{delta:+.2f}**"]
+    lines += teacher_warnings.report_lines(summary)
     if wall_seconds is not None:
         lines += ["", f"Wall time: {wall_seconds:.1f} s."]
     for name in MODELS:

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from . import rundir
+from . import rundir, teacher_warnings
 from .aggregate import mean_interval
 from .compare import compare_many
 from .config import RunConfig
@@ -138,7 +138,9 @@ def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
         s = rundir.read_json(seed_dir(out, seed) / "summary.json")
         per_seed.append({"seed": seed,
                          **{m: s[m]["mean_return"] for m in MODELS},
-                         "delta": s["delta_mean_return"]})
+                         "delta": s["delta_mean_return"],
+                         "teacher_warnings": s.get("teacher_warnings", []),
+                         "model2_is_model1": bool(s.get("model2_is_model1"))})
     summary: dict[str, Any] = {
         "seeds": list(seeds),
         "per_seed": per_seed,
@@ -188,8 +190,10 @@ def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], wo
     lines += ["", "| seed | model1 | model2 | model1 - model2 | report |",
               "|---:|---:|---:|---:|---|"]
     for p in summary["per_seed"]:
-        lines.append(f"| {p['seed']} | {p['model1']:.2f} | {p['model2']:.2f} | "
-                     f"{p['delta']:+.2f} | [seed-{p['seed']}](seed-{p['seed']}/report.md) |")
+        delta = teacher_warnings.SAME_RUN if p["model2_is_model1"] else f"{p['delta']:+.2f}"
+        lines.append(f"| {p['seed']} | {p['model1']:.2f} | {p['model2']:.2f} | {delta} | "
+                     f"[seed-{p['seed']}](seed-{p['seed']}/report.md) |")
+    lines += teacher_warnings.warning_lines(summary)
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

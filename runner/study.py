@@ -34,7 +34,7 @@ from acl_llm.envs import get_family
 
 from . import aggregate, rundir
 from .compare import check_teacher, compare
-from .config import RunConfig, resolve
+from .config import RunConfig, resolve, settings_of
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +124,7 @@ def is_done(job: Job, *, force: bool = False) -> bool:
     config_path = job.out / "config.json"
     if not config_path.exists():
         return False
-    saved = json.dumps(rundir.read_json(config_path), sort_keys=True)
+    saved = json.dumps(settings_of(rundir.read_json(config_path)), sort_keys=True)
     if saved != json.dumps(job.config.model_dump(mode="json"), sort_keys=True):
         if not force:
             raise rundir.RunDirError(

@@ -11,6 +11,6 @@ import os
 
 os.environ.setdefault("LITELLM_LOCAL_MODEL_COST_MAP", "True")
 
-from .teacher import LOCAL_MODEL, TOKEN_BUDGET, LLMConfig, LLMTeacher
+from .teacher import LOCAL_MODEL, LOCAL_SETTINGS, TOKEN_BUDGET, LLMConfig, LLMTeacher
 
-__all__ = ["LOCAL_MODEL", "TOKEN_BUDGET", "LLMConfig", "LLMTeacher"]
+__all__ = ["LOCAL_MODEL", "LOCAL_SETTINGS", "TOKEN_BUDGET", "LLMConfig", "LLMTeacher"]

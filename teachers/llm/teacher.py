@@ -22,7 +22,7 @@ from typing import Any, Literal
 from urllib.parse import urlsplit
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from acl_llm.envs import EnvParams
 
@@ -42,6 +42,10 @@ TOKEN_BUDGET = 3000
 
 #: The model name the runner replaces by its own local server (see acl_llm.runner.local_llm).
 LOCAL_MODEL = "local"
+#: The settings of that server (`LLMConfig` fields that only model 'local' takes).
+LOCAL_SETTINGS = ("gguf", "ctx", "gpu_layers", "chat_format")
+#: The first four bytes of every GGUF file.
+GGUF_MAGIC = b"GGUF"
 
 
 class LLMConfig(TeacherConfig):
@@ -73,6 +77,38 @@ class LLMConfig(TeacherConfig):
         1e-3, ge=0, lt=0.5, description="an answer this close to the current parameters "
         "(share of each range) counts as keeping them")
     seed: int | None = Field(None, description="seed sent to the model (mocks: drawn if unset)")
+    gguf: Path | None = Field(
+        None, description="model 'local': the GGUF file to serve (default: the shipped "
+        "Gemma 3 270M Q4_K_M)")
+    ctx: int = Field(4096, ge=64, description="model 'local': context length in tokens")
+    gpu_layers: int | None = Field(
+        None, ge=-1, description="model 'local': layers offloaded to a GPU, -1 all (default: "
+        "llama-cpp-python's, none on a CPU build)")
+    chat_format: str | None = Field(
+        None, description="model 'local': llama-cpp-python chat format, e.g. gemma (default: "
+        "the file's own chat template, else llama-cpp-python's guess, else llama-2)")
+
+    @field_validator("gguf")
+    @classmethod
+    def _a_gguf_file(cls, value: Path | None) -> Path | None:
+        if value is None:
+            return value
+        if not value.is_file():
+            raise ValueError(f"no such file: {value}")
+        with value.open("rb") as fh:
+            magic = fh.read(len(GGUF_MAGIC))
+        if magic != GGUF_MAGIC:
+            raise ValueError(f"{value} is not a GGUF file (it starts with {magic!r}, not "
+                             f"{GGUF_MAGIC!r})")
+        return value
+
+    @model_validator(mode="after")
+    def _local_settings_need_local(self) -> LLMConfig:
+        given = [k for k in LOCAL_SETTINGS if k in self.model_fields_set]
+        if given and self.model != LOCAL_MODEL:
+            raise ValueError(f"{', '.join(given)}: settings of model 'local' (the runner's "
+                             f"embedded server), not of {self.model!r}")
+        return self
 
     @field_validator("api_base")
     @classmethod
@@ -280,7 +316,8 @@ class LLMTeacher(Teacher):
                 "prompts": self.prompts.source, "templates": self.prompts.texts,
                 "feedback": {"downsample": cfg.downsample, "min_points": cfg.min_points,
                              "token_budget": cfg.token_budget},
-                "settings": cfg.model_dump(mode="json", exclude={"prompts", "api_base"}),
+                "settings": cfg.model_dump(mode="json", exclude={"prompts", "api_base",
+                                                                  *LOCAL_SETTINGS}),
             })
         return self.transcript
 

@@ -26,6 +26,7 @@ from acl_llm.teachers import TeacherError
 from . import report, rundir, teacher_warnings
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, load_run_config, resolve
+from .llm_flags import DefaultsFormatter, add_llm_flags, llm_options
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
 
@@ -35,10 +36,6 @@ log = logging.getLogger("acl_llm")
 USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
                 OSError, LocalModelError)
 
-
-#: compare flags passed on as teacher options when given.
-LLM_FLAGS = ("model", "api_base", "temperature", "max_tokens", "timeout", "response_format",
-             "prompts", "transcript", "strict")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -58,6 +55,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
     p.add_argument("--learner", help="registered learner (default fast-dqn)")
+    p.epilog = "Run settings left unset (--seed to --learner) take the --preset's values."
     _add_process(p)
 
 
@@ -71,26 +69,14 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
     _add_common(c)
-    c.add_argument("--teacher", default="rules")
+    c.add_argument("--teacher", default="rules", help="teacher of Model 1")
     c.add_argument("--teacher-option", action="append", default=[], metavar="KEY=JSON",
                    help="a teacher setting, e.g. harder_step=0.2 (repeatable)")
-    c.add_argument("--baseline", default="random")
+    c.add_argument("--baseline", default="random", help="Model 2: random (Model 1's "
+                   "environments in random order) or a teacher")
     c.add_argument("--baseline-budget", choices=["same", "fixed"])
     c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
-    llm = c.add_argument_group("LLM teacher (--teacher llm) and transcript replay")
-    llm.add_argument("--model", help="litellm model string, e.g. gpt-4o-mini, "
-                     "ollama_chat/NAME, openai/NAME with --api-base, mock/rules (default)")
-    llm.add_argument("--api-base", help="URL of an OpenAI-compatible server")
-    llm.add_argument("--temperature", type=float)
-    llm.add_argument("--max-tokens", type=int, help="answer length cap")
-    llm.add_argument("--timeout", type=float, help="seconds per request")
-    llm.add_argument("--response-format",
-                     choices=["auto", "json_schema", "json_object_schema", "json_object", "none"])
-    llm.add_argument("--prompts", type=Path, help="directory of the five prompt templates")
-    llm.add_argument("--transcript", type=Path,
-                     help="transcript.jsonl of an LLM run, for --teacher replay")
-    llm.add_argument("--strict", action="store_true",
-                     help="replay: fail when a rebuilt prompt differs from the recorded one")
+    add_llm_flags(c)
     c.add_argument("--seeds", help="several seeds trained together, e.g. 0-4 or 1,3,7: "
                    "OUT/seed-S/ per seed, OUT/summary.json with 95 %% intervals")
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
@@ -136,6 +122,8 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
+    for command in sub.choices.values():
+        command.formatter_class = DefaultsFormatter
     return ap
 
 
@@ -193,10 +181,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     options = _options(args.teacher_option)
     if args.curriculum is not None:
         options["curriculum"] = str(args.curriculum)
-    for key in LLM_FLAGS:
-        value = getattr(args, key)
-        if value is not None and value is not False:
-            options[key] = str(value) if isinstance(value, Path) else value
+    options.update(llm_options(args))
     overrides.update(teacher=args.teacher, teacher_options=options, baseline=args.baseline,
                      baseline_budget=args.baseline_budget,
                      baseline_options=_options(args.baseline_option))

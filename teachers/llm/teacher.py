@@ -53,11 +53,13 @@ class LLMConfig(TeacherConfig):
 
     model: str = Field(LOCAL_MODEL, description="any litellm model string, a mock/... model, "
                        "or 'local': the embedded model the runner serves ([local] extra)")
-    api_base: str | None = Field(None, description="URL of an OpenAI-compatible server")
+    api_base: str | None = Field(None, description="URL of an OpenAI-compatible server "
+                                  "(default: the provider's own)")
     api_key_env: str | None = Field(
         None, description="environment variable holding the API key (default: the "
         "provider's own, read by litellm)")
-    temperature: float | None = Field(0.2, ge=0, le=2, description="None: model default")
+    temperature: float | None = Field(0.2, ge=0, le=2,
+                                      description="sampling temperature; null: the model's")
     max_tokens: int | None = Field(512, ge=1, description="answer length cap")
     timeout: float = Field(60.0, gt=0, description="seconds per request")
     response_format: Literal["auto", "json_schema", "json_object_schema", "json_object",
@@ -69,7 +71,8 @@ class LLMConfig(TeacherConfig):
     backoff_base: float = Field(1.0, ge=0, description="first backoff ceiling, seconds")
     backoff_max: float = Field(30.0, ge=0, description="largest backoff ceiling, seconds")
     retry_after_max: float = Field(120.0, ge=0, description="cap on a Retry-After wait")
-    prompts: Path | None = Field(None, description="directory of the five prompt templates")
+    prompts: Path | None = Field(None, description="directory of the five prompt templates "
+                                  "(default: the shipped prompts/)")
     downsample: float = Field(0.1, gt=0, le=1, description="share of metric points shown")
     min_points: int = Field(5, ge=1, description="metric points shown at least")
     token_budget: int = Field(TOKEN_BUDGET, ge=64, description="prompt tokens per request")

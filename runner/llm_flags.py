@@ -1,0 +1,72 @@
+"""The LLM teacher's flags of ``runner compare``, made from `LLMConfig`'s fields.
+
+Each flag's help is its field's description with the field's default, so help and
+config cannot disagree. A flag left out sets nothing: the teacher's default applies and
+config.json holds only the options given.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, get_args
+
+from acl_llm.teachers.llm import LLMConfig
+from acl_llm.teachers.replay import ReplayConfig
+
+#: LLMConfig fields with a flag of their own (``--api-base`` for ``api_base``), and type.
+LLM_FLAGS: dict[str, type] = {
+    "model": str, "api_base": str, "temperature": float, "max_tokens": int,
+    "timeout": float, "response_format": str, "prompts": Path,
+    "gguf": Path, "ctx": int, "gpu_layers": int, "chat_format": str,
+}
+#: ReplayConfig fields with a flag of their own.
+REPLAY_FLAGS = ("transcript", "strict")
+_METAVARS = {"prompts": "DIR", "gguf": "FILE", "ctx": "N", "gpu_layers": "N",
+             "chat_format": "NAME", "transcript": "FILE"}
+_EXAMPLES = {"model": "; e.g. gpt-4o-mini, ollama_chat/NAME, openai/NAME with --api-base, "
+             "mock/rules"}
+
+
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Help that names each flag's default (when it has one and does not name it itself)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help
+        if (text and "default" not in text and action.default not in (None, False, [])
+                and action.default is not argparse.SUPPRESS):
+            text += " (default: %(default)s)"
+        return text
+
+
+def _help(config: type[Any], name: str) -> str:
+    field = config.model_fields[name]
+    text = (field.description or name) + _EXAMPLES.get(name, "")
+    if field.default is not None and field.default is not False and "default" not in text:
+        text += f" (default: {field.default})"
+    return text.replace("%", "%%")
+
+
+def add_llm_flags(parser: argparse.ArgumentParser) -> None:
+    """The group of LLM teacher and transcript replay flags."""
+    group = parser.add_argument_group(
+        "LLM teacher (--teacher llm; every --teacher-option of it too) and transcript replay")
+    for name, kind in LLM_FLAGS.items():
+        flag = "--" + name.replace("_", "-")
+        choices = get_args(LLMConfig.model_fields[name].annotation)
+        group.add_argument(flag, type=kind, help=_help(LLMConfig, name),
+                           metavar=_METAVARS.get(name),
+                           choices=choices if name == "response_format" else None)
+    group.add_argument("--transcript", type=Path, metavar="FILE",
+                       help=_help(ReplayConfig, "transcript") + " (--teacher replay)")
+    group.add_argument("--strict", action="store_true", help=_help(ReplayConfig, "strict"))
+
+
+def llm_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The teacher options the LLM and replay flags given on the command line set."""
+    options: dict[str, Any] = {}
+    for key in (*LLM_FLAGS, *REPLAY_FLAGS):
+        value = getattr(args, key)
+        if value is not None and value is not False:
+            options[key] = str(value) if isinstance(value, Path) else value
+    return options

@@ -16,16 +16,31 @@ from acl_llm.teachers.replay import ReplayConfig
 
 #: LLMConfig fields with a flag of their own (``--api-base`` for ``api_base``), and type.
 LLM_FLAGS: dict[str, type] = {
-    "model": str, "api_base": str, "temperature": float, "max_tokens": int,
-    "timeout": float, "response_format": str, "prompts": Path,
-    "gguf": Path, "ctx": int, "gpu_layers": int, "chat_format": str,
+    "model": str,
+    "api_base": str,
+    "temperature": float,
+    "max_tokens": int,
+    "timeout": float,
+    "response_format": str,
+    "prompts": Path,
+    "gguf": Path,
+    "ctx": int,
+    "gpu_layers": int,
+    "chat_format": str,
 }
 #: ReplayConfig fields with a flag of their own.
 REPLAY_FLAGS = ("transcript", "strict")
-_METAVARS = {"prompts": "DIR", "gguf": "FILE", "ctx": "N", "gpu_layers": "N",
-             "chat_format": "NAME", "transcript": "FILE"}
-_EXAMPLES = {"model": "; e.g. gpt-4o-mini, ollama_chat/NAME, openai/NAME with --api-base, "
-             "mock/rules"}
+_METAVARS = {
+    "prompts": "DIR",
+    "gguf": "FILE",
+    "ctx": "N",
+    "gpu_layers": "N",
+    "chat_format": "NAME",
+    "transcript": "FILE",
+}
+_EXAMPLES = {
+    "model": "; e.g. gpt-4o-mini, ollama_chat/NAME, openai/NAME with --api-base, mock/rules"
+}
 
 
 class DefaultsFormatter(argparse.HelpFormatter):
@@ -33,8 +48,12 @@ class DefaultsFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help
-        if (text and "default" not in text and action.default not in (None, False, [])
-                and action.default is not argparse.SUPPRESS):
+        if (
+            text
+            and "default" not in text
+            and action.default not in (None, False, [])
+            and action.default is not argparse.SUPPRESS
+        ):
             text += " (default: %(default)s)"
         return text
 
@@ -50,15 +69,24 @@ def _help(config: type[Any], name: str) -> str:
 def add_llm_flags(parser: argparse.ArgumentParser) -> None:
     """The group of LLM teacher and transcript replay flags."""
     group = parser.add_argument_group(
-        "LLM teacher (--teacher llm; every --teacher-option of it too) and transcript replay")
+        "LLM teacher (--teacher llm; every --teacher-option of it too) and transcript replay"
+    )
     for name, kind in LLM_FLAGS.items():
         flag = "--" + name.replace("_", "-")
         choices = get_args(LLMConfig.model_fields[name].annotation)
-        group.add_argument(flag, type=kind, help=_help(LLMConfig, name),
-                           metavar=_METAVARS.get(name),
-                           choices=choices if name == "response_format" else None)
-    group.add_argument("--transcript", type=Path, metavar="FILE",
-                       help=_help(ReplayConfig, "transcript") + " (--teacher replay)")
+        group.add_argument(
+            flag,
+            type=kind,
+            help=_help(LLMConfig, name),
+            metavar=_METAVARS.get(name),
+            choices=choices if name == "response_format" else None,
+        )
+    group.add_argument(
+        "--transcript",
+        type=Path,
+        metavar="FILE",
+        help=_help(ReplayConfig, "transcript") + " (--teacher replay)",
+    )
     group.add_argument("--strict", action="store_true", help=_help(ReplayConfig, "strict"))
 
 

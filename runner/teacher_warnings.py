@@ -43,8 +43,12 @@ def _params(params: Mapping[str, float]) -> str:
     return ", ".join(f"{k}={v:g}" for k, v in params.items())
 
 
-def warnings(curriculum: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
-             steps_per_env: int, who: str) -> list[dict[str, Any]]:
+def warnings(
+    curriculum: Sequence[Mapping[str, Any]],
+    summary: Mapping[str, Any],
+    steps_per_env: int,
+    who: str,
+) -> list[dict[str, Any]]:
     """The warnings about one chunk teacher's run (``who`` names it in the messages)."""
     points: Counter[str] = Counter()
     for stage in curriculum:
@@ -55,24 +59,42 @@ def warnings(curriculum: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]
         total = sum(points.values())
         env = _params(json.loads(key))
         if len(points) == 1:
-            found.append({"kind": "one_environment", "share": 1.0, "message":
-                          f"{who}: the curriculum holds one environment ({env})"})
+            found.append(
+                {
+                    "kind": "one_environment",
+                    "share": 1.0,
+                    "message": f"{who}: the curriculum holds one environment ({env})",
+                }
+            )
         elif top / total >= SAME_SHARE:
-            found.append({"kind": "same_environment", "share": top / total, "message":
-                          f"{who}: {top} of {total} decision points ({top / total:.0%}) "
-                          f"chose one environment ({env})"})
+            found.append(
+                {
+                    "kind": "same_environment",
+                    "share": top / total,
+                    "message": f"{who}: {top} of {total} decision points ({top / total:.0%}) "
+                    f"chose one environment ({env})",
+                }
+            )
     decisions, fallbacks = summary.get("llm_decisions") or 0, summary.get("llm_fallbacks") or 0
     if decisions and fallbacks / decisions >= FALLBACK_SHARE:
-        found.append({"kind": "fallbacks", "share": fallbacks / decisions, "message":
-                      f"{who}: {fallbacks} of {decisions} decisions "
-                      f"({fallbacks / decisions:.0%}) were fallbacks (no valid answer: the "
-                      f"environment was kept)"})
+        found.append(
+            {
+                "kind": "fallbacks",
+                "share": fallbacks / decisions,
+                "message": f"{who}: {fallbacks} of {decisions} decisions "
+                f"({fallbacks / decisions:.0%}) were fallbacks (no valid answer: the "
+                f"environment was kept)",
+            }
+        )
     return found
 
 
-def run_notes(steps_per_env: int, baseline: str, budget: str,
-              models: Sequence[tuple[str, str, str, Sequence[Mapping[str, Any]],
-                                     Mapping[str, Any]]]) -> dict[str, Any]:
+def run_notes(
+    steps_per_env: int,
+    baseline: str,
+    budget: str,
+    models: Sequence[tuple[str, str, str, Sequence[Mapping[str, Any]], Mapping[str, Any]]],
+) -> dict[str, Any]:
     """``teacher_warnings`` and ``model2_is_model1`` of one comparison, for summary.json.
 
     ``models``: (name, label, decides, curriculum, teacher summary) of Model 1 and Model 2.
@@ -82,18 +104,24 @@ def run_notes(steps_per_env: int, baseline: str, budget: str,
     for name, label, decides, curriculum, summary in models:
         if decides != "chunk" or (name == "model2" and baseline == "random"):
             continue
-        found += [{"model": name, "teacher": label, **w}
-                  for w in warnings(curriculum, summary, steps_per_env, f"{name} ({label})")]
+        found += [
+            {"model": name, "teacher": label, **w}
+            for w in warnings(curriculum, summary, steps_per_env, f"{name} ({label})")
+        ]
     one_env = any(w["model"] == "model1" and w["kind"] == "one_environment" for w in found)
-    return {"teacher_warnings": found,
-            "model2_is_model1": one_env and baseline == "random" and budget == "same"}
+    return {
+        "teacher_warnings": found,
+        "model2_is_model1": one_env and baseline == "random" and budget == "same",
+    }
 
 
 def delta_text(summary: Mapping[str, Any]) -> str:
     """The final line's difference: the number, or why there is none."""
     if summary.get("model2_is_model1"):
-        return (f"delta: {SAME_RUN} (Model 1 trained on one environment; its random order "
-                f"is the same run)")
+        return (
+            f"delta: {SAME_RUN} (Model 1 trained on one environment; its random order "
+            f"is the same run)"
+        )
     return f"delta: {summary['delta_mean_return']:+.2f}"
 
 
@@ -101,8 +129,8 @@ def messages(summary: Mapping[str, Any]) -> list[str]:
     """Every warning of a summary.json: one comparison's, or each seed's (``--seeds``)."""
     per_seed = summary.get("per_seed") or []
     return [w["message"] for w in summary.get("teacher_warnings", [])] + [
-        f"seed {p['seed']}: {w['message']}" for p in per_seed
-        for w in p.get("teacher_warnings", [])]
+        f"seed {p['seed']}: {w['message']}" for p in per_seed for w in p.get("teacher_warnings", [])
+    ]
 
 
 def print_warnings(summary: Mapping[str, Any], file: IO[str] | None = None) -> None:
@@ -115,12 +143,17 @@ def report_lines(summary: Mapping[str, Any]) -> list[str]:
     """report.md's difference line (or why there is none) and its warnings."""
     lines = []
     if summary.get("model2_is_model1"):
-        lines += ["", "**Model 2 is Model 1**: Model 1 trained on one environment, so "
-                  "Model 2 (its environments in random order, the same budget) is the same "
-                  "run again; the difference of their returns measures nothing."]
+        lines += [
+            "",
+            "**Model 2 is Model 1**: Model 1 trained on one environment, so "
+            "Model 2 (its environments in random order, the same budget) is the same "
+            "run again; the difference of their returns measures nothing.",
+        ]
     elif "delta_mean_return" in summary:
-        lines += ["", f"Model 1 - Model 2 mean test return: "
-                  f"**{summary['delta_mean_return']:+.2f}**"]
+        lines += [
+            "",
+            f"Model 1 - Model 2 mean test return: **{summary['delta_mean_return']:+.2f}**",
+        ]
     return lines + warning_lines(summary)
 
 
@@ -129,30 +162,37 @@ def warning_lines(summary: Mapping[str, Any]) -> list[str]:
     found = messages(summary)
     if not found:
         return []
-    return ["", f"**{MARK} Teacher warnings**: the teacher may not have read the training "
-            "reports.", "", *(f"- {text}" for text in found)]
+    return [
+        "",
+        f"**{MARK} Teacher warnings**: the teacher may not have read the training reports.",
+        "",
+        *(f"- {text}" for text in found),
+    ]
 
 
 # -- studies ------------------------------------------------------------------------------
 
+
 def group_notes(run_dirs: Sequence[Path]) -> dict[str, Any]:
     """Per seed of a study group: its warnings and whether Model 2 was Model 1."""
     summaries = [read_json(Path(d) / "summary.json") for d in run_dirs]
-    return {"teacher_warnings": [s.get("teacher_warnings", []) for s in summaries],
-            "model2_is_model1": [bool(s.get("model2_is_model1")) for s in summaries]}
+    return {
+        "teacher_warnings": [s.get("teacher_warnings", []) for s in summaries],
+        "model2_is_model1": [bool(s.get("model2_is_model1")) for s in summaries],
+    }
 
 
 def marked(group: Mapping[str, Any], seed_index: int | None = None) -> str:
     """A study group's label, marked when (one of) its runs has warnings."""
     found = group.get("teacher_warnings") or []
-    runs = found if seed_index is None else found[seed_index:seed_index + 1]
+    runs = found if seed_index is None else found[seed_index : seed_index + 1]
     return f"{group['label']} {MARK}" if any(runs) else str(group["label"])
 
 
 def same_run(group: Mapping[str, Any], seed_index: int | None = None) -> bool:
     """True when Model 2 was Model 1 in every run of the group (or in the one seed)."""
     same = group.get("model2_is_model1") or []
-    runs = same if seed_index is None else same[seed_index:seed_index + 1]
+    runs = same if seed_index is None else same[seed_index : seed_index + 1]
     return bool(runs) and all(runs)
 
 
@@ -169,15 +209,26 @@ def study_lines(groups: Sequence[Mapping[str, Any]]) -> list[str]:
     """study.md's section listing every warning, by group and seed (none: no lines)."""
     lines = []
     for g in groups:
-        for seed, found, same in zip(g["seeds"], g.get("teacher_warnings") or [],
-                                     g.get("model2_is_model1") or [], strict=False):
+        for seed, found, same in zip(
+            g["seeds"],
+            g.get("teacher_warnings") or [],
+            g.get("model2_is_model1") or [],
+            strict=False,
+        ):
             texts = [w["message"] for w in found] + (
                 ["Model 2 is Model 1 (one environment in random order is the same run)"]
-                if same else [])
+                if same
+                else []
+            )
             lines += [f"- {g['label']}, seed {seed}: {text}" for text in texts]
     if not lines:
         return []
-    return [f"## {MARK} Teacher warnings", "",
-            f"Rows marked {MARK} hold runs whose teacher may not have read the training "
-            "reports; a difference is not reported where Model 2 was Model 1.", "",
-            *lines, ""]
+    return [
+        f"## {MARK} Teacher warnings",
+        "",
+        f"Rows marked {MARK} hold runs whose teacher may not have read the training "
+        "reports; a difference is not reported where Model 2 was Model 1.",
+        "",
+        *lines,
+        "",
+    ]

@@ -4,8 +4,10 @@ These tests need the ``[local]`` extra (CI installs it); without it they are ski
 except the one that checks the message a user without the extra gets.
 """
 
+import hashlib
 import json
 import os
+import re
 import signal
 import threading
 import time
@@ -15,6 +17,7 @@ import pytest
 from acl_llm.envs import get_family
 from acl_llm.runner import local_llm
 from acl_llm.runner.cli import main
+from acl_llm.teachers.llm import LLMConfig
 
 needs_local = pytest.mark.skipif(not local_llm.local_model_installed(),
                                  reason="the [local] extra is not installed")
@@ -72,6 +75,67 @@ def test_compare_with_the_local_model(tmp_path):
         assert e["completion_tokens"] > 0 and e["raw"]
         assert e["response_format"] == "json_object_schema"
     assert "llama" in (out / "local_llm.log").read_text().lower()
+    # config.json names the model behind 'local': the shipped file, the server's chat format
+    resolved = json.loads((out / "config.json").read_text())["resolved"]["model1"]
+    shipped = local_llm.embedded_model_path()
+    assert resolved["gguf"] == local_llm.file_facts(shipped)
+    assert resolved["gguf"]["name"] == shipped.name and len(resolved["gguf"]["sha256"]) == 64
+    assert resolved["chat_format"] == "llama-2"  # the file holds no chat template
+    assert resolved["served_as"] == info["model"] and resolved["ctx"] == 4096
+
+
+@needs_local
+def test_compare_serves_a_gguf_file_given_with_its_settings(tmp_path):
+    out = tmp_path / "run"
+    shipped = local_llm.embedded_model_path()
+    assert main([*TINY, "--gguf", str(shipped), "--ctx", "2048", "--chat-format", "gemma",
+                 "--out", str(out)]) == 0
+    check_run_dir(out)
+    resolved = json.loads((out / "config.json").read_text())["resolved"]["model1"]
+    assert resolved["gguf"] == {"name": shipped.name, "size": shipped.stat().st_size,
+                                "sha256": hashlib.sha256(shipped.read_bytes()).hexdigest()}
+    assert (resolved["chat_format"], resolved["ctx"]) == ("gemma", 2048)
+    assert re.search(r"n_ctx\s+= 2048", (out / "local_llm.log").read_text())
+    assert json.loads((out / "local_llm.json").read_text())["chat_format"] == "gemma"
+    header = records(out / "model1" / "transcript.jsonl")[0]
+    assert header["model"] == f"openai/{local_llm.LOCAL_ALIAS}"
+
+
+@pytest.mark.parametrize("content", [None, b"", b"GGU", b"not a model at all"])
+def test_a_missing_or_non_gguf_file_is_refused_before_anything_is_written(
+        tmp_path, capsys, content):
+    bad = tmp_path / "model.gguf"
+    if content is not None:
+        bad.write_bytes(content)
+    out = tmp_path / "run"
+    assert main([*TINY, "--gguf", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "gguf" in err and ("no such file" in err if content is None else "not a GGUF" in err)
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == (
+        [] if content is None else ["model.gguf"])
+
+
+def test_local_settings_need_model_local(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TINY, "--model", "mock/rules", "--ctx", "2048", "--out", str(out)]) == 2
+    assert "ctx: settings of model 'local'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_teachers_sharing_the_server_must_agree_on_its_settings():
+    a = LLMConfig(ctx=2048)
+    assert local_llm.ServerSettings.common([a, a]).ctx == 2048
+    assert local_llm.ServerSettings.common([]) == local_llm.ServerSettings()
+    with pytest.raises(ValueError, match="same gguf, ctx"):
+        local_llm.ServerSettings.common([a, LLMConfig(ctx=1024)])
+
+
+def test_the_chat_format_the_server_reports():
+    assert local_llm.chat_format_in_log("x\nUsing fallback chat format: llama-2\n") == "llama-2"
+    assert local_llm.chat_format_in_log("Guessed chat format: chatml") == "chatml"
+    assert local_llm.chat_format_in_log("Using gguf chat template: {{ x }}") == \
+        "chat_template.default"
+    assert local_llm.chat_format_in_log("nothing said") is None
 
 
 @needs_local

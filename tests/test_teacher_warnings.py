@@ -13,9 +13,25 @@ from acl_llm.runner.teacher_warnings import SAME_RUN, run_notes, warnings
 A = {"gravity": -10.0, "wind_power": 0.0, "turbulence_power": 0.0}
 B = {"gravity": -6.0, "wind_power": 10.0, "turbulence_power": 1.0}
 #: Two decision points of 500 steps, two test envs of two episodes: seconds per run.
-TINY = ["--preset", "smoke", "--total-steps", "1000", "--steps-per-env", "500",
-        "--n-envs", "2", "--eval-every", "500", "--eval-episodes", "1",
-        "--test-envs", "2", "--test-episodes", "2", "--quiet"]
+TINY = [
+    "--preset",
+    "smoke",
+    "--total-steps",
+    "1000",
+    "--steps-per-env",
+    "500",
+    "--n-envs",
+    "2",
+    "--eval-every",
+    "500",
+    "--eval-episodes",
+    "1",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+    "--quiet",
+]
 ONE_ENV = json.dumps([{"params": A, "steps": 1000}])
 #: An LLM mock whose every answer is invalid: every decision a fallback, one environment.
 BROKEN = "mock/rules?fail=invalid_json"
@@ -34,8 +50,7 @@ def test_one_environment() -> None:
 
 def test_same_environment_from_nine_decision_points_in_ten() -> None:
     # decision points: a stage of S steps counts ceil(S / P_feedback)
-    nine = [{"params": A, "steps": 4000}, {"params": B, "steps": 500},
-            {"params": A, "steps": 450}]
+    nine = [{"params": A, "steps": 4000}, {"params": B, "steps": 500}, {"params": A, "steps": 450}]
     assert kinds(warnings(nine, {}, 500, "m")) == ["same_environment"]
     assert warnings(nine, {}, 500, "m")[0]["share"] == pytest.approx(0.9)
     eight = [{"params": A, "steps": 4000}, {"params": B, "steps": 1000}]
@@ -55,27 +70,44 @@ def test_which_models_are_judged_and_when_model2_is_model1() -> None:
     two = [{"params": A, "steps": 500}, {"params": B, "steps": 500}]
 
     def notes(baseline: str, budget: str, decides1: str = "chunk", c2=one) -> dict:
-        return run_notes(500, baseline, budget, [("model1", "t", decides1, one, {}),
-                                                 ("model2", "b", "chunk", c2, {})])
+        return run_notes(
+            500,
+            baseline,
+            budget,
+            [("model1", "t", decides1, one, {}), ("model2", "b", "chunk", c2, {})],
+        )
 
     same = notes("random", "same")
     assert same["model2_is_model1"] and [w["model"] for w in same["teacher_warnings"]] == [
-        "model1"]  # the random order of Model 1's environments is not judged on its own
+        "model1"
+    ]  # the random order of Model 1's environments is not judged on its own
     assert not notes("random", "fixed")["model2_is_model1"]  # Model 2 trains fewer steps
-    assert notes("random", "same", "episode") == {"teacher_warnings": [],
-                                                  "model2_is_model1": False}
+    assert notes("random", "same", "episode") == {"teacher_warnings": [], "model2_is_model1": False}
     other = notes("rules", "same", c2=two)  # a teacher as baseline is judged, not a replay
     assert not other["model2_is_model1"]
     assert [w["model"] for w in other["teacher_warnings"]] == ["model1"]
-    assert [w["model"] for w in notes("rules", "same")["teacher_warnings"]] == [
-        "model1", "model2"]
+    assert [w["model"] for w in notes("rules", "same")["teacher_warnings"]] == ["model1", "model2"]
 
 
 def test_compare_with_a_one_environment_replay_says_model2_is_model1(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
-    assert cli.main(["compare", *TINY, "--teacher", "replay", "--teacher-option",
-                     f"stages={ONE_ENV}", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "compare",
+                *TINY,
+                "--teacher",
+                "replay",
+                "--teacher-option",
+                f"stages={ONE_ENV}",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     final = captured.out.splitlines()[0]
     assert SAME_RUN in final and "delta: +" not in final and "delta: -" not in final
@@ -90,12 +122,26 @@ def test_compare_with_a_one_environment_replay_says_model2_is_model1(
     assert "resolved" not in json.loads((out / "config.json").read_text())  # no LLM
 
 
-def test_a_varied_curriculum_has_no_warning(tmp_path: Path,
-                                            capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_varied_curriculum_has_no_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     stages = json.dumps([{"params": A, "steps": 500}, {"params": B, "steps": 500}])
-    assert cli.main(["compare", *TINY, "--teacher", "replay", "--teacher-option",
-                     f"stages={stages}", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "compare",
+                *TINY,
+                "--teacher",
+                "replay",
+                "--teacher-option",
+                f"stages={stages}",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert "warning:" not in captured.err and "delta: " in captured.out
     summary = json.loads((out / "summary.json").read_text())
@@ -104,10 +150,26 @@ def test_a_varied_curriculum_has_no_warning(tmp_path: Path,
 
 
 def test_an_llm_whose_answers_all_fail_is_flagged_and_its_run_resumes(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
-    assert cli.main(["compare", *TINY, "--teacher", "llm", "--model", BROKEN,
-                     "--teacher-option", "repair_attempts=0", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "compare",
+                *TINY,
+                "--teacher",
+                "llm",
+                "--model",
+                BROKEN,
+                "--teacher-option",
+                "repair_attempts=0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "2 of 2 decisions (100%) were fallbacks" in err
     summary = json.loads((out / "summary.json").read_text())
@@ -118,12 +180,24 @@ def test_an_llm_whose_answers_all_fail_is_flagged_and_its_run_resumes(
     assert cli.main(["resume", str(out), "--quiet"]) == 0  # config.json reads back
 
 
-def test_study_marks_the_rows_of_a_constant_teacher(tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_study_marks_the_rows_of_a_constant_teacher(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "study"
-    argv = ["study", *TINY, "--teachers", "llm,dr", "--seeds", "0-1", "--out", str(out),
-            "--teacher-option", f"llm.model={BROKEN}", "--teacher-option",
-            "llm.repair_attempts=0"]
+    argv = [
+        "study",
+        *TINY,
+        "--teachers",
+        "llm,dr",
+        "--seeds",
+        "0-1",
+        "--out",
+        str(out),
+        "--teacher-option",
+        f"llm.model={BROKEN}",
+        "--teacher-option",
+        "llm.repair_attempts=0",
+    ]
     assert cli.main(argv) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("llm ⚠:") and lines[0].endswith(SAME_RUN)
@@ -146,10 +220,20 @@ def test_help_names_the_defaults(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         cli.main(["compare", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    for expected in ("(default: local)", "(default: 0.2)", "(default: 512)",
-                     "(default: 60.0)", "(default: auto)", "(default: 4096)",
-                     "(default: rules)", "(default: random)", "(default: paper-50k)",
-                     "shipped Gemma 3 270M", "--gguf FILE", "--chat-format NAME",
-                     "--gpu-layers N"):
+    for expected in (
+        "(default: local)",
+        "(default: 0.2)",
+        "(default: 512)",
+        "(default: 60.0)",
+        "(default: auto)",
+        "(default: 4096)",
+        "(default: rules)",
+        "(default: random)",
+        "(default: paper-50k)",
+        "shipped Gemma 3 270M",
+        "--gguf FILE",
+        "--chat-format NAME",
+        "--gpu-layers N",
+    ):
         assert expected in text, expected
     assert "mock/rules (default)" not in text

@@ -347,10 +347,11 @@ def compare_many(
 
 def _config_record(config: RunConfig, server: local_llm.Serving) -> dict[str, Any]:
     """config.json: the settings, and the models the LLM teachers reach (`RESOLVED`)."""
-    resolved = {name: found for name, teacher, options in (
-        ("model1", config.teacher, config.teacher_options),
-        ("model2", config.baseline, config.baseline_options)) if teacher != "random"
-        and (found := server.resolved(teacher, options)) is not None}
+    teachers = {"model1": (config.teacher, config.teacher_options)}
+    if config.baseline != "random":
+        teachers["model2"] = (config.baseline, config.baseline_options)
+    resolved = {name: server.resolved(*teacher) for name, teacher in teachers.items()}
+    resolved = {name: found for name, found in resolved.items() if found is not None}
     data = config.model_dump(mode="json")
     return {**data, RESOLVED: resolved} if resolved else data
 

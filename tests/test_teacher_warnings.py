@@ -37,6 +37,11 @@ ONE_ENV = json.dumps([{"params": A, "steps": 1000}])
 BROKEN = "mock/rules?fail=invalid_json"
 
 
+def compare(out: Path, teacher: str, option: str, *extra: str) -> int:
+    argv = ["compare", *TINY, "--teacher", teacher, "--teacher-option", option, *extra]
+    return cli.main([*argv, "--out", str(out)])
+
+
 def kinds(found: list[dict]) -> list[str]:
     return [w["kind"] for w in found]
 
@@ -93,21 +98,7 @@ def test_compare_with_a_one_environment_replay_says_model2_is_model1(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "run"
-    assert (
-        cli.main(
-            [
-                "compare",
-                *TINY,
-                "--teacher",
-                "replay",
-                "--teacher-option",
-                f"stages={ONE_ENV}",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert compare(out, "replay", f"stages={ONE_ENV}") == 0
     captured = capsys.readouterr()
     final = captured.out.splitlines()[0]
     assert SAME_RUN in final and "delta: +" not in final and "delta: -" not in final
@@ -127,21 +118,7 @@ def test_a_varied_curriculum_has_no_warning(
 ) -> None:
     out = tmp_path / "run"
     stages = json.dumps([{"params": A, "steps": 500}, {"params": B, "steps": 500}])
-    assert (
-        cli.main(
-            [
-                "compare",
-                *TINY,
-                "--teacher",
-                "replay",
-                "--teacher-option",
-                f"stages={stages}",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert compare(out, "replay", f"stages={stages}") == 0
     captured = capsys.readouterr()
     assert "warning:" not in captured.err and "delta: " in captured.out
     summary = json.loads((out / "summary.json").read_text())
@@ -153,23 +130,7 @@ def test_an_llm_whose_answers_all_fail_is_flagged_and_its_run_resumes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "run"
-    assert (
-        cli.main(
-            [
-                "compare",
-                *TINY,
-                "--teacher",
-                "llm",
-                "--model",
-                BROKEN,
-                "--teacher-option",
-                "repair_attempts=0",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert compare(out, "llm", "repair_attempts=0", "--model", BROKEN) == 0
     err = capsys.readouterr().err
     assert "2 of 2 decisions (100%) were fallbacks" in err
     summary = json.loads((out / "summary.json").read_text())
@@ -237,3 +198,17 @@ def test_help_names_the_defaults(capsys: pytest.CaptureFixture[str]) -> None:
     ):
         assert expected in text, expected
     assert "mock/rules (default)" not in text
+
+
+def test_compare_over_seeds_lists_each_seed_s_warnings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "seeds"
+    assert compare(out, "replay", f"stages={ONE_ENV}", "--seeds", "0-1", "--workers", "1") == 0
+    err = capsys.readouterr().err
+    for seed in (0, 1):
+        assert f"warning: seed {seed}: model1 (replay): the curriculum holds one" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert [p["model2_is_model1"] for p in summary["per_seed"]] == [True, True]
+    report = (out / "report.md").read_text()
+    assert report.count(f"| {SAME_RUN} |") == 2 and "Teacher warnings" in report

@@ -74,7 +74,8 @@ def check_complete(out: Path, result: dict) -> None:
             summary = read(out / run / "summary.json")
             assert g["model1"]["mean_return"]["per_seed"][i] == summary["model1"]["mean_return"]
             assert g["config"]["total_steps"] == 1000 and g["config"]["dqn"]["eval_every"] == 500
-    assert "| smoke/rules | random order | 2 |" in (out / "study.md").read_text()
+    # two decision points of 500 steps: the rules keep their first environment (flagged)
+    assert "| smoke/rules ⚠ | random order | 2 |" in (out / "study.md").read_text()
     assert (out / "study_returns.png").stat().st_size > 0
 
 

@@ -23,9 +23,10 @@ from pydantic import ValidationError
 from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.teachers import TeacherError
 
-from . import report, rundir
+from . import report, rundir, teacher_warnings
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
-from .config import PRESETS, RunConfig, resolve
+from .config import PRESETS, RunConfig, load_run_config, resolve
+from .llm_flags import DefaultsFormatter, add_llm_flags, llm_options
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
 
@@ -35,10 +36,6 @@ log = logging.getLogger("acl_llm")
 USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
                 OSError, LocalModelError)
 
-
-#: compare flags passed on as teacher options when given.
-LLM_FLAGS = ("model", "api_base", "temperature", "max_tokens", "timeout", "response_format",
-             "prompts", "transcript", "strict")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -58,6 +55,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
     p.add_argument("--learner", help="registered learner (default fast-dqn)")
+    p.epilog = "Run settings left unset (--seed to --learner) take the --preset's values."
     _add_process(p)
 
 
@@ -71,26 +69,14 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
     _add_common(c)
-    c.add_argument("--teacher", default="rules")
+    c.add_argument("--teacher", default="rules", help="teacher of Model 1")
     c.add_argument("--teacher-option", action="append", default=[], metavar="KEY=JSON",
                    help="a teacher setting, e.g. harder_step=0.2 (repeatable)")
-    c.add_argument("--baseline", default="random")
+    c.add_argument("--baseline", default="random", help="Model 2: random (Model 1's "
+                   "environments in random order) or a teacher")
     c.add_argument("--baseline-budget", choices=["same", "fixed"])
     c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
-    llm = c.add_argument_group("LLM teacher (--teacher llm) and transcript replay")
-    llm.add_argument("--model", help="litellm model string, e.g. gpt-4o-mini, "
-                     "ollama_chat/NAME, openai/NAME with --api-base, mock/rules (default)")
-    llm.add_argument("--api-base", help="URL of an OpenAI-compatible server")
-    llm.add_argument("--temperature", type=float)
-    llm.add_argument("--max-tokens", type=int, help="answer length cap")
-    llm.add_argument("--timeout", type=float, help="seconds per request")
-    llm.add_argument("--response-format",
-                     choices=["auto", "json_schema", "json_object_schema", "json_object", "none"])
-    llm.add_argument("--prompts", type=Path, help="directory of the five prompt templates")
-    llm.add_argument("--transcript", type=Path,
-                     help="transcript.jsonl of an LLM run, for --teacher replay")
-    llm.add_argument("--strict", action="store_true",
-                     help="replay: fail when a rebuilt prompt differs from the recorded one")
+    add_llm_flags(c)
     c.add_argument("--seeds", help="several seeds trained together, e.g. 0-4 or 1,3,7: "
                    "OUT/seed-S/ per seed, OUT/summary.json with 95 %% intervals")
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
@@ -136,6 +122,8 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
+    for command in sub.choices.values():
+        command.formatter_class = DefaultsFormatter
     return ap
 
 
@@ -193,10 +181,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     options = _options(args.teacher_option)
     if args.curriculum is not None:
         options["curriculum"] = str(args.curriculum)
-    for key in LLM_FLAGS:
-        value = getattr(args, key)
-        if value is not None and value is not False:
-            options[key] = str(value) if isinstance(value, Path) else value
+    options.update(llm_options(args))
     overrides.update(teacher=args.teacher, teacher_options=options, baseline=args.baseline,
                      baseline_budget=args.baseline_budget,
                      baseline_options=_options(args.baseline_option))
@@ -214,14 +199,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
-          f"delta: {summary['delta_mean_return']:+.2f}")
+          f"{teacher_warnings.delta_text(summary)}")
     print(f"report: {out / 'report.md'}")
+    teacher_warnings.print_warnings(summary)
 
 
 def _run_config(run_dir: Path) -> RunConfig:
     """The configuration a run directory was written with."""
     try:
-        return RunConfig.model_validate(rundir.read_json(run_dir / "config.json"))
+        return load_run_config(rundir.read_json(run_dir / "config.json"))
     except FileNotFoundError:
         raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
 
@@ -279,6 +265,7 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
     interval = f"  95% CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
     print(f"delta: {summary['delta_mean_return']:+.2f}{interval}  ({len(seeds)} seeds)")
     print(f"report: {out / 'report.md'}")
+    teacher_warnings.print_warnings(summary)
     return 0
 
 
@@ -362,10 +349,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        d = g["difference"]["mean_return"]
-        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
-        print(f"{g['label']}: {g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
-              f"{g['model2']['mean_return']['mean']:.2f}  difference {d['mean']:+.2f} (p={p})")
+        print(f"{teacher_warnings.marked(g)}: {g['model1']['mean_return']['mean']:.2f}  "
+              f"{g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
+              f"{teacher_warnings.group_difference(g)}")
     print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
     return 0
 
@@ -431,11 +417,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(grid, spec, args.out, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        d = g["difference"]["mean_return"]
-        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
-        print(f"{g['label']} ({len(g['seeds'])} seeds): {g['model1']['mean_return']['mean']:.2f}"
-              f"  {g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
-              f"difference {d['mean']:+.2f} (p={p})")
+        print(f"{teacher_warnings.marked(g)} ({len(g['seeds'])} seeds): "
+              f"{g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
+              f"{g['model2']['mean_return']['mean']:.2f}  {teacher_warnings.group_difference(g)}")
     print(f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
           f"failed {len(result['failed'])}; report: {args.out / 'study.md'}")
     for failure in result["failed"]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,6 +48,17 @@ METRIC_KEYS = (
 )
 
 
+#: Config keys a run sets itself (the flag that sets each): never a ``--learner-option``.
+RUN_KEYS = {"seed": "--seed", "eval_every": "--eval-every"}
+
+
+def refuse_run_keys(options: Mapping[str, Any]) -> None:
+    """Raise ValueError when ``options`` name a key the run sets itself."""
+    for key, flag in RUN_KEYS.items():
+        if key in options:
+            raise ValueError(f"--learner-option {key}: set by the run, use {flag}")
+
+
 @dataclass
 class TrainJob:
     """One `Learner.train` call: `run` makes it alone, `Learner.train_together` with others."""
@@ -75,6 +86,21 @@ class Learner(ABC):
     @abstractmethod
     def for_env(cls, env: gym.Env, config: Any = None) -> Learner:
         """A learner sized for ``env``'s observation and action spaces."""
+
+    @classmethod
+    def make_config(cls, defaults: Any, options: Mapping[str, Any], seed: int) -> Any:
+        """The config `for_env` takes, from the run's: ``defaults`` (its `DQNConfig`, the
+        paper's settings with the preset's overrides), ``options`` (its
+        ``--learner-option`` pairs) and the learner's ``seed``.
+
+        A bad option raises (pydantic's ValidationError, or ValueError). The default
+        suits learners configured by a `DQNConfig`: options are its fields, on top of
+        ``defaults``; a learner configured otherwise overrides this.
+        """
+        refuse_run_keys(options)
+        if not options:
+            return defaults.model_copy(update={"seed": seed})
+        return type(defaults).model_validate({**defaults.model_dump(), **options, "seed": seed})
 
     @classmethod
     def for_envs(cls, env: gym.Env, configs: Sequence[Any]) -> list[Learner]:

@@ -21,6 +21,7 @@ import torch
 from pydantic import ValidationError
 
 from acl_llm.envs import UnknownNameError, get_family
+from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.teachers import TeacherError
 
 from . import report, rundir
@@ -33,7 +34,7 @@ log = logging.getLogger("acl_llm")
 
 #: Errors that mean "bad input": reported in one line, exit code 2.
 USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
-                OSError, LocalModelError)
+                OSError, LocalModelError, MissingExtraError)
 
 
 #: compare flags passed on as teacher options when given.
@@ -58,6 +59,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
     p.add_argument("--learner", help="registered learner (default fast-dqn)")
+    p.add_argument("--learner-option", action="append", default=[], metavar="KEY=JSON",
+                   help="a learner hyperparameter, e.g. learning_rate=0.0005 (repeatable)")
     _add_process(p)
 
 
@@ -118,6 +121,7 @@ def parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
     b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
+    b.add_argument("--env", help="env family to measure on (default lunar-lander)")
     b.add_argument("--steps", type=int, help="measured steps of each single-run row")
     b.add_argument("--runs", type=int, help="K: runs trained together")
     b.add_argument("--batched-steps", type=int, help="measured steps of each batched run")
@@ -185,6 +189,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     values = {k: getattr(args, k) for k in keys}
     if args.eval_every is not None:
         values["dqn"] = {"eval_every": args.eval_every}
+    if args.learner_option:
+        values["learner_options"] = _options(args.learner_option, "--learner-option")
     return values
 
 
@@ -449,7 +455,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import QUICK, BenchConfig, format_table, rows_json, run_bench
 
     values: dict[str, Any] = dict(QUICK) if args.quick else {}
-    for key in ("steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes"):
+    for key in ("env", "steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
     if args.no_sb3:

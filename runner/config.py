@@ -5,7 +5,14 @@ from __future__ import annotations
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    model_serializer,
+    model_validator,
+)
 
 from acl_llm.learners import DQNConfig
 
@@ -37,6 +44,17 @@ class RunConfig(BaseModel):
     )
     learner: str = Field("fast-dqn", description="registered learner (double-dqn: autograd)")
     dqn: DQNConfig = Field(default_factory=DQNConfig)
+    learner_options: dict[str, Any] = Field(
+        default_factory=dict, description="--learner-option pairs, checked by the learner"
+    )
+
+    @model_serializer(mode="wrap")
+    def _drop_empty_options(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # config.json of a run without learner options stays as it was before they existed
+        data = handler(self)
+        if not self.learner_options:
+            data.pop("learner_options", None)
+        return data
 
     @model_validator(mode="after")
     def _budget_fits(self) -> RunConfig:
@@ -91,4 +109,8 @@ def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
             values["dqn"] = {**values.get("dqn", {}), **value}
         elif value is not None:
             values[key] = value
-    return RunConfig.model_validate(values)
+    config = RunConfig.model_validate(values)
+    from .registry import learner_config  # the registry imports this module
+
+    learner_config(config)  # an unknown learner or a bad learner option fails here
+    return config

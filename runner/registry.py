@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 
 from acl_llm.envs import Registry
@@ -12,12 +14,18 @@ from .config import RunConfig
 LEARNERS: Registry[type[Learner]] = Registry("learner", "acl_llm.learners")
 
 
+def learner_config(config: RunConfig, seed: int | None = None) -> Any:
+    """The configured learner's own config: the run's ``dqn`` settings and
+    ``learner_options`` through `Learner.make_config` (seeded from the run's seed)."""
+    cls = LEARNERS.get(config.learner)
+    seed = config.seeds()["learner"] if seed is None else seed
+    return cls.make_config(config.dqn, config.learner_options, seed)
+
+
 def make_learner(config: RunConfig, env: gym.Env) -> Learner:
     """The configured learner, sized for ``env`` and seeded from the run's seed."""
     cls = LEARNERS.get(config.learner)
-    seed = config.seeds()["learner"]
-    learner_config = config.dqn.model_copy(update={"seed": seed})
-    return cls.for_env(env, learner_config)  # type: ignore[attr-defined]
+    return cls.for_env(env, learner_config(config))
 
 
 def make_learners(configs: list[RunConfig], env: gym.Env) -> list[Learner]:
@@ -27,5 +35,4 @@ def make_learners(configs: list[RunConfig], env: gym.Env) -> list[Learner]:
     if len(names) != 1:
         raise ValueError(f"runs trained together must use one learner, got {sorted(names)}")
     cls = LEARNERS.get(configs[0].learner)
-    learner_configs = [c.dqn.model_copy(update={"seed": c.seeds()["learner"]}) for c in configs]
-    return cls.for_envs(env, learner_configs)
+    return cls.for_envs(env, [learner_config(c) for c in configs])

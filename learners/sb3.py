@@ -1,0 +1,325 @@
+"""Stable-Baselines3 DQN and PPO as `Learner`s: ``sb3-dqn`` and ``sb3-ppo``.
+
+Behind the optional ``[sb3]`` extra: this module imports SB3 only when a learner is
+built, so the registry lists these learners without it and building one says which
+extra to install.
+
+How the contract maps onto SB3:
+
+* the model's one environment is a `_Slot` that holds the env `train` was given;
+  a new env is put into the slot and SB3 resets it (a fresh episode), the same env
+  goes on with the running episode (``learn(..., reset_num_timesteps=False)``), and
+  an episode hook (episode teachers) may swap the env at an episode end, before SB3
+  resets it. Weights, optimizer, replay memory or half-filled rollout carry over;
+* each `train` takes exactly the steps asked for (`sb3_algos`); metrics rows come from
+  a callback at every ``eval_every``-th step (`sb3_callback.RunnerCallback`);
+* SB3 draws from the global generators of ``random``, NumPy and torch. Each learner
+  keeps its own copy of their states and swaps it in around its SB3 calls, so
+  learners trained side by side (``--seeds``) do not disturb one another, the
+  caller's generators are left as they were, and a checkpoint holds them: resume is
+  exact.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import pickle
+import random
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from .base import EpisodeHook, Learner, TrainLog
+from .sb3_config import SB3DQNConfig, SB3PPOConfig, build_config, require_sb3
+
+
+class _Slot(gym.Env):
+    """The environment SB3 sees: the current one of the run, which may change."""
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+        # copies: SB3 seeds and draws from the action space, which must be this run's own
+        self.observation_space = copy.deepcopy(observation_space)
+        self.action_space = copy.deepcopy(action_space)
+        self.inner: gym.Env | None = None
+        self.hook: EpisodeHook | None = None
+        self.episodes: list[tuple[float, int]] = []
+        self.ep_return, self.ep_length = 0.0, 0
+        self.steps = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        assert self.inner is not None
+        self.ep_return, self.ep_length = 0.0, 0
+        return self.inner.reset(seed=seed, options=options)  # SB3 never seeds it: None
+
+    def step(self, action: Any):
+        assert self.inner is not None
+        obs, reward, term, trunc, info = self.inner.step(action)
+        self.steps += 1
+        self.ep_return += float(reward)
+        self.ep_length += 1
+        if term or trunc:
+            self.episodes.append((self.ep_return, self.ep_length))
+            if self.hook is not None:
+                new = self.hook(self.ep_return, self.ep_length)
+                if new is not None:
+                    self.inner = new  # SB3 resets it next: the new env's first episode
+        return obs, reward, term, trunc, info
+
+
+def _seeded_states(seed: int) -> tuple[Any, Any, torch.Tensor]:
+    """States of the generators of ``random``, NumPy and torch seeded with ``seed``
+    (as SB3's ``set_random_seed``), without touching the global ones."""
+    py = random.Random(seed).getstate()
+    np_state = np.random.RandomState(seed % 2**32).get_state()
+    torch_state = torch.Generator().manual_seed(seed).get_state()
+    return py, np_state, torch_state
+
+
+class SB3Learner(Learner):
+    """An SB3 algorithm behind the `Learner` contract (see the module docstring)."""
+
+    name: ClassVar[str]
+    Config: ClassVar[type[SB3DQNConfig] | type[SB3PPOConfig]]
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: Any) -> None:
+        require_sb3()
+        from stable_baselines3.common.logger import Logger
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from .sb3_callback import LossTracker
+
+        self.config = config
+        self._slot = _Slot(observation_space, action_space)
+        self._vec = DummyVecEnv([lambda: self._slot])
+        self._logger = Logger(folder=None, output_formats=[])
+        self._losses = LossTracker()
+        self._rng = _seeded_states(config.seed)
+        self._saved_episode: dict[str, Any] | None = None
+        with self._own_rng():  # the initial weights come from torch's generator
+            self.model = self._build()
+            self.model.set_logger(self._logger)
+            self.model.action_space.seed(config.seed)
+
+    # -- hooks of the two algorithms ---------------------------------------------------
+    def _build(self) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def _algo() -> Any:
+        raise NotImplementedError
+
+    def _memory(self) -> bytes:
+        raise NotImplementedError
+
+    def _set_memory(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    # -- the contract --------------------------------------------------------------------
+    @classmethod
+    def make_config(cls, defaults: Any, options: Mapping[str, Any], seed: int) -> Any:
+        require_sb3()
+        return build_config(cls.Config, defaults, options, seed)
+
+    @classmethod
+    def for_env(cls, env: gym.Env, config: Any = None) -> SB3Learner:
+        return cls(env.observation_space, env.action_space, config or cls.Config())
+
+    @property
+    def step(self) -> int:
+        return self._slot.steps
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, **self.config.model_dump()}
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        actions, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        return np.asarray(actions).reshape(len(obs))
+
+    @contextmanager
+    def _own_rng(self) -> Iterator[None]:
+        outer = random.getstate(), np.random.get_state(), torch.get_rng_state()
+        random.setstate(self._rng[0])
+        np.random.set_state(self._rng[1])
+        torch.set_rng_state(self._rng[2])
+        try:
+            yield
+        finally:
+            self._rng = random.getstate(), np.random.get_state(), torch.get_rng_state()
+            random.setstate(outer[0])
+            np.random.set_state(outer[1])
+            torch.set_rng_state(outer[2])
+
+    def train(
+        self,
+        env: gym.Env,
+        steps: int,
+        *,
+        eval_envs: Sequence[gym.Env] = (),
+        on_episode_end: EpisodeHook | None = None,
+    ) -> TrainLog:
+        from .sb3_callback import RunnerCallback
+
+        log, slot = TrainLog(), self._slot
+        if self._saved_episode is not None:  # after a full load: the saved episode goes on
+            slot.inner = env
+            slot.ep_return = self._saved_episode["return"]
+            slot.ep_length = self._saved_episode["length"]
+            self._saved_episode = None
+        elif env is not slot.inner:
+            slot.inner = env
+            self.model._last_obs = None  # learn() resets the env: a fresh episode
+        slot.hook, slot.episodes = on_episode_end, log.episodes
+        callback = RunnerCallback(
+            self.act, eval_envs, self.config.eval_every, self._losses, log.rows
+        )
+        try:
+            with self._own_rng():
+                self.model.learn(
+                    steps, callback=callback, log_interval=None, reset_num_timesteps=False
+                )
+            self._losses.poll(self.model)  # the last update's loss, before any save
+        finally:
+            slot.hook, slot.episodes = None, []
+        log.steps = steps
+        return log
+
+    # -- persistence -------------------------------------------------------------------
+    def state_dict(self, *, include_memory: bool = True) -> dict[str, Any]:
+        buf = io.BytesIO()
+        self.model.save(buf)
+        state: dict[str, Any] = {
+            "name": self.name,
+            "config": self.config.model_dump(),
+            "model": buf.getvalue(),
+            "rng": self._rng,
+            "action_rng": self.model.action_space.np_random.bit_generator.state,
+            "losses": self._losses.state(),
+        }
+        if include_memory:
+            state["memory"] = self._memory()
+            if self._saved_episode is not None:
+                state["episode"] = dict(self._saved_episode)
+            elif self._slot.inner is not None:
+                state["episode"] = {"return": self._slot.ep_return, "length": self._slot.ep_length}
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("name") != self.name:
+            raise ValueError(
+                f"a saved {state.get('name')!r} learner cannot be loaded into {self.name!r}"
+            )
+        with self._own_rng():  # rebuilding draws initial weights; the saved ones replace them
+            model = self._algo().load(
+                io.BytesIO(state["model"]), env=self._vec, device="cpu", force_reset=False
+            )
+        model.set_logger(self._logger)
+        model.action_space.np_random.bit_generator.state = state["action_rng"]
+        self.model, self._rng = model, state["rng"]
+        if "memory" in state:
+            self._set_memory(state["memory"])
+        self._losses.set_state(state["losses"])
+        self._slot.inner, self._slot.steps = None, int(model.num_timesteps)
+        self._saved_episode = state.get("episode")
+        if self._saved_episode is None:
+            model._last_obs = None  # no running episode saved: the next train starts one
+
+    def save(self, path: Path, *, include_memory: bool = False) -> None:
+        torch.save(self.state_dict(include_memory=include_memory), path)
+
+    def load(self, path: Path) -> None:
+        self.load_state_dict(torch.load(path, weights_only=False))
+
+
+class SB3DQN(SB3Learner):
+    """``sb3-dqn``: Stable-Baselines3 DQN with `SB3DQNConfig` (near the paper's DQN)."""
+
+    name = "sb3-dqn"
+    Config = SB3DQNConfig
+
+    @staticmethod
+    def _algo() -> Any:
+        from .sb3_algos import PiecewiseDQN
+
+        return PiecewiseDQN
+
+    def _build(self) -> Any:
+        c = self.config
+        return self._algo()(
+            "MlpPolicy",
+            self._vec,
+            learning_rate=c.learning_rate,
+            buffer_size=c.buffer_size,
+            learning_starts=c.learning_starts,
+            batch_size=c.batch_size,
+            tau=c.tau,
+            gamma=c.gamma,
+            train_freq=c.train_freq,
+            gradient_steps=c.gradient_steps,
+            target_update_interval=c.target_update_interval,
+            exploration_initial_eps=c.exploration_initial_eps,
+            exploration_final_eps=c.exploration_final_eps,
+            exploration_decay=c.exploration_decay,
+            max_grad_norm=c.max_grad_norm,
+            policy_kwargs={"net_arch": list(c.net_arch)},
+            device="cpu",
+            verbose=0,
+        )
+
+    @property
+    def epsilon(self) -> float:
+        return float(self.model.exploration_rate)
+
+    def _memory(self) -> bytes:
+        buf = io.BytesIO()
+        self.model.save_replay_buffer(buf)
+        return buf.getvalue()
+
+    def _set_memory(self, data: bytes) -> None:
+        self.model.load_replay_buffer(io.BytesIO(data))
+
+
+class SB3PPO(SB3Learner):
+    """``sb3-ppo``: Stable-Baselines3 PPO with `SB3PPOConfig` (SB3 defaults, 16x16)."""
+
+    name = "sb3-ppo"
+    Config = SB3PPOConfig
+
+    @staticmethod
+    def _algo() -> Any:
+        from .sb3_algos import PiecewisePPO
+
+        return PiecewisePPO
+
+    def _build(self) -> Any:
+        c = self.config
+        return self._algo()(
+            "MlpPolicy",
+            self._vec,
+            learning_rate=c.learning_rate,
+            n_steps=c.n_steps,
+            batch_size=c.batch_size,
+            n_epochs=c.n_epochs,
+            gamma=c.gamma,
+            gae_lambda=c.gae_lambda,
+            clip_range=c.clip_range,
+            normalize_advantage=c.normalize_advantage,
+            ent_coef=c.ent_coef,
+            vf_coef=c.vf_coef,
+            max_grad_norm=c.max_grad_norm,
+            policy_kwargs={"net_arch": list(c.net_arch)},
+            device="cpu",
+            verbose=0,
+        )
+
+    def _memory(self) -> bytes:
+        """The rollout being filled (PPO's memory between updates)."""
+        return pickle.dumps(self.model.rollout_buffer)
+
+    def _set_memory(self, data: bytes) -> None:
+        self.model.rollout_buffer = pickle.loads(data)

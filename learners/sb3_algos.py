@@ -37,7 +37,6 @@ class PiecewiseDQN(DQN):
         self.cycle_steps = 0
         self._cycle_done = False
         super().__init__(*args, **kwargs)
-        self.exploration_rate = self.exploration_initial_eps
 
     def collect_rollouts(
         self,
@@ -67,12 +66,17 @@ class PiecewiseDQN(DQN):
         if self._cycle_done:
             super().train(gradient_steps, batch_size)
 
-    def _on_step(self) -> None:
-        super()._on_step()
-        self.exploration_rate = max(
+    @property  # type: ignore[override]
+    def exploration_rate(self) -> float:
+        """The paper's epsilon after ``num_timesteps`` steps: start * decay^steps, floored."""
+        return max(
             self.exploration_final_eps,
             self.exploration_initial_eps * self.exploration_decay**self.num_timesteps,
         )
+
+    @exploration_rate.setter
+    def exploration_rate(self, value: float) -> None:
+        """SB3 sets its linear schedule's value here; the decay above replaces it."""
 
 
 class PiecewisePPO(PPO):

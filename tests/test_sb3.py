@@ -11,13 +11,15 @@ import torch
 
 pytest.importorskip("stable_baselines3")
 
-from acl_llm.learners import METRIC_KEYS, DQNConfig  # noqa: E402
-from acl_llm.learners.sb3 import SB3DQN, SB3PPO, SB3Learner  # noqa: E402
-from acl_llm.runner.checkpoint import RecordingEnv  # noqa: E402
+from acl_llm.learners import METRIC_KEYS, DQNConfig
+from acl_llm.learners.sb3 import SB3DQN, SB3PPO, SB3Learner
+from acl_llm.runner.checkpoint import RecordingEnv
 
 # Small cycles, so that pieces of training cut through rollouts and train_freq cycles.
-OPTIONS = {SB3DQN: {"learning_starts": 200, "train_freq": 4, "buffer_size": 5_000},
-           SB3PPO: {"n_steps": 256, "batch_size": 64, "n_epochs": 2}}
+OPTIONS = {
+    SB3DQN: {"learning_starts": 200, "train_freq": 4, "buffer_size": 5_000},
+    SB3PPO: {"n_steps": 256, "batch_size": 64, "n_epochs": 2},
+}
 BOTH = pytest.mark.parametrize("cls", [SB3DQN, SB3PPO], ids=["sb3-dqn", "sb3-ppo"])
 
 
@@ -84,8 +86,9 @@ def test_a_full_checkpoint_resumes_exactly(cls, family, tmp_path):
     learner.save(tmp_path / "learner.pt", include_memory=True)
     other = make(cls, family, seed=99, eval_every=250)
     other.load(tmp_path / "learner.pt")
-    rebuilt = RecordingEnv.rebuild(lambda seed: family.make(
-        family.params(family.default_params), seed), e.snapshot())
+    rebuilt = RecordingEnv.rebuild(
+        lambda seed: family.make(family.params(family.default_params), seed), e.snapshot()
+    )
     evals = lambda: [family.make(family.params(family.default_params), 9)]  # noqa: E731
     a, b = learner.train(e, 600, eval_envs=evals()), other.train(rebuilt, 600, eval_envs=evals())
     assert a.rows == b.rows and a.episodes == b.episodes and len(a.rows) == 3

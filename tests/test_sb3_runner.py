@@ -12,20 +12,58 @@ from acl_llm.runner.config import resolve
 
 pytest.importorskip("stable_baselines3")
 
-METRIC_KEYS = {"step", "env_index", "eval_return_mean", "eval_return_max", "eval_return_min",
-               "eval_length_mean", "loss", "q_mean", "q_max", "q_min", "epsilon"}
+METRIC_KEYS = {
+    "step",
+    "env_index",
+    "eval_return_mean",
+    "eval_return_max",
+    "eval_return_min",
+    "eval_length_mean",
+    "loss",
+    "q_mean",
+    "q_max",
+    "q_min",
+    "epsilon",
+}
 # Short, with checkpoints and environment switches (as tests/test_resume.py).
-DQN_ARGS = ["compare", "--preset", "smoke", "--learner", "sb3-dqn", "--teacher", "rules",
-            "--quiet", "--steps-per-env", "1000", "--total-steps", "3000",
-            "--checkpoint-every", "500", "--test-envs", "2", "--test-episodes", "2"]
-SAME = ["model1/curriculum.json", "model2/curriculum.json", "summary.json",
-        "model1/metrics.jsonl", "model2/metrics.jsonl"]
+DQN_ARGS = [
+    "compare",
+    "--preset",
+    "smoke",
+    "--learner",
+    "sb3-dqn",
+    "--teacher",
+    "rules",
+    "--quiet",
+    "--steps-per-env",
+    "1000",
+    "--total-steps",
+    "3000",
+    "--checkpoint-every",
+    "500",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+]
+SAME = [
+    "model1/curriculum.json",
+    "model2/curriculum.json",
+    "summary.json",
+    "model1/metrics.jsonl",
+    "model2/metrics.jsonl",
+]
 
 
 def check_run_dir(out, total_steps: int, test_envs: int) -> None:
     """The whole run directory of a comparison."""
-    for name in ("config.json", "summary.json", "report.md", "training_curves.png",
-                 "test_returns.png"):
+    for name in (
+        "config.json",
+        "summary.json",
+        "report.md",
+        "training_curves.png",
+        "test_returns.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     for model in ("model1", "model2"):
         d = out / model
@@ -41,9 +79,27 @@ def check_run_dir(out, total_steps: int, test_envs: int) -> None:
 
 def test_compare_with_sb3_ppo_writes_the_whole_run_directory(tmp_path):
     out = tmp_path / "run"
-    assert main(["compare", "--preset", "smoke", "--learner", "sb3-ppo", "--teacher", "rules",
-                 "--baseline", "random", "--quiet", "--learner-option", "n_steps=512",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--preset",
+                "smoke",
+                "--learner",
+                "sb3-ppo",
+                "--teacher",
+                "rules",
+                "--baseline",
+                "random",
+                "--quiet",
+                "--learner-option",
+                "n_steps=512",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     check_run_dir(out, 4_500, 3)
     config = json.loads((out / "config.json").read_text())
     assert config["learner"] == "sb3-ppo" and config["learner_options"] == {"n_steps": 512}
@@ -52,15 +108,36 @@ def test_compare_with_sb3_ppo_writes_the_whole_run_directory(tmp_path):
     again = tmp_path / "again"  # the saved models load again for evaluation
     assert main(["evaluate", str(out), "--out", str(again), "--quiet"]) == 0
     for model in ("model1", "model2"):
-        assert (again / model / "eval.json").read_text() == \
-            (out / model / "eval.json").read_text()
+        assert (again / model / "eval.json").read_text() == (out / model / "eval.json").read_text()
 
 
 def test_an_episode_teacher_drives_an_sb3_learner(tmp_path):
     out = tmp_path / "run"
-    assert main(["compare", "--preset", "smoke", "--learner", "sb3-ppo", "--teacher", "dr",
-                 "--quiet", "--total-steps", "1500", "--steps-per-env", "1500",
-                 "--test-envs", "2", "--test-episodes", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--preset",
+                "smoke",
+                "--learner",
+                "sb3-ppo",
+                "--teacher",
+                "dr",
+                "--quiet",
+                "--total-steps",
+                "1500",
+                "--steps-per-env",
+                "1500",
+                "--test-envs",
+                "2",
+                "--test-episodes",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     curriculum = json.loads((out / "model1" / "curriculum.json").read_text())
     assert len(curriculum) > 1 and sum(c["steps"] for c in curriculum) == 1500
 
@@ -100,23 +177,42 @@ def test_a_stopped_sb3_run_resumes_to_the_same_results(dqn_run, tmp_path, monkey
         assert (out / name).read_text() == (dqn_run / name).read_text(), name
 
 
-@pytest.mark.parametrize(("learner", "option", "message"), [
-    ("sb3-ppo", "colour=red", "colour: Extra inputs are not permitted"),
-    ("sb3-ppo", "learning_rate=-1", "learning_rate: Input should be greater than 0"),
-    ("sb3-ppo", "batch_size=4096", "must not exceed n_steps"),
-    ("sb3-dqn", "train_freq=0", "train_freq: Input should be greater than or equal to 1"),
-    ("sb3-dqn", "net_arch=wide", "net_arch"),
-    ("sb3-dqn", "seed=3", "set by the run, use --seed"),
-    ("sb3-dqn", "eval_every=10", "set by the run, use --eval-every"),
-    ("fast-dqn", "lr=0", "lr: Input should be greater than 0"),
-    ("sb3-dqn", "novalue", "expected KEY=VALUE"),
-])
-def test_a_bad_learner_option_exits_2_and_writes_nothing(tmp_path, capsys, monkeypatch,
-                                                         learner, option, message):
+@pytest.mark.parametrize(
+    ("learner", "option", "message"),
+    [
+        ("sb3-ppo", "colour=red", "colour: Extra inputs are not permitted"),
+        ("sb3-ppo", "learning_rate=-1", "learning_rate: Input should be greater than 0"),
+        ("sb3-ppo", "batch_size=4096", "must not exceed n_steps"),
+        ("sb3-dqn", "train_freq=0", "train_freq: Input should be greater than or equal to 1"),
+        ("sb3-dqn", "net_arch=wide", "net_arch"),
+        ("sb3-dqn", "seed=3", "set by the run, use --seed"),
+        ("sb3-dqn", "eval_every=10", "set by the run, use --eval-every"),
+        ("fast-dqn", "lr=0", "lr: Input should be greater than 0"),
+        ("sb3-dqn", "novalue", "expected KEY=VALUE"),
+    ],
+)
+def test_a_bad_learner_option_exits_2_and_writes_nothing(
+    tmp_path, capsys, monkeypatch, learner, option, message
+):
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "run"
-    assert main(["compare", "--preset", "smoke", "--quiet", "--learner", learner,
-                 "--learner-option", option, "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "compare",
+                "--preset",
+                "smoke",
+                "--quiet",
+                "--learner",
+                learner,
+                "--learner-option",
+                option,
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []
@@ -125,8 +221,10 @@ def test_a_bad_learner_option_exits_2_and_writes_nothing(tmp_path, capsys, monke
 def test_without_sb3_the_learner_is_refused_naming_the_extra(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import fails
     out = tmp_path / "run"
-    assert main(["compare", "--preset", "smoke", "--quiet", "--learner", "sb3-ppo",
-                 "--out", str(out)]) == 2
+    assert (
+        main(["compare", "--preset", "smoke", "--quiet", "--learner", "sb3-ppo", "--out", str(out)])
+        == 2
+    )
     err = capsys.readouterr().err
     assert "acl-llm[sb3]" in err and err.count("\n") == 1, err
     assert not out.exists()

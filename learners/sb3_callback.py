@@ -10,10 +10,11 @@ found through gymnasium's ``get_wrapper_attr``, as SB3's ``VecEnv.env_method`` d
     model.learn(200_000, callback=CurriculumCallback(eval_every=5_000, eval_env=eval_env))
 
 The row's evaluation comes from SB3's ``evaluate_policy`` on ``eval_env`` (greedy); without
-one, from the training episodes finished since the previous row (Monitor's records, as
-SB3 wraps a plain env). ``loss`` is the mean of SB3's ``train/loss`` over the updates
-since the previous row and ``epsilon`` DQN's exploration rate; the Q-value keys have no
-SB3 counterpart and are NaN (null in JSON), as is anything with no value yet.
+one, from the training episodes finished since the previous row (Monitor's records where
+SB3 wrapped the env in one, else the rewards summed here). ``loss`` is the mean of SB3's
+``train/loss`` over the updates since the previous row and ``epsilon`` DQN's exploration
+rate; the Q-value keys have no SB3 counterpart and are NaN (null in JSON), as is anything
+with no value yet.
 
 Imports SB3 (it raises `MissingExtraError` naming the ``[sb3]`` extra when it is missing).
 """
@@ -96,7 +97,8 @@ class CurriculumCallback(BaseCallback):
     """Every ``eval_every`` steps, ``report(row)`` to the training environments.
 
     Args:
-        eval_every: steps between rows (counted as SB3's ``num_timesteps``).
+        eval_every: steps between rows (SB3's ``num_timesteps``, which counts the steps
+            of all copies of a VecEnv).
         eval_env: greedy evaluation on this env (gymnasium or VecEnv) with SB3's
             ``evaluate_policy``; None: the training episodes since the previous row.
         eval_episodes: episodes per evaluation.
@@ -120,18 +122,38 @@ class CurriculumCallback(BaseCallback):
         self.rows: list[dict[str, float]] = []
         self._losses = LossTracker()
         self._episodes: list[tuple[float, float]] = []
+        self._running: list[list[float]] = []
+        self._next_row = eval_every
 
     def _on_rollout_start(self) -> None:
         self._losses.poll(self.model)
 
     def _on_step(self) -> bool:
         self._losses.poll(self.model)
-        for info in self.locals.get("infos", ()):
-            if "episode" in info:
-                self._episodes.append((info["episode"]["r"], info["episode"]["l"]))
-        if self.model.num_timesteps % self.eval_every == 0:
+        self._count_episodes()
+        if self.model.num_timesteps >= self._next_row:  # copies step together: n_envs a step
+            self._next_row += self.eval_every * (
+                1 + (self.model.num_timesteps - self._next_row) // self.eval_every
+            )
             self.report(self.row())
         return True
+
+    def _count_episodes(self) -> None:
+        """Training episodes that ended this step: Monitor's record, else the sums here."""
+        rewards, dones = self.locals.get("rewards"), self.locals.get("dones")
+        if rewards is None or dones is None:
+            return
+        infos = self.locals.get("infos") or [{}] * len(dones)
+        if len(self._running) != len(dones):
+            self._running = [[0.0, 0] for _ in dones]
+        for i, done in enumerate(dones):
+            self._running[i][0] += float(rewards[i])
+            self._running[i][1] += 1
+            if done:
+                episode = infos[i].get("episode")
+                ret, length = (episode["r"], episode["l"]) if episode else self._running[i]
+                self._episodes.append((float(ret), float(length)))
+                self._running[i] = [0.0, 0]
 
     def row(self) -> dict[str, float]:
         """The row for now: evaluation (or training episodes) and the losses since the last."""

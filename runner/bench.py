@@ -12,6 +12,8 @@ disturbs less. Rows:
 * raw env: LunarLander steps with random actions, no learning (the physical limit);
 * plain PyTorch: `DoubleDQN` (learners/dqn.py), autograd and torch.optim.Adam;
 * SB3: Stable-Baselines3 DQN, ``train_freq=1, gradient_steps=1`` (if installed);
+* sb3-dqn, sb3-ppo: the project's SB3 learners (learners/sb3.py) with their defaults,
+  trained through the `Learner` contract as the runner trains them (if installed);
 * fast-dqn: `FastDQN`, one run;
 * fast-dqn K batched: K runs in lock-step, split over worker processes (one per
   core by default), next to the raw env rate of as many processes at once;
@@ -36,7 +38,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from acl_llm.envs import get_family
-from acl_llm.learners import DoubleDQN, DQNConfig, FastDQN, TrainJob
+from acl_llm.learners import DoubleDQN, DQNConfig, FastDQN, Learner, TrainJob
 from acl_llm.learners.evaluate import run_episodes, run_episodes_parallel, run_episodes_sequential
 
 log = logging.getLogger(__name__)
@@ -47,6 +49,7 @@ class BenchConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    env: str = Field("lunar-lander", description="env family measured (its default params)")
     steps: int = Field(20_000, ge=1, description="measured steps of each single-run row")
     runs: int = Field(32, ge=1, description="K: runs trained together in the batched row")
     batched_steps: int = Field(5_000, ge=1, description="measured steps of each batched run")
@@ -82,8 +85,8 @@ class Row:
         return self.steps / self.cpu_seconds if self.cpu_seconds else None
 
 
-def _params() -> Any:
-    family = get_family("lunar-lander")
+def _params(cfg: BenchConfig) -> Any:
+    family = get_family(cfg.env)
     return family, family.params(family.default_params)
 
 
@@ -95,25 +98,26 @@ def _dqn_config(cfg: BenchConfig) -> DQNConfig:
 Stepper = Callable[[int], None]
 
 
-def _random_env(seed: int) -> Stepper:
+def _random_env(cfg: BenchConfig, seed: int) -> Stepper:
     """Raw env steps with random actions."""
-    family, params = _params()
+    family, params = _params(cfg)
     env = family.make(params, seed)
     rng = np.random.default_rng(seed)
+    n_actions = int(env.action_space.n)
 
     def step(n: int) -> None:
         for _ in range(n):
-            _, _, term, trunc, _ = env.step(int(rng.integers(4)))
+            _, _, term, trunc, _ = env.step(int(rng.integers(n_actions)))
             if term or trunc:
                 env.reset()
 
     return step
 
 
-def _learner(cls: type[DoubleDQN] | type[FastDQN], cfg: BenchConfig) -> Stepper:
-    family, params = _params()
+def _learner(cls: type[Learner], cfg: BenchConfig) -> Stepper:
+    family, params = _params(cfg)
     env = family.make(params, cfg.seed)
-    learner = cls.for_env(env, _dqn_config(cfg))
+    learner = cls.for_env(env, cls.make_config(_dqn_config(cfg), {}, cfg.seed))
     learner.train(env, cfg.learning_starts)
 
     def step(n: int) -> None:
@@ -128,7 +132,7 @@ def _sb3(cfg: BenchConfig) -> Stepper | None:
         from stable_baselines3 import DQN
     except ImportError:
         return None
-    family, params = _params()
+    family, params = _params(cfg)
     d = _dqn_config(cfg)
     model = DQN("MlpPolicy", family.make(params, cfg.seed), learning_rate=d.lr,
                 buffer_size=d.buffer_size, learning_starts=d.learning_starts,
@@ -145,7 +149,7 @@ def _sb3(cfg: BenchConfig) -> Stepper | None:
 
 def _batched(runs: int, cfg: BenchConfig, seed: int) -> Stepper:
     """``runs`` fast-dqn runs in lock-step (one `FastDQN.for_envs` batch)."""
-    family, params = _params()
+    family, params = _params(cfg)
     d = _dqn_config(cfg)
     envs = [family.make(params, seed + i) for i in range(runs)]
     learners = FastDQN.for_envs(envs[0], [d.model_copy(update={"seed": seed + i})
@@ -180,7 +184,7 @@ def _worker(runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: An
     in alternating rounds, every phase started together with the other workers."""
     torch.set_num_threads(1)
     bench = BenchConfig.model_validate(cfg)
-    steppers = {"env": _random_env(seed), "fast": _batched(runs, bench, seed)}
+    steppers = {"env": _random_env(bench, seed), "fast": _batched(runs, bench, seed)}
     steps = {"env": bench.steps, "fast": bench.batched_steps}
     for r in range(bench.rounds):
         for name, step in steppers.items():
@@ -225,7 +229,7 @@ def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
 # -- evaluation ----------------------------------------------------------------------
 def eval_rates(cfg: BenchConfig) -> list[Row]:
     """The lock-step evaluator against one episode at a time, on the same episodes."""
-    family, params = _params()
+    family, params = _params(cfg)
     probe = family.make(params, 0)
     learner = FastDQN.for_env(probe, _dqn_config(cfg))  # untrained: short episodes
     net = learner.network()
@@ -273,12 +277,17 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     torch.set_num_threads(1)
     say("setting up the single-process rows")
     names = {"env": "raw env (random actions)", "plain": "plain PyTorch DDQN (learners/dqn.py)",
-             "sb3": "SB3 DQN train_freq=1 gradient_steps=1", "fast": "fast-dqn, 1 run"}
-    steppers: dict[str, Stepper] = {"env": _random_env(cfg.seed),
+             "sb3": "SB3 DQN train_freq=1 gradient_steps=1", "fast": "fast-dqn, 1 run",
+             "sb3-dqn": "sb3-dqn (learners/sb3.py, defaults)",
+             "sb3-ppo": "sb3-ppo (learners/sb3.py, defaults)"}
+    steppers: dict[str, Stepper] = {"env": _random_env(cfg, cfg.seed),
                                     "plain": _learner(DoubleDQN, cfg)}
     sb3 = _sb3(cfg) if cfg.sb3 else None
     if sb3 is not None:
+        from acl_llm.learners.sb3 import SB3DQN, SB3PPO
+
         steppers["sb3"] = sb3
+        steppers["sb3-dqn"], steppers["sb3-ppo"] = _learner(SB3DQN, cfg), _learner(SB3PPO, cfg)
     steppers["fast"] = _learner(FastDQN, cfg)
     say(f"single-process rows, {cfg.rounds} interleaved rounds")
     seconds = interleaved(steppers, cfg.steps, cfg.rounds)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from acl_llm.runner.bench import BenchConfig, format_table, run_bench
 
 
@@ -19,3 +21,13 @@ def test_bench_rows_and_ratios():
     assert evals[1].steps == evals[2].steps == evals[3].steps  # same episodes, other ways
     table = format_table(rows)
     assert "| fast-dqn, 1 run |" in table and "lock-step" in table
+
+
+def test_bench_rows_of_the_sb3_learners():
+    pytest.importorskip("stable_baselines3")
+    cfg = BenchConfig(env="lunar-lander", steps=120, runs=2, batched_steps=50, workers=1,
+                      learning_starts=64, eval_envs=1, eval_episodes=1, rounds=2)
+    rows = {r.name: r for r in run_bench(cfg)}
+    for name in ("sb3-dqn (learners/sb3.py, defaults)", "sb3-ppo (learners/sb3.py, defaults)"):
+        assert rows[name].steps == 120 and rows[name].rate > 0 and "x SB3" in rows[name].ratios
+    assert f"| {name} |" in format_table(list(rows.values()))

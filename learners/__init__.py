@@ -1,6 +1,8 @@
 """Learners: the `Learner` contract, Double DQN, replay memory, greedy evaluation.
 
-Knows gymnasium and torch; not teachers, the runner, or the project's env families.
+Knows gymnasium and torch and, behind the ``[sb3]`` extra, Stable-Baselines3
+(``learners/sb3*.py``, imported only when used); not teachers, the runner, or the
+project's env families.
 """
 
 from .base import METRIC_KEYS, EpisodeHook, Learner, TrainJob, TrainLog

@@ -26,6 +26,7 @@ import copy
 import io
 import pickle
 import random
+from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -106,19 +107,23 @@ class SB3Learner(Learner):
             self.model.set_logger(self._logger)
             self.model.action_space.seed(config.seed)
 
-    # -- hooks of the two algorithms ---------------------------------------------------
+    # -- what each algorithm fills in ---------------------------------------------------
+    @abstractmethod
     def _build(self) -> Any:
-        raise NotImplementedError
+        """A new SB3 model on ``self._vec`` from ``self.config``."""
 
     @staticmethod
+    @abstractmethod
     def _algo() -> Any:
-        raise NotImplementedError
+        """The SB3 algorithm class (its ``load`` rebuilds a saved model)."""
 
+    @abstractmethod
     def _memory(self) -> bytes:
-        raise NotImplementedError
+        """What the algorithm learns from next, serialized (replay buffer, rollout)."""
 
+    @abstractmethod
     def _set_memory(self, data: bytes) -> None:
-        raise NotImplementedError
+        """Restore what `_memory` gave."""
 
     # -- the contract --------------------------------------------------------------------
     @classmethod

@@ -72,6 +72,29 @@ PRESETS: dict[str, dict[str, Any]] = {
         "dqn": {"learning_starts": 500, "eval_every": 500, "eps_decay": 0.999,
                 "buffer_size": 10_000, "target_update_every": 250},
     },
+    # MountainCar-v0 with force and gravity (README, "Environment families": calibration).
+    "mountain-car-smoke": {
+        "env": "mountain-car",
+        "steps_per_env": 1_500,
+        "n_envs": 3,
+        "total_steps": 4_500,
+        "eval_episodes": 2,
+        "test_envs": 3,
+        "test_episodes": 4,
+        "dqn": {"learning_starts": 500, "eval_every": 500, "eps_decay": 0.999,
+                "buffer_size": 10_000, "target_update_every": 250},
+    },
+    "mountain-car": {
+        "env": "mountain-car",
+        "steps_per_env": 10_000,
+        "n_envs": 10,
+        "total_steps": 100_000,
+        "eval_episodes": 5,
+        "test_envs": 10,
+        "test_episodes": 20,
+        "dqn": {"learning_starts": 1_000, "eval_every": 2_500, "eps_decay": 0.99995,
+                "buffer_size": 100_000, "target_update_every": 500},
+    },
 }
 
 

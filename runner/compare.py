@@ -15,7 +15,7 @@ from tqdm import tqdm
 
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
-from acl_llm.teachers import Stage, Teacher, get_teacher
+from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
 from . import checkpoint, local_llm, report, rundir
@@ -42,15 +42,6 @@ class ModelSpec:
     total_steps: int
     #: Evaluate on the fixed validation set (always so for episode teachers).
     validation: bool = False
-
-
-def build_teacher(
-    family: EnvFamily, name: str, options: dict[str, Any], seed: int
-) -> Teacher:
-    """A registered teacher with validated options and its own generator."""
-    cls = get_teacher(name)
-    config = cls.Config.model_validate(options)
-    return cls(family=family, config=config, rng=np.random.default_rng(seed))
 
 
 def check_teacher(family: EnvFamily, name: str, options: dict[str, Any]) -> None:

@@ -11,7 +11,9 @@ Decision points follow `Teacher.decides`. A ``"chunk"`` teacher is asked after e
 episode's return, and a new proposal starts with the next episode (through
 `EnvFamily.switch`, which re-parametrises the running env when the family can). Either
 way `curriculum` holds one entry per environment played, with the steps spent on it; for
-episode teachers that is one entry per episode whose parameters changed.
+episode teachers that is one entry per episode whose parameters changed. What a teacher
+is told and what its answer does is `acl_llm.teachers.curriculum.CurriculumCore`, the
+same core `CurriculumEnv` runs on.
 
 Evaluation rows: with a ``validation_set``, every evaluation point plays one greedy
 episode on each of those fixed environments (the runner gives one to episode teachers,
@@ -33,7 +35,8 @@ import numpy as np
 
 from acl_llm.envs import EnvFamily, EnvParams
 from acl_llm.learners import Learner, TrainJob
-from acl_llm.teachers import EnvRecord, Feedback, Teacher
+from acl_llm.teachers import Teacher
+from acl_llm.teachers.curriculum import CurriculumCore, CurriculumEntry
 
 from .checkpoint import RecordingEnv, generator_state, set_generator_state
 
@@ -70,15 +73,7 @@ class RunInterrupted(Exception):
     """The run stopped at a safe point on request (Ctrl-C); a checkpoint was written."""
 
 
-@dataclass
-class CurriculumEntry:
-    """One environment of the curriculum as trained."""
-
-    params: EnvParams
-    steps: int = 0
-
-    def to_json(self) -> dict[str, object]:
-        return {"params": self.params.as_dict(), "steps": self.steps}
+__all__ = ["CurriculumEntry", "CurriculumRun", "Plan", "RunInterrupted", "TeacherCall", "drive"]
 
 
 @dataclass
@@ -112,9 +107,6 @@ class CurriculumRun:
     eval_every: int
     validation_set: Sequence[EnvParams] = ()
     validation_seed: int = 0
-    curriculum: list[CurriculumEntry] = field(default_factory=list)
-    rows: list[dict[str, float]] = field(default_factory=list)
-    decisions: int = 0
     on_checkpoint: Callable[[CurriculumRun], None] | None = None
     checkpoint_every: int | None = None
     stop_requested: Callable[[], bool] | None = None
@@ -124,11 +116,26 @@ class CurriculumRun:
     _pending: bool = field(default=False, init=False, repr=False)
     _eval_specs: list[tuple[EnvParams, int]] = field(default_factory=list, init=False,
                                                      repr=False)
-    _history: list[EnvRecord] = field(default_factory=list, init=False, repr=False)
     _env: gym.Env | None = field(default=None, init=False, repr=False)
     _eval_envs: list[gym.Env] = field(default_factory=list, init=False, repr=False)
     _first_step: int = field(default=0, init=False, repr=False)
-    _credited: int = field(default=0, init=False, repr=False)
+    _core: CurriculumCore = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._core = CurriculumCore(self.family, self.teacher, self.env_rng, self.steps_per_env,
+                                    self.n_envs)
+
+    @property
+    def curriculum(self) -> list[CurriculumEntry]:
+        return self._core.entries
+
+    @property
+    def rows(self) -> list[dict[str, float]]:
+        return self._core.rows
+
+    @property
+    def decisions(self) -> int:
+        return self._core.decisions
 
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
@@ -143,14 +150,13 @@ class CurriculumRun:
                             .generate_state(1)[0]))
                     for i, p in enumerate(self.validation_set)
                 ])
-            self._first_step = self._credited = self.learner.step
-            self._switch((yield TeacherCall(self.teacher.initial)))
+            self._first_step = self.learner.step
+            params = yield TeacherCall(self.teacher.initial)
+            self._start_env(self._core.begin(self.learner.step, params))
         try:
             yield from self._loop(progress)
         finally:
-            if len(self.curriculum) > 1 and self.current.steps == 0:
-                # An episode teacher's proposal after the very last episode: never played.
-                self.curriculum.pop()
+            self._core.drop_unplayed()
             for env in [self._env, *self._eval_envs]:
                 if env is not None:
                     env.close()
@@ -162,19 +168,21 @@ class CurriculumRun:
                     left = self.total_steps - self.steps_done
                     if left <= 0:
                         break
-                    self._chunk_left = min(self.teacher.horizon(self.steps_per_env), left)
+                    self._chunk_left = self._core.chunk_length(left)
                 yield from self._train(progress)
             self._pending = False
             if self.steps_done >= self.total_steps or self.teacher.done():
                 break
             if self.teacher.decides == "chunk":
-                proposal = yield TeacherCall(partial(self.teacher.next, self._feedback()))
-                self.decisions += 1
-                if proposal != self.current.params:
-                    if len(self.curriculum) >= self.n_envs:
-                        log.info("N_envs=%d environments trained; stopping", self.n_envs)
-                        break
-                    self._switch(proposal)
+                feedback = self._core.feedback(self.learner.step)
+                proposal = yield TeacherCall(partial(self.teacher.next, feedback))
+                decision = self._core.apply(proposal, self.learner.step)
+                if decision.kind == "stop":
+                    log.info("N_envs=%d environments trained; stopping", self.n_envs)
+                    break
+                if decision.kind == "switch":
+                    assert decision.seed is not None
+                    self._start_env(decision.seed)
                     self._checkpoint()
 
     @property
@@ -185,15 +193,9 @@ class CurriculumRun:
     def current(self) -> CurriculumEntry:
         return self.curriculum[-1]
 
-    def _switch(self, params: EnvParams) -> None:
-        params = self.family.params(params)
-        if self.curriculum:
-            i = len(self.curriculum) - 1
-            self._history.append(EnvRecord(index=i, params=self.current.params,
-                                           steps=self.current.steps,
-                                           final_return=self._last_return(i)))
-        self.curriculum.append(CurriculumEntry(params))
-        seed = int(self.env_rng.integers(2**31 - 1))
+    def _start_env(self, seed: int) -> None:
+        """Build (or re-parametrise) the training env of the entry just switched to."""
+        params = self.current.params
         if self.teacher.decides == "episode" and self._env is not None:
             new = self.family.switch(self._env, params, seed)
             self._env = new if new is self._env else RecordingEnv(new, seed)
@@ -201,7 +203,8 @@ class CurriculumRun:
             if self._env is not None:
                 self._env.close()
             self._env = RecordingEnv(self.family.make(params, seed), seed)
-        if not self.validation_set and (self.teacher.decides == "chunk" or not self._history):
+        if not self.validation_set and (self.teacher.decides == "chunk"
+                                        or len(self.curriculum) == 1):
             self._set_eval_envs([(params, seed + 1 + i) for i in range(self.eval_episodes)])
         log.debug("environment %d: %s", len(self.curriculum) - 1, params)
 
@@ -221,9 +224,8 @@ class CurriculumRun:
                 piece = min(piece, every - self.steps_done % every)
             assert self._env is not None
             result = yield TrainJob(self.learner, self._env, piece, self._eval_envs, hook)
-            self._credit_steps()
-            new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
-            self.rows.extend(new_rows)
+            self._core.credit(self.learner.step)
+            new_rows = self._core.add_rows(result.rows)
             self._chunk_left -= piece
             self._pending = self._chunk_left == 0
             if progress:
@@ -243,20 +245,10 @@ class CurriculumRun:
         """Everything but the learner needed to continue exactly (see `load_state_dict`)."""
         assert isinstance(self._env, RecordingEnv)
         return {
-            "curriculum": [c.to_json() for c in self.curriculum],
-            "rows": list(self.rows),
-            "decisions": self.decisions,
-            "history": [
-                {"index": h.index, "params": h.params.as_dict(), "steps": h.steps,
-                 "final_return": h.final_return}
-                for h in self._history
-            ],
+            **self._core.state_dict(),  # curriculum, rows, decisions, history, credit, ...
             "chunk_left": self._chunk_left,
             "pending": self._pending,
             "first_step": self._first_step,
-            "credited": self._credited,
-            "env_rng": self.env_rng.bit_generator.state,
-            "teacher": self.teacher.state_dict(),
             "env": {"params": self.current.params.as_dict(), **self._env.snapshot()},
             "eval_envs": [
                 {"params": p.as_dict(), "seed": seed, "state": generator_state(env)}
@@ -269,18 +261,9 @@ class CurriculumRun:
         (from the full save written at the same moment); then call `run` to go on."""
         s: dict = state  # type: ignore[assignment]
         fam = self.family
-        self.curriculum = [CurriculumEntry(fam.params(c["params"]), c["steps"])
-                           for c in s["curriculum"]]
-        self.rows = list(s["rows"])
-        self.decisions = s["decisions"]
-        self._history = [EnvRecord(index=h["index"], params=fam.params(h["params"]),
-                                   steps=h["steps"], final_return=h["final_return"])
-                         for h in s["history"]]
+        self._core.load_state_dict(s)
         self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
         self._pending = bool(s.get("pending", False))
-        self._credited = s["credited"]
-        self.env_rng.bit_generator.state = s["env_rng"]
-        self.teacher.load_state_dict(s["teacher"])
         env = s["env"]
         params = fam.params(env["params"])
         self._env = RecordingEnv.rebuild(lambda seed: fam.make(params, seed), env)
@@ -288,39 +271,11 @@ class CurriculumRun:
         for spec, env_ in zip(s["eval_envs"], self._eval_envs, strict=True):
             set_generator_state(env_, spec["state"])
 
-    def _credit_steps(self) -> None:
-        """Add the learner's steps since the last credit to the current environment."""
-        self.current.steps += self._uncredited()
-        self._credited = self.learner.step
-
-    def _uncredited(self) -> int:
-        return self.learner.step - self._credited
-
     def _on_episode_end(self, ret: float, length: int) -> gym.Env | None:
         """Episode teachers decide here; a new environment starts from the next episode."""
-        fb = self._feedback(episode_return=ret, episode_length=length)
-        proposal = self.teacher.next(fb)
-        self.decisions += 1
-        if proposal == self.current.params:
+        decision = self._core.episode_end(self.learner.step, ret, length)
+        if decision.kind == "keep":
             return None
-        self._credit_steps()
-        self._switch(proposal)
+        assert decision.seed is not None
+        self._start_env(decision.seed)
         return self._env
-
-    def _feedback(self, **episode: float | int) -> Feedback:
-        history = tuple(self._history)
-        return Feedback(
-            step=self.learner.step,
-            env_index=len(self.curriculum) - 1,
-            params=self.current.params,
-            steps_in_env=self.current.steps + self._uncredited(),
-            rows=tuple(self.rows),
-            history=history,
-            **episode,  # type: ignore[arg-type]
-        )
-
-    def _last_return(self, index: int) -> float | None:
-        for row in reversed(self.rows):
-            if int(row["env_index"]) == index:
-                return row["eval_return_mean"]
-        return None

@@ -57,6 +57,9 @@ class Feedback:
         history: the environments trained before the current one, oldest first.
         episode_return: for ``"episode"`` teachers, the return of the episode that ended.
         episode_length: its length.
+        rows_source: ``"evaluation"`` when the rows are greedy evaluations (the runner,
+            or a loop calling ``CurriculumEnv.report``); ``"training episodes"`` when
+            they were built from training episodes because the loop reported none.
     """
 
     step: int
@@ -67,6 +70,7 @@ class Feedback:
     history: tuple[EnvRecord, ...] = ()
     episode_return: float | None = None
     episode_length: int | None = None
+    rows_source: str = "evaluation"
 
     def current_rows(self) -> list[dict[str, float]]:
         """Metrics rows of the current environment only."""

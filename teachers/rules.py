@@ -5,7 +5,9 @@
 * Otherwise (still learning): keep.
 
 Difficulty moves along each parameter's "harder" direction by a share of its range,
-so every proposal stays within the bounds of the family's parameter space.
+so every proposal stays within the bounds of the family's parameter space. The return
+thresholds default to the family's (`EnvFamily.solved_return` and `EnvFamily.low_return`:
+200 and 0 for LunarLander).
 """
 
 from __future__ import annotations
@@ -22,8 +24,12 @@ class RuleConfig(TeacherConfig):
     start_level: float = Field(0.2, ge=0, le=1, description="initial difficulty of every parameter")
     harder_step: float = Field(0.15, gt=0, le=1, description="share of the range to go harder")
     easier_step: float = Field(0.1, gt=0, le=1, description="share of the range to go easier")
-    high_return: float = Field(200.0, description="return that counts as mastered")
-    low_return: float = Field(0.0, description="a flat return below this is 'not learning'")
+    high_return: float | None = Field(
+        None, description="return that counts as mastered (default: the family's solved return)"
+    )
+    low_return: float | None = Field(
+        None, description="a flat return below this is 'not learning' (default: the family's)"
+    )
     window: int = Field(3, ge=2, description="evaluation rows that define 'recent'")
     converge_tol: float = Field(10.0, ge=0, description="recent std and rise below this: converged")
 
@@ -57,12 +63,26 @@ class RuleTeacher(Teacher):
 
     @property
     def _cfg(self) -> RuleConfig:
+        """The settings, with the family's thresholds where none were given."""
         assert isinstance(self.config, RuleConfig)
-        return self.config
+        return with_family_thresholds(self.config, self.family.solved_return,
+                                      self.family.low_return)
+
+
+def with_family_thresholds(cfg: RuleConfig, high: float, low: float) -> RuleConfig:
+    """``cfg`` with ``high``/``low`` for the return thresholds it leaves unset."""
+    return cfg.model_copy(update={
+        "high_return": high if cfg.high_return is None else cfg.high_return,
+        "low_return": low if cfg.low_return is None else cfg.low_return,
+    })
 
 
 def judge_returns(returns: list[float], cfg: RuleConfig) -> str:
-    """The rules on a series of evaluation returns: ``"harder"``, ``"easier"`` or ``"keep"``."""
+    """The rules on a series of evaluation returns: ``"harder"``, ``"easier"`` or ``"keep"``.
+
+    ``cfg`` must hold both thresholds (see `with_family_thresholds`)."""
+    if cfg.high_return is None or cfg.low_return is None:
+        raise ValueError("judge_returns needs high_return and low_return set")
     finite = [r for r in returns if np.isfinite(r)]
     if len(finite) < cfg.window:
         return "keep"

@@ -78,6 +78,19 @@ def stats(values: Sequence[float]) -> tuple[float, float, float] | None:
     return sum(finite) / len(finite), max(finite), min(finite)
 
 
+#: Said before the metrics when the training loop reported no evaluation.
+TRAINING_ROWS_NOTE = (
+    "Note: the training loop reported no evaluation, so these points are training "
+    "episodes, one per episode: their return was earned while exploring (not by the "
+    "greedy policy), and critic loss and Q values are not available.\n\n"
+)
+
+
+def rows_note(feedback: Feedback) -> str:
+    """`TRAINING_ROWS_NOTE` when the rows come from training episodes, else nothing."""
+    return "" if feedback.rows_source == "evaluation" else TRAINING_ROWS_NOTE
+
+
 def metrics_text(rows: Sequence[dict[str, float]], options: FeedbackOptions) -> str:
     """A markdown table of the downsampled series and a line of statistics per series."""
     if not rows:

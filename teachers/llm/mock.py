@@ -48,6 +48,8 @@ from ..rules import RuleConfig, judge_returns
 
 PROVIDER = "mock"
 BEHAVIOURS = ("rules",)
+#: The rules' thresholds the mock applies (LunarLander's: it reads no family).
+MOCK_RULES = RuleConfig(high_return=200.0, low_return=0.0)
 FAILURES = ("invalid_json", "out_of_bounds", "empty", "timeout", "rate_limit", "server_error",
             "connection", "auth")
 #: Difficulty of the first environment and the steps of harder / easier moves.
@@ -153,7 +155,7 @@ def rules_answer(messages: list[dict[str, Any]]) -> tuple[dict[str, float] | Non
     if current is None:
         level = np.full(len(space.specs), START_LEVEL)
         return _rounded(space, level), "initial"
-    verdict = judge_returns(read_returns(user), RuleConfig())
+    verdict = judge_returns(read_returns(user), MOCK_RULES)
     if verdict == "keep":
         return current, verdict
     level = space.difficulty(space.model(**current))

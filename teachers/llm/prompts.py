@@ -37,6 +37,7 @@ from .feedback import (
     history_text,
     metrics_text,
     params_text,
+    rows_note,
 )
 
 TEMPLATE_NAMES = (
@@ -269,7 +270,7 @@ class PromptBuilder:
             "step": str(feedback.step),
             "steps_in_env": str(feedback.steps_in_env),
             "env_number": str(feedback.env_index + 1),
-            "metrics": metrics_text(feedback.current_rows(), options),
+            "metrics": rows_note(feedback) + metrics_text(feedback.current_rows(), options),
             "history": history_text(feedback, options),
         }
 

@@ -1,0 +1,373 @@
+"""`CurriculumEnv`: a teacher's curriculum as a gymnasium env that any training loop steps.
+
+The env plays the environment the teacher chose and asks the teacher itself, through
+the same `CurriculumCore` as the runner's loop:
+
+* a ``"chunk"`` teacher (rules, LLM, random order, replay) after every ``horizon`` steps
+  (`Teacher.horizon`), in the `step` that completes the chunk, with the metrics rows
+  reported so far. Its new environment takes effect at the next `reset`
+  (``switch="episode_end"``, the default) or at once (``switch="now"``): that step then
+  returns ``truncated=True``, as the runner cuts the running episode;
+* an ``"episode"`` teacher (ALP-GMM, domain randomization) at every episode end, with
+  its return and length; its proposal plays from the next `reset`.
+
+The info of `reset` and of the step that ends an episode carry ``params`` (of the
+environment just played, or about to be), ``env_index`` and ``decision``: ``"switch"``
+when the next episode (for `reset`: this one) plays a new environment, ``"keep"``
+otherwise, ``"stop"`` once the curriculum is over (`done`: ``total_steps`` reached,
+``n_envs`` exhausted, or the teacher done); the env then goes on with its last one.
+
+`report` takes a metrics row from the training loop (the keys of ``metrics.jsonl``:
+eval_return_mean, loss, q_mean, ...); chunk teachers read the rows as ``Feedback.rows``.
+Until a first `report`, the rows are built from training episodes (return and length;
+``Feedback.rows_source`` says so, and so does the LLM teacher's prompt).
+
+In a vector env, each copy is a `CurriculumEnv` with its own teacher (the default:
+build copies with seeds ``seed + i``), or all copies share one teacher and one
+curriculum through `CurriculumEnv.shared`: steps of every copy count towards the
+horizon, each copy picks up a new environment at its next reset (or its next step,
+with ``switch="now"``), and rows are reported to copy 0 (the others ignore `report`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+
+from acl_llm.envs import EnvFamily, EnvParams, get_family
+
+from .base import Teacher
+from .curriculum import EVALUATION, TRAINING_EPISODES, CurriculumCore, CurriculumEntry
+from .registry import build_teacher
+
+Switch = Literal["episode_end", "now"]
+
+
+@dataclass
+class _Schedule:
+    """What the copies of one curriculum share: the core and the step count."""
+
+    core: CurriculumCore
+    switch: Switch
+    total_steps: int | None
+    seeds: list[int] = field(default_factory=list)  # the seed of each entry's env
+    steps: int = 0
+    chunk_end: int = 0
+    done: bool = False
+    reported: bool = False
+
+    def next_chunk(self) -> None:
+        left = None if self.total_steps is None else self.total_steps - self.steps
+        if left is not None and left <= 0:
+            self.done = True
+        else:
+            self.chunk_end = self.steps + self.core.chunk_length(left)
+
+    def chunk_decision(self) -> None:
+        """The runner's decision point after a chunk (runner/loop.py `CurriculumRun`)."""
+        core = self.core
+        if (self.total_steps is not None and self.steps >= self.total_steps) or core.teacher.done():
+            self.done = True
+            return
+        decision = core.apply(core.teacher.next(core.feedback(self.steps)), self.steps)
+        if decision.kind == "stop":
+            self.done = True
+            return
+        if decision.seed is not None:
+            self.seeds.append(decision.seed)
+        self.next_chunk()
+
+
+def _copy_seed(seed: int, copy: int) -> int:
+    """Copy 0 builds an entry's env with the entry's seed; copy i > 0 with one of its own."""
+    if copy == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, copy]).generate_state(1)[0] % (2**31 - 1))
+
+
+class CurriculumEnv(gym.Env):
+    """A gymnasium env whose parameters a teacher picks (see the module docstring).
+
+    Args:
+        family: env family name or `EnvFamily`.
+        teacher: teacher name (built with ``teacher_options``) or a `Teacher` instance.
+        horizon: P_feedback, steps between a chunk teacher's decisions.
+        seed: seeds the environments the curriculum builds (``np.random.default_rng``
+            of it draws one seed per environment, as the runner's ``envs`` seed) and a
+            teacher built by name.
+        switch: ``"episode_end"`` or ``"now"`` (see the module docstring).
+        n_envs: stop (keep the last environment) when a chunk teacher asks for more.
+        total_steps: no decision at or after this many steps.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium's name
+
+    def __init__(
+        self,
+        family: str | EnvFamily = "lunar-lander",
+        teacher: str | Teacher = "rules",
+        teacher_options: dict[str, Any] | None = None,
+        horizon: int = 50_000,
+        seed: int = 0,
+        *,
+        switch: Switch = "episode_end",
+        n_envs: int | None = None,
+        total_steps: int | None = None,
+    ) -> None:
+        self._attach(
+            _new_schedule(
+                family, teacher, teacher_options, horizon, seed, switch, n_envs, total_steps
+            ),
+            0,
+        )
+
+    @classmethod
+    def shared(
+        cls,
+        copies: int,
+        family: str | EnvFamily = "lunar-lander",
+        teacher: str | Teacher = "rules",
+        teacher_options: dict[str, Any] | None = None,
+        horizon: int = 50_000,
+        seed: int = 0,
+        *,
+        switch: Switch = "episode_end",
+        n_envs: int | None = None,
+        total_steps: int | None = None,
+    ) -> list[Callable[[], CurriculumEnv]]:
+        """``copies`` env factories (for ``gymnasium.vector.SyncVectorEnv``) sharing one
+        teacher and one curriculum; copy 0 plays what a lone `CurriculumEnv` would."""
+        if copies < 1:
+            raise ValueError(f"copies must be at least 1 (got {copies})")
+        schedule = _new_schedule(
+            family, teacher, teacher_options, horizon, seed, switch, n_envs, total_steps
+        )
+
+        def factory(copy: int) -> Callable[[], CurriculumEnv]:
+            def make() -> CurriculumEnv:
+                env = cls.__new__(cls)
+                env._attach(schedule, copy)
+                return env
+
+            return make
+
+        return [factory(i) for i in range(copies)]
+
+    def _attach(self, schedule: _Schedule, copy: int) -> None:
+        self._schedule, self._copy = schedule, copy
+        core = schedule.core
+        self._playing = core.index
+        self._env_seed = _copy_seed(schedule.seeds[self._playing], copy)
+        self._env = core.family.make(core.current.params, self._env_seed)
+        self.observation_space = self._env.observation_space
+        self.action_space = self._env.action_space
+        self._ep_return, self._ep_length = 0.0, 0
+        self._first = True
+        self._needs_reset = True
+
+    # -- the curriculum ----------------------------------------------------------------
+    @property
+    def family(self) -> EnvFamily:
+        return self._schedule.core.family
+
+    @property
+    def teacher(self) -> Teacher:
+        return self._schedule.core.teacher
+
+    @property
+    def params(self) -> EnvParams:
+        """The parameters of the environment being played."""
+        return self._schedule.core.entries[self._playing].params
+
+    @property
+    def env_index(self) -> int:
+        """The curriculum index of the environment being played."""
+        return self._playing
+
+    @property
+    def decisions(self) -> int:
+        return self._schedule.core.decisions
+
+    @property
+    def done(self) -> bool:
+        """True once the curriculum is over (the env keeps its last environment)."""
+        return self._schedule.done
+
+    @property
+    def env_seeds(self) -> list[int]:
+        """The seed each environment of the curriculum was built with (copy 0)."""
+        return list(self._schedule.seeds)
+
+    @property
+    def curriculum(self) -> list[dict[str, object]]:
+        """``{"params", "steps"}`` per environment; steps count where they were played."""
+        entries: list[CurriculumEntry] = self._schedule.core.entries
+        if self.done and len(entries) > 1 and entries[-1].steps == 0:
+            entries = entries[:-1]  # decided after the last step: never played
+        return [e.to_json() for e in entries]
+
+    @property
+    def rows(self) -> list[dict[str, float]]:
+        """The metrics rows the teacher reads (reported, or built from training episodes)."""
+        return list(self._schedule.core.rows)
+
+    def report(self, row: dict[str, Any]) -> None:
+        """A metrics row from the training loop; the first one replaces the rows built
+        from training episodes. ``step`` defaults to the steps taken, ``env_index`` to
+        the current environment. Copies of a `shared` curriculum other than copy 0
+        ignore it, so that a row sent to every copy (``envs.call("report", row)``)
+        counts once."""
+        if self._copy > 0:
+            return
+        s, core = self._schedule, self._schedule.core
+        if not s.reported:
+            s.reported = True
+            core.rows, core.rows_source = [], EVALUATION
+        new = {k: float(v) for k, v in row.items() if k != "env_index"}
+        new.setdefault("step", float(s.steps))
+        new["env_index"] = int(row.get("env_index", core.index))
+        core.rows.append(new)
+
+    # -- gymnasium ---------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        switched = self._first or self._schedule.core.index != self._playing
+        if self._schedule.core.index != self._playing:
+            self._take_current()
+        obs, info = self._env.reset(seed=seed, options=options)
+        self._ep_return, self._ep_length = 0.0, 0
+        self._first = self._needs_reset = False
+        return obs, {**info, **self._info("switch" if switched else "keep")}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() first (after building or loading)")
+        s, core = self._schedule, self._schedule.core
+        obs, reward, terminated, truncated, info = self._env.step(action)
+        s.steps += 1
+        core.entries[self._playing].steps += 1  # steps count where they are played
+        core.credited += 1
+        self._ep_return += float(reward)
+        self._ep_length += 1
+        ended = bool(terminated or truncated)
+        if ended and not s.reported:
+            core.rows.append(self._episode_row())
+            core.rows_source = TRAINING_EPISODES
+        decides = core.teacher.decides
+        if decides == "chunk" and not s.done and s.steps >= s.chunk_end:
+            s.chunk_decision()
+        if ended and decides == "episode" and not s.done:
+            decision = core.episode_end(s.steps, self._ep_return, self._ep_length)
+            if decision.seed is not None:
+                s.seeds.append(decision.seed)
+        if decides == "episode" and s.total_steps is not None and s.steps >= s.total_steps:
+            s.done = True
+        switched = core.index != self._playing
+        if switched and s.switch == "now" and not ended:
+            truncated = ended = True
+        if ended:
+            self._needs_reset = True
+            kind = "switch" if switched else ("stop" if s.done else "keep")
+            info = {**info, **self._info(kind)}
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def close(self) -> None:
+        self._env.close()
+        super().close()
+
+    def _info(self, decision: str) -> dict[str, Any]:
+        return {"params": self.params.as_dict(), "env_index": self._playing, "decision": decision}
+
+    def _episode_row(self) -> dict[str, float]:
+        ret, length = self._ep_return, float(self._ep_length)
+        return {
+            "step": float(self._schedule.steps),
+            "env_index": self._playing,
+            "eval_return_mean": ret,
+            "eval_return_max": ret,
+            "eval_return_min": ret,
+            "eval_length_mean": length,
+        }
+
+    def _take_current(self) -> None:
+        """Play the curriculum's current environment from this reset on (as the runner:
+        an episode teacher's env re-parametrised in place when the family can)."""
+        core = self._schedule.core
+        self._playing = core.index
+        self._env_seed = _copy_seed(self._schedule.seeds[self._playing], self._copy)
+        if core.teacher.decides == "episode":
+            self._env = core.family.switch(self._env, core.current.params, self._env_seed)
+        else:
+            self._env.close()
+            self._env = core.family.make(core.current.params, self._env_seed)
+
+    # -- state -------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Teacher, curriculum and this copy's environment, at an episode boundary: after
+        `load_state_dict`, `reset` starts the episode the saved env would have started."""
+        s = self._schedule
+        return {
+            "core": s.core.state_dict(),
+            "rows_source": s.core.rows_source,
+            "seeds": list(s.seeds),
+            "steps": s.steps,
+            "chunk_end": s.chunk_end,
+            "done": s.done,
+            "reported": s.reported,
+            "playing": self._playing,
+            "env_seed": self._env_seed,
+            "generator": self._env.unwrapped.np_random.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        s = self._schedule
+        s.core.load_state_dict(state["core"])
+        s.core.rows_source = state["rows_source"]
+        s.seeds = list(state["seeds"])
+        s.steps, s.chunk_end = state["steps"], state["chunk_end"]
+        s.done, s.reported = state["done"], state["reported"]
+        self._env.close()
+        self._playing, self._env_seed = state["playing"], state["env_seed"]
+        self._env = s.core.family.make(s.core.entries[self._playing].params, self._env_seed)
+        self._env.unwrapped.np_random.bit_generator.state = state["generator"]
+        self._needs_reset, self._first = True, False
+
+
+def _new_schedule(
+    family: str | EnvFamily,
+    teacher: str | Teacher,
+    teacher_options: dict[str, Any] | None,
+    horizon: int,
+    seed: int,
+    switch: Switch,
+    n_envs: int | None,
+    total_steps: int | None,
+) -> _Schedule:
+    fam = get_family(family) if isinstance(family, str) else family
+    if isinstance(teacher, Teacher):
+        if teacher_options:
+            raise ValueError("teacher_options are for a teacher given by name, not an instance")
+        if teacher.family.name != fam.name:
+            raise ValueError(f"the teacher was built for {teacher.family.name!r}, not {fam.name!r}")
+        teach = teacher
+    else:
+        teacher_seed = int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
+        teach = build_teacher(fam, teacher, dict(teacher_options or {}), teacher_seed)
+    if switch not in ("episode_end", "now"):
+        raise ValueError(f"switch must be 'episode_end' or 'now' (got {switch!r})")
+    for name, value in (("horizon", horizon), ("n_envs", n_envs), ("total_steps", total_steps)):
+        if value is not None and value < 1:
+            raise ValueError(f"{name} must be at least 1 (got {value})")
+    core = CurriculumCore(
+        fam, teach, np.random.default_rng(seed), horizon, n_envs, rows_source=TRAINING_EPISODES
+    )
+    schedule = _Schedule(core, switch, total_steps)
+    schedule.seeds.append(core.begin(0, teach.initial()))
+    schedule.next_chunk()
+    return schedule

@@ -39,6 +39,8 @@ class EnvFamily:
         description: what the environment is, its reward and when episodes end
             (read by prompts).
         solved_return: the return at which the task counts as solved.
+        low_return: a return below which a flat learning curve counts as "not
+            learning" (the rules teacher's default threshold for going easier).
         default_params: a typical parameter set (sizes the learner, CLI defaults).
         reparametrize: optional fast path, ``(env, params) -> None``: give an env built
             by ``build`` new parameters in place, so that its next ``reset()`` plays them.
@@ -51,6 +53,7 @@ class EnvFamily:
     build: Callable[[EnvParams], gym.Env]
     description: str
     solved_return: float
+    low_return: float = 0.0
     default_params: dict[str, float] = field(default_factory=dict)
     reparametrize: Callable[[gym.Env, EnvParams], None] | None = None
 

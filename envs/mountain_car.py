@@ -70,6 +70,7 @@ FAMILY = EnvFamily(
     build=build,
     description=DESCRIPTION,
     solved_return=-110.0,
+    low_return=-180.0,  # the flag reached in fewer than about one episode in ten
     default_params={"force": 0.001, "gravity": 0.0025},
     reparametrize=reparametrize,
 )

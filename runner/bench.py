@@ -57,6 +57,7 @@ class BenchConfig(BaseModel):
     sb3: bool = Field(True, description="include Stable-Baselines3 when it is installed")
     rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
     seed: int = 0
+    env: str = Field("lunar-lander", description="env family measured")
 
 
 QUICK = {"steps": 3_000, "runs": 16, "batched_steps": 1_500, "eval_episodes": 10}
@@ -82,8 +83,8 @@ class Row:
         return self.steps / self.cpu_seconds if self.cpu_seconds else None
 
 
-def _params() -> Any:
-    family = get_family("lunar-lander")
+def _params(cfg: BenchConfig) -> Any:
+    family = get_family(cfg.env)
     return family, family.params(family.default_params)
 
 
@@ -95,15 +96,15 @@ def _dqn_config(cfg: BenchConfig) -> DQNConfig:
 Stepper = Callable[[int], None]
 
 
-def _random_env(seed: int) -> Stepper:
+def _random_env(cfg: BenchConfig, seed: int) -> Stepper:
     """Raw env steps with random actions."""
-    family, params = _params()
+    family, params = _params(cfg)
     env = family.make(params, seed)
     rng = np.random.default_rng(seed)
 
     def step(n: int) -> None:
         for _ in range(n):
-            _, _, term, trunc, _ = env.step(int(rng.integers(4)))
+            _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
             if term or trunc:
                 env.reset()
 
@@ -111,7 +112,7 @@ def _random_env(seed: int) -> Stepper:
 
 
 def _learner(cls: type[DoubleDQN] | type[FastDQN], cfg: BenchConfig) -> Stepper:
-    family, params = _params()
+    family, params = _params(cfg)
     env = family.make(params, cfg.seed)
     learner = cls.for_env(env, _dqn_config(cfg))
     learner.train(env, cfg.learning_starts)
@@ -128,7 +129,7 @@ def _sb3(cfg: BenchConfig) -> Stepper | None:
         from stable_baselines3 import DQN
     except ImportError:
         return None
-    family, params = _params()
+    family, params = _params(cfg)
     d = _dqn_config(cfg)
     model = DQN("MlpPolicy", family.make(params, cfg.seed), learning_rate=d.lr,
                 buffer_size=d.buffer_size, learning_starts=d.learning_starts,
@@ -145,7 +146,7 @@ def _sb3(cfg: BenchConfig) -> Stepper | None:
 
 def _batched(runs: int, cfg: BenchConfig, seed: int) -> Stepper:
     """``runs`` fast-dqn runs in lock-step (one `FastDQN.for_envs` batch)."""
-    family, params = _params()
+    family, params = _params(cfg)
     d = _dqn_config(cfg)
     envs = [family.make(params, seed + i) for i in range(runs)]
     learners = FastDQN.for_envs(envs[0], [d.model_copy(update={"seed": seed + i})
@@ -180,7 +181,7 @@ def _worker(runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: An
     in alternating rounds, every phase started together with the other workers."""
     torch.set_num_threads(1)
     bench = BenchConfig.model_validate(cfg)
-    steppers = {"env": _random_env(seed), "fast": _batched(runs, bench, seed)}
+    steppers = {"env": _random_env(bench, seed), "fast": _batched(runs, bench, seed)}
     steps = {"env": bench.steps, "fast": bench.batched_steps}
     for r in range(bench.rounds):
         for name, step in steppers.items():
@@ -225,7 +226,7 @@ def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
 # -- evaluation ----------------------------------------------------------------------
 def eval_rates(cfg: BenchConfig) -> list[Row]:
     """The lock-step evaluator against one episode at a time, on the same episodes."""
-    family, params = _params()
+    family, params = _params(cfg)
     probe = family.make(params, 0)
     learner = FastDQN.for_env(probe, _dqn_config(cfg))  # untrained: short episodes
     net = learner.network()
@@ -274,7 +275,7 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     say("setting up the single-process rows")
     names = {"env": "raw env (random actions)", "plain": "plain PyTorch DDQN (learners/dqn.py)",
              "sb3": "SB3 DQN train_freq=1 gradient_steps=1", "fast": "fast-dqn, 1 run"}
-    steppers: dict[str, Stepper] = {"env": _random_env(cfg.seed),
+    steppers: dict[str, Stepper] = {"env": _random_env(cfg, cfg.seed),
                                     "plain": _learner(DoubleDQN, cfg)}
     sb3 = _sb3(cfg) if cfg.sb3 else None
     if sb3 is not None:

@@ -24,6 +24,7 @@ from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.teachers import TeacherError
 
 from . import report, rundir
+from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
 from .local_llm import LocalModelError
@@ -46,7 +47,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="run directory to write")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--seed", type=int)
-    p.add_argument("--env", help="env family (default lunar-lander)")
+    p.add_argument("--env", help=f"env family: {family_names()} (default: the preset's)")
     p.add_argument("--steps-per-env", type=int, help="P_feedback")
     p.add_argument("--n-envs", type=int, help="N_envs")
     p.add_argument("--total-steps", type=int, help="T")
@@ -96,10 +97,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
     t = sub.add_parser("train", help="train one model on one fixed environment")
     _add_common(t)
-    t.add_argument("--gravity", type=float)
-    t.add_argument("--wind-power", type=float)
-    t.add_argument("--turbulence-power", type=float)
-    t.add_argument("--params", type=Path, help="JSON file of environment parameters")
+    add_train_params(t)
     t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
     c.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON",
                    help="a setting of a teacher used as --baseline (repeatable)")
@@ -118,6 +116,7 @@ def parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
     b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
+    b.add_argument("--env", help=f"env family: {family_names()} (default lunar-lander)")
     b.add_argument("--steps", type=int, help="measured steps of each single-run row")
     b.add_argument("--runs", type=int, help="K: runs trained together")
     b.add_argument("--batched-steps", type=int, help="measured steps of each batched run")
@@ -136,6 +135,7 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
+    add_list(sub)
     return ap
 
 
@@ -282,21 +282,10 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
     return 0
 
 
-def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
-    family = get_family(family_name)
-    values: dict[str, Any] = dict(family.default_params)
-    if args.params is not None:
-        values = json.loads(args.params.read_text())
-    for key in ("gravity", "wind_power", "turbulence_power"):
-        if getattr(args, key) is not None:
-            values[key] = getattr(args, key)
-    return family.params(values).as_dict()
-
-
 def cmd_train(args: argparse.Namespace) -> int:
     overrides = _overrides(args)
     base = resolve(args.preset, overrides)
-    params = _fixed_params(args, base.env)
+    params = fixed_params(args, base.env)
     steps = args.steps or base.steps_per_env
     stage = {"params": params, "steps": steps}
     config = resolve(args.preset, {**overrides, "teacher": "replay", "baseline": "none",
@@ -449,7 +438,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import QUICK, BenchConfig, format_table, rows_json, run_bench
 
     values: dict[str, Any] = dict(QUICK) if args.quick else {}
-    for key in ("steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes"):
+    for key in ("steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes",
+                "env"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
     if args.no_sb3:
@@ -469,7 +459,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench}
+            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
+            "list": cmd_list}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

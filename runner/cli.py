@@ -21,14 +21,15 @@ import torch
 from pydantic import ValidationError
 
 from acl_llm.envs import UnknownNameError, get_family
-from acl_llm.teachers import TeacherError
+from acl_llm.teachers import TEACHERS, TeacherError
 
 from . import report, rundir
-from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params
+from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params, names
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
+from .registry import LEARNERS
 
 log = logging.getLogger("acl_llm")
 
@@ -58,7 +59,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-seed", type=int)
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
-    p.add_argument("--learner", help="registered learner (default fast-dqn)")
+    p.add_argument("--learner", help=f"{names(LEARNERS)} (default fast-dqn)")
     _add_process(p)
 
 
@@ -72,7 +73,7 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
     _add_common(c)
-    c.add_argument("--teacher", default="rules")
+    c.add_argument("--teacher", default="rules", help=f"{names(TEACHERS)} (default rules)")
     c.add_argument("--teacher-option", action="append", default=[], metavar="KEY=JSON",
                    help="a teacher setting, e.g. harder_step=0.2 (repeatable)")
     c.add_argument("--baseline", default="random")

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from acl_llm.envs import FAMILIES, get_family
+from acl_llm.envs import FAMILIES, Registry, get_family
 from acl_llm.teachers import TEACHERS
 
 from .config import PRESETS
@@ -20,7 +20,12 @@ LUNAR_FLAGS = ("gravity", "wind_power", "turbulence_power")
 
 def family_names() -> str:
     """The installed env families, for help texts."""
-    return ", ".join(FAMILIES.names())
+    return names(FAMILIES)
+
+
+def names(registry: Registry[Any]) -> str:
+    """A registry's names, for help texts."""
+    return ", ".join(registry.names())
 
 
 def add_train_params(p: argparse.ArgumentParser) -> None:

@@ -96,3 +96,16 @@ def test_env_help_lists_the_families(capsys):
     with pytest.raises(SystemExit):
         main(["compare", "--help"])
     assert "lunar-lander, mountain-car" in capsys.readouterr().out
+
+
+def test_rules_take_their_thresholds_from_the_family():
+    from acl_llm.teachers import build_teacher
+
+    car = build_teacher(get_family("mountain-car"), "rules", {}, 0)
+    assert car.judge([-100.0] * 3) == "harder"  # solved: -110
+    assert car.judge([-200.0] * 4) == "easier"  # flat below low_return -180
+    assert car.judge([-170.0] * 4) == "harder"  # flat above it: converged
+    lander = build_teacher(get_family("lunar-lander"), "rules", {}, 0)
+    assert lander.judge([-100.0] * 3) == "easier" and lander.judge([210.0] * 3) == "harder"
+    given = build_teacher(get_family("mountain-car"), "rules", {"high_return": -50.0}, 0)
+    assert given.judge([-100.0, -90.0, -80.0]) == "keep"

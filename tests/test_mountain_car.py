@@ -25,8 +25,23 @@ def test_family_sets_force_and_gravity_in_place():
 
 def test_compare_on_mountain_car_writes_the_whole_run_directory(tmp_path):
     out = tmp_path / "run"
-    assert main(["compare", "--env", "mountain-car", "--preset", "mountain-car-smoke",
-                 "--teacher", "rules", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--env",
+                "mountain-car",
+                "--preset",
+                "mountain-car-smoke",
+                "--teacher",
+                "rules",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     config = json.loads((out / "config.json").read_text())
     assert config["env"] == "mountain-car" and config["preset"] == "mountain-car-smoke"
     for model in ("model1", "model2"):
@@ -43,31 +58,70 @@ def test_compare_on_mountain_car_writes_the_whole_run_directory(tmp_path):
     for png in ("training_curves.png", "test_returns.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the saved models evaluate again on the family they were trained on
-    assert main(["evaluate", str(out), "--test-envs", "1", "--test-episodes", "1",
-                 "--out", str(tmp_path / "again"), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                str(out),
+                "--test-envs",
+                "1",
+                "--test-episodes",
+                "1",
+                "--out",
+                str(tmp_path / "again"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert len(json.loads((tmp_path / "again" / "model1" / "eval.json").read_text())) == 1
 
 
 def test_train_takes_any_familys_parameters(tmp_path):
     out = tmp_path / "train"
-    assert main(["train", "--preset", "mountain-car-smoke", "--param", "force=0.003",
-                 "--steps", "600", "--test-envs", "1", "--test-episodes", "1",
-                 "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--preset",
+                "mountain-car-smoke",
+                "--param",
+                "force=0.003",
+                "--steps",
+                "600",
+                "--test-envs",
+                "1",
+                "--test-episodes",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     (stage,) = json.loads((out / "curriculum.json").read_text())
     assert stage == {"params": {"force": 0.003, "gravity": 0.0025}, "steps": 600}
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (["compare", "--env", "cartpole"], "unknown env family 'cartpole' (known: lunar-lander, "
-     "mountain-car"),
-    (["train", "--env", "mountain-car", "--param", "force=0.5"], "force: Input should be less"),
-    (["train", "--env", "mountain-car", "--param", "wind=1"], "wind: Extra inputs"),
-    (["train", "--env", "mountain-car", "--gravity", "-5"], "gravity: Input should be"),
-    (["train", "--param", "force"], "expected KEY=VALUE"),
-    (["train", "--env", "mountain-car", "--param", "force=strong"], "is not a number"),
-    (["compare", "--preset", "mountain-car-smoke", "--teacher-option", "high_return=x"],
-     "high_return"),
-])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["compare", "--env", "cartpole"],
+            "unknown env family 'cartpole' (known: lunar-lander, mountain-car",
+        ),
+        (["train", "--env", "mountain-car", "--param", "force=0.5"], "force: Input should be less"),
+        (["train", "--env", "mountain-car", "--param", "wind=1"], "wind: Extra inputs"),
+        (["train", "--env", "mountain-car", "--gravity", "-5"], "gravity: Input should be"),
+        (["train", "--param", "force"], "expected KEY=VALUE"),
+        (["train", "--env", "mountain-car", "--param", "force=strong"], "is not a number"),
+        (
+            ["compare", "--preset", "mountain-car-smoke", "--teacher-option", "high_return=x"],
+            "high_return",
+        ),
+    ],
+)
 def test_bad_options_exit_2(tmp_path, capsys, args, message):
     out = tmp_path / "run"
     preset = [] if "--preset" in args else ["--preset", "mountain-car-smoke"]
@@ -85,8 +139,12 @@ def test_bench_refuses_an_unknown_family(capsys):
 def test_runner_list_names_everything_installed(capsys):
     assert main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    kinds = {"teacher": TEACHERS.names(), "learner": LEARNERS.names(),
-             "env": ["lunar-lander", "mountain-car"], "preset": list(PRESETS)}
+    kinds = {
+        "teacher": TEACHERS.names(),
+        "learner": LEARNERS.names(),
+        "env": ["lunar-lander", "mountain-car"],
+        "preset": list(PRESETS),
+    }
     assert len(lines) == sum(len(names) for names in kinds.values())
     for kind, names in kinds.items():
         assert [line.split()[1] for line in lines if line.split()[0] == kind] == names

@@ -60,6 +60,7 @@ class BenchConfig(BaseModel):
     sb3: bool = Field(True, description="include Stable-Baselines3 when it is installed")
     rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
     seed: int = 0
+    env: str = Field("lunar-lander", description="env family measured")
 
 
 QUICK = {"steps": 3_000, "runs": 16, "batched_steps": 1_500, "eval_episodes": 10}

@@ -22,14 +22,16 @@ from pydantic import ValidationError
 
 from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.learners.sb3_config import MissingExtraError
-from acl_llm.teachers import TeacherError
+from acl_llm.teachers import TEACHERS, TeacherError
 
 from . import report, rundir, teacher_warnings
+from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params, names
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, load_run_config, resolve
 from .llm_flags import DefaultsFormatter, add_llm_flags, llm_options
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
+from .registry import LEARNERS
 
 log = logging.getLogger("acl_llm")
 
@@ -44,7 +46,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="run directory to write")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--seed", type=int)
-    p.add_argument("--env", help="env family (default lunar-lander)")
+    p.add_argument("--env", help=f"env family: {family_names()} (default: the preset's)")
     p.add_argument("--steps-per-env", type=int, help="P_feedback")
     p.add_argument("--n-envs", type=int, help="N_envs")
     p.add_argument("--total-steps", type=int, help="T")
@@ -55,7 +57,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-seed", type=int)
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
-    p.add_argument("--learner", help="registered learner (default fast-dqn)")
+    p.add_argument("--learner", help=f"{names(LEARNERS)} (default fast-dqn)")
     p.add_argument("--learner-option", action="append", default=[], metavar="KEY=JSON",
                    help="a learner hyperparameter, e.g. learning_rate=0.0005 (repeatable)")
     p.epilog = "Run settings left unset (--seed to --learner) take the --preset's values."
@@ -72,7 +74,7 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
     _add_common(c)
-    c.add_argument("--teacher", default="rules", help="teacher of Model 1")
+    c.add_argument("--teacher", default="rules", help=f"teacher of Model 1: {names(TEACHERS)}")
     c.add_argument("--teacher-option", action="append", default=[], metavar="KEY=JSON",
                    help="a teacher setting, e.g. harder_step=0.2 (repeatable)")
     c.add_argument("--baseline", default="random", help="Model 2: random (Model 1's "
@@ -85,10 +87,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
     t = sub.add_parser("train", help="train one model on one fixed environment")
     _add_common(t)
-    t.add_argument("--gravity", type=float)
-    t.add_argument("--wind-power", type=float)
-    t.add_argument("--turbulence-power", type=float)
-    t.add_argument("--params", type=Path, help="JSON file of environment parameters")
+    add_train_params(t)
     t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
     c.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON",
                    help="a setting of a teacher used as --baseline (repeatable)")
@@ -107,7 +106,7 @@ def parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
     b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
-    b.add_argument("--env", help="env family to measure on (default lunar-lander)")
+    b.add_argument("--env", help=f"env family: {family_names()} (default lunar-lander)")
     b.add_argument("--steps", type=int, help="measured steps of each single-run row")
     b.add_argument("--runs", type=int, help="K: runs trained together")
     b.add_argument("--batched-steps", type=int, help="measured steps of each batched run")
@@ -126,6 +125,7 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
+    add_list(sub)
     for command in sub.choices.values():
         command.formatter_class = DefaultsFormatter
     return ap
@@ -275,21 +275,10 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
     return 0
 
 
-def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
-    family = get_family(family_name)
-    values: dict[str, Any] = dict(family.default_params)
-    if args.params is not None:
-        values = json.loads(args.params.read_text())
-    for key in ("gravity", "wind_power", "turbulence_power"):
-        if getattr(args, key) is not None:
-            values[key] = getattr(args, key)
-    return family.params(values).as_dict()
-
-
 def cmd_train(args: argparse.Namespace) -> int:
     overrides = _overrides(args)
     base = resolve(args.preset, overrides)
-    params = _fixed_params(args, base.env)
+    params = fixed_params(args, base.env)
     steps = args.steps or base.steps_per_env
     stage = {"params": params, "steps": steps}
     config = resolve(args.preset, {**overrides, "teacher": "replay", "baseline": "none",
@@ -459,7 +448,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench}
+            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
+            "list": cmd_list}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

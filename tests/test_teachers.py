@@ -131,3 +131,24 @@ def test_replay_of_unreadable_or_invalid_curriculum(family, tmp_path):
     with pytest.raises(ValueError, match="gravity"):
         ReplayTeacher(family=family, config=ReplayTeacher.Config(curriculum=bad),
                       rng=np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("name", ["lunar-lander", "mountain-car"])
+def test_easy_to_hard_rises_along_the_difficulty_axis_and_stops(name):
+    from acl_llm.envs import get_family
+    from acl_llm.teachers import build_teacher
+
+    fam = get_family(name)
+    teacher = build_teacher(fam, "easy-to-hard", {"levels": 4}, seed=0)
+    plan = [teacher.initial()]
+    while not teacher.done():
+        plan.append(teacher.next(make_feedback(plan[-1], [0.0])))
+    levels = [fam.space.difficulty(p) for p in plan]
+    assert len(plan) == 4 and teacher.horizon(1234) == 1234
+    np.testing.assert_allclose(levels[0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(levels[-1], 1.0, atol=1e-9)
+    assert all((b > a).all() for a, b in zip(levels, levels[1:], strict=False))
+    with pytest.raises(TeacherError, match="holds 4 environments"):
+        teacher.next(make_feedback(plan[-1], [0.0]))
+    with pytest.raises(ValueError, match="must not be below start"):
+        build_teacher(fam, "easy-to-hard", {"start": 0.8, "end": 0.2}, seed=0)

@@ -18,16 +18,13 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import torch
 from scipy import stats
 
 from acl_llm.envs import get_family
 
+from . import plots
 from .config import RunConfig
 from .report import MODELS
 from .rundir import read_json, write_json
@@ -275,33 +272,6 @@ def study_markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot_study(path: Path, groups: list[dict[str, Any]]) -> Path:
-    """One panel per measure: teacher and baseline bars (mean, 95 % interval, seeds as dots)."""
-    fig, axes = plt.subplots(len(MEASURES), 1, figsize=(max(6, 1.8 * len(groups) + 3), 9),
-                             sharex=True)
-    x = np.arange(len(groups))
-    for ax, (key, title) in zip(axes, MEASURES.items(), strict=True):
-        for k, (model, name, color) in enumerate(
-            (("model1", "teacher", "tab:blue"), ("model2", "baseline", "tab:orange"))
-        ):
-            pos = x + (k - 0.5) * 0.38
-            stat = [g[model][key] for g in groups]
-            means = np.array([s["mean"] for s in stat])
-            err = np.array([[s["mean"] - s["ci95"][0], s["ci95"][1] - s["mean"]]
-                            if s["ci95"] else [0.0, 0.0] for s in stat]).T
-            ax.bar(pos, means, 0.36, yerr=err, capsize=4, color=color, alpha=0.7, label=name)
-            for p, s in zip(pos, stat, strict=True):
-                ax.scatter(np.full(len(s["per_seed"]), p), s["per_seed"], color="black", s=10,
-                           zorder=3)
-        if key == "mastered_share":
-            ax.set_ylim(-0.02, 1.02)
-        else:
-            ax.axhline(groups[0]["mastered_at"], color="gray", linestyle=":", linewidth=1)
-        ax.set_ylabel(title)
-        ax.legend(fontsize=8)
-    axes[-1].set_xticks(x, [f"{g['label']}\nvs {g['baseline']}" for g in groups])
-    axes[0].set_title("Teacher and baseline over seeds (bars: mean and 95 % interval)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def plot_study(path: Path, groups: list[dict[str, Any]], title: str = "") -> Path:
+    """``study_returns.png`` (see `plots.study_figure`)."""
+    return plots.save(plots.study_figure(groups, MEASURES, title), path)

@@ -11,18 +11,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
 from acl_llm.teachers import Stage, Teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
-from . import checkpoint, local_llm, report, rundir
+from . import checkpoint, local_llm, progress, report, rundir, tensorboard
 from .config import RunConfig
 from .evaluation import evaluate_test_set, validation_set
-from .lockstep import run_together
-from .loop import CurriculumRun, ProgressHook
+from .loop import CurriculumRun
 from .registry import make_learner, make_learners
 
 #: Written last when a model has finished training: its presence means "done".
@@ -144,12 +142,13 @@ def train_models(
                          stop_requested) for i, learner in zip(todo, learners, strict=True)]
         label = specs[todo[0]].label if len({specs[i].label for i in todo}) == 1 else "runs"
         desc = f"{specs[todo[0]].name} ({label})" + (f" x {len(todo)}" if len(todo) > 1 else "")
-        with tqdm(total=sum(specs[i].total_steps for i in todo), desc=desc, unit="step",
-                  disable=quiet, leave=False, initial=sum(r.steps_done for r in runs)) as bar:
-            hooks = [_progress(outs[i] / "metrics.jsonl", bar) for i in todo]
-            run_together([r.plan(h) for r, h in zip(runs, hooks, strict=True)])
-        for i, run in zip(todo, runs, strict=True):
-            results[i] = _finish_run(specs[i], run, outs[i])
+        waits = progress.train_watched(
+            runs, [specs[i] for i in todo], [outs[i] for i in todo],
+            [configs[i].model_dump(mode="json") for i in todo], desc=desc, quiet=quiet,
+            resume=resume, total=sum(specs[i].total_steps for i in todo))
+        for i, run, wait in zip(todo, runs, waits, strict=True):
+            results[i] = _finish_run(specs[i], run, outs[i],
+                                     {"teacher_wait_s": round(wait, 3)})
     return results  # type: ignore[return-value]
 
 
@@ -197,21 +196,10 @@ def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
     return run
 
 
-def _progress(metrics: Path, bar: tqdm) -> ProgressHook:
-    """Append a run's new metrics rows to its metrics.jsonl and move the bar."""
-
-    def progress(rows: list[dict[str, float]], steps: int) -> None:
-        rundir.append_jsonl(metrics, rows)
-        bar.update(steps)
-        if rows:
-            bar.set_postfix(env=int(rows[-1]["env_index"]),
-                            ret=f"{rows[-1]['eval_return_mean']:.0f}")
-
-    return progress
-
-
-def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path) -> TrainedModel:
-    """Write a trained model's files, done.json last; drop its checkpoints."""
+def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path,
+                figures: dict[str, Any]) -> TrainedModel:
+    """Write a trained model's files, done.json last; drop its checkpoints. ``figures``
+    (the teacher wait) join the teacher's own in the summary."""
     rundir.write_json(out / "curriculum.json", [s.to_json() for s in run.curriculum])
     try:
         rundir.write_json(out / "teacher_state.json", spec.teacher.state_dict())
@@ -219,7 +207,7 @@ def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path) -> TrainedModel:
         log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
     run.learner.save(out / "model.pt")
     result = TrainedModel(run.learner, [s.to_json() for s in run.curriculum], run.decisions,
-                          spec.teacher.summary())
+                          {**spec.teacher.summary(), **figures})
     rundir.write_json(out / DONE, {"decisions": result.decisions,
                                    "teacher_summary": result.teacher_summary})
     shutil.rmtree(out / "checkpoint", ignore_errors=True)
@@ -317,9 +305,11 @@ def compare_many(
     for config, out, spec1, spec2, model1, model2 in zip(
         configs, outs, specs1, specs2, models1, models2, strict=True
     ):
+        evaluated = []
         for model, name in ((model1, "model1"), (model2, "model2")):
             if not (resume and (out / name / "eval.json").exists()):
                 evaluate_model(config, family, model.learner, out / name, eval_workers)
+                evaluated.append(name)
         extra = {
             "model1": {"teacher": config.teacher, "decisions": model1.decisions,
                        **model1.teacher_summary},
@@ -327,6 +317,8 @@ def compare_many(
                        **model2.teacher_summary},
         }
         summary = report.summarize(out, extra)
+        tensorboard.log_test(out, summary, evaluated, {"model1": model1.learner.step,
+                                                      "model2": model2.learner.step})
         labels = {"model1": spec1.label, "model2": spec2.label}
         report.write_report(out, config.model_dump(), summary, labels,
                             wall_seconds=time.perf_counter() - started)

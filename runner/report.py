@@ -5,12 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
+from acl_llm.envs import get_family
+
+from . import plots
 from .rundir import read_json, read_jsonl, write_json
 
 MODELS = ("model1", "model2")
@@ -45,68 +44,29 @@ def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None) -> dict
     return summary
 
 
-def plot_training(out: Path, labels: dict[str, str]) -> Path:
-    """Evaluation return during training, red dashed lines where the environment changed."""
-    models = [m for m in MODELS if (out / m / "metrics.jsonl").exists()]
-    fig, axes = plt.subplots(len(models), 1, figsize=(9, 3.2 * len(models)), squeeze=False)
-    for ax, name in zip(axes[:, 0], models, strict=True):
-        rows = read_jsonl(out / name / "metrics.jsonl")
-        steps = np.array([r["step"] for r in rows])
-        mean = np.array([r["eval_return_mean"] for r in rows])
-        ax.plot(steps, mean, color="tab:blue", label="eval return (mean)")
-        ax.fill_between(
-            steps,
-            [r["eval_return_min"] for r in rows],
-            [r["eval_return_max"] for r in rows],
-            color="tab:blue",
-            alpha=0.2,
-            label="min..max",
-        )
-        boundary = 0
-        stages = read_json(out / name / "curriculum.json")
-        for stage in stages[:-1] if len(stages) <= LONG_CURRICULUM else []:
-            boundary += stage["steps"]
-            ax.axvline(boundary, color="red", linestyle="--", linewidth=1)
-        ax.set_title(f"{name}: {labels.get(name, '')}")
-        ax.set_xlabel("training step")
-        ax.set_ylabel("evaluation return")
-        ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    path = out / "training_curves.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def plot_training(out: Path, labels: dict[str, str],
+                  config: dict[str, Any] | None = None) -> Path:
+    """``training_curves.png`` (see `plots.training_figure`)."""
+    runs = {m: (read_jsonl(out / m / "metrics.jsonl"), read_json(out / m / "curriculum.json"))
+            for m in MODELS if (out / m / "metrics.jsonl").exists()}
+    fig = plots.training_figure(runs, labels, config or {})
+    return plots.save(fig, out / "training_curves.png")
 
 
-def plot_test(out: Path, summary: dict[str, Any], labels: dict[str, str]) -> Path:
-    """Mean (top) and max (bottom) return of both models on every test environment."""
-    models = [m for m in MODELS if m in summary]
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    n = len(summary[models[0]]["per_env"])
-    x = np.arange(n)
-    width = 0.8 / max(1, len(models))
-    for k, name in enumerate(models):
-        per_env = summary[name]["per_env"]
-        for ax, key in zip(axes, ("mean_return", "max_return"), strict=True):
-            ax.bar(x + k * width, [e[key] for e in per_env], width,
-                   label=f"{name} ({labels.get(name, '')})")
-    for ax, title in zip(axes, ("mean return", "max return"), strict=True):
-        ax.axhline(200, color="gray", linestyle=":", linewidth=1)
-        ax.set_ylabel(title)
-        ax.legend(fontsize=8)
-    axes[1].set_xticks(x + width * (len(models) - 1) / 2, [f"test {i}" for i in range(n)])
-    fig.tight_layout()
-    path = out / "test_returns.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def plot_test(out: Path, summary: dict[str, Any], labels: dict[str, str],
+              config: dict[str, Any] | None = None) -> Path:
+    """``test_returns.png`` (see `plots.test_figure`)."""
+    solved = get_family(config["env"]).solved_return if config else None
+    fig = plots.test_figure(summary, {m: labels.get(m, "") for m in MODELS if m in summary},
+                            config or {}, solved)
+    return plots.save(fig, out / "test_returns.png")
 
 
 def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
                  labels: dict[str, str], wall_seconds: float | None = None) -> Path:
     """``report.md``: settings, the comparison table, per-env results and both plots."""
-    plot_training(out, labels)
-    plot_test(out, summary, labels)
+    plot_training(out, labels, config)
+    plot_test(out, summary, labels, config)
     lines = [
         "# Curriculum comparison",
         "",

@@ -23,7 +23,7 @@ from pydantic import ValidationError
 from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.teachers import TeacherError
 
-from . import report, rundir
+from . import report, rundir, tensorboard
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
 from .local_llm import LocalModelError
@@ -64,6 +64,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def _add_process(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bars, warnings only")
+    p.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -164,6 +165,7 @@ def _add_sweep(sub: Any) -> None:
     ex.add_argument("--max-retries", type=int, help="ray: reruns of a cell whose worker died")
     w.add_argument("--force", action="store_true", help="redo cells run with other settings")
     w.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
+    w.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
 
 
 def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, Any]:
@@ -215,6 +217,8 @@ def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> Non
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
           f"delta: {summary['delta_mean_return']:+.2f}")
+    print("teacher wait: " + ", ".join(f"{m} {summary[m].get('teacher_wait_s', 0):.1f} s"
+                                       for m in report.MODELS))
     print(f"report: {out / 'report.md'}")
 
 
@@ -481,7 +485,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     started = time.perf_counter()
     try:
-        code = COMMANDS[args.command](args)
+        with tensorboard.turned_off(getattr(args, "no_tensorboard", False)):
+            code = COMMANDS[args.command](args)
     except USAGE_ERRORS as exc:
         print(f"runner {args.command}: error: {_message(exc)}", file=sys.stderr)
         return 2

@@ -27,10 +27,12 @@ the worker processes of multi-run commands.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -51,10 +53,33 @@ def enabled() -> bool:
     return os.environ.get(ENV_VAR, "1").strip().lower() not in {"0", "false", "no", "off"}
 
 
+@contextlib.contextmanager
+def turned_off(off: bool = True) -> Iterator[None]:
+    """Within the block, no logs when ``off`` (the variable set, then restored)."""
+    if not off:
+        yield
+        return
+    before = os.environ.get(ENV_VAR)
+    os.environ[ENV_VAR] = "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(ENV_VAR, None)
+        else:
+            os.environ[ENV_VAR] = before
+
+
 def log_dir(out: Path, name: str) -> Path:
     """``DIR/tb/<name>/`` for a model writing into ``DIR/<name>/`` (or into ``DIR`` itself)."""
     root = out.parent if out.name == name else out
     return root / FOLDER / name
+
+
+def _suffix(kind: str) -> str:
+    """Event file names sort in writing order even within one second (TensorBoard reads
+    them sorted by name, and a resumed run's purge must come after what it purges)."""
+    return f".{time.time_ns():020d}.{kind}"
 
 
 def _number(value: Any) -> float | None:
@@ -79,7 +104,7 @@ class RunLog:
         elif any(logdir.glob("events.out.tfevents.*")):
             purge = 0  # a run started again from scratch in the same folder
         self.writer = SummaryWriter(
-            str(logdir), purge_step=purge, flush_secs=30, filename_suffix=f".{os.getpid()}.train"
+            str(logdir), purge_step=purge, flush_secs=30, filename_suffix=_suffix("train")
         )
         self.run = run
         self._logged = len(run.curriculum)  # environments whose switch text is written
@@ -174,7 +199,7 @@ def log_test(
             continue
         s, step = summary[name], steps[name]
         with SummaryWriter(
-            str(log_dir(out / name, name)), flush_secs=30, filename_suffix=f".{os.getpid()}.test"
+            str(log_dir(out / name, name)), flush_secs=30, filename_suffix=_suffix("test")
         ) as writer:
             writer.add_scalar("test/mean_return", s["mean_return"], step)
             writer.add_scalar("test/max_return", s["max_return"], step)

@@ -4,6 +4,7 @@ import json
 import math
 
 import pytest
+from wall_time import contents
 
 from acl_llm.runner.cli import main
 from acl_llm.runner.config import PRESETS, resolve
@@ -71,7 +72,7 @@ def test_same_seed_twice_gives_identical_results(smoke_runs):
     a, b = smoke_runs
     for name in ("model1/curriculum.json", "model2/curriculum.json", "summary.json",
                  "model1/metrics.jsonl"):
-        assert (a / name).read_text() == (b / name).read_text(), name
+        assert contents(a / name) == contents(b / name), name
 
 
 def test_evaluate_rewrites_eval_from_saved_models(smoke_runs, tmp_path):

@@ -144,7 +144,8 @@ def args(server, out):
 
 def without_latency(data):
     if isinstance(data, dict):
-        return {k: without_latency(v) for k, v in data.items() if k != "latency_s"}
+        return {k: without_latency(v) for k, v in data.items()
+                if k not in {"latency_s", "teacher_wait_s"}}
     if isinstance(data, list):
         return [without_latency(v) for v in data]
     return data

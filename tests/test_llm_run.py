@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from wall_time import without_wall_time
 
 from acl_llm.runner.cli import main
 from acl_llm.teachers.llm.mock import FAILURES
@@ -74,7 +75,7 @@ def test_smoke_compare_with_the_mock_llm_and_its_strict_replay(tmp_path, monkeyp
         assert (replayed / name / "curriculum.json").read_text() == \
             (recorded / name / "curriculum.json").read_text()
     again = json.loads((replayed / "summary.json").read_text())
-    assert again == summary
+    assert without_wall_time(again) == without_wall_time(summary)
     assert json.loads((replayed / "config.json").read_text())["teacher"] == "replay"
 
     written = [p for d in (recorded, replayed) for p in d.rglob("*") if p.is_file()]

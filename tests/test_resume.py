@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from wall_time import contents
 
 from acl_llm.runner.checkpoint import RecordingEnv
 from acl_llm.runner.cli import main
@@ -64,7 +65,7 @@ def test_sigkill_then_resume_gives_the_same_run(uninterrupted, tmp_path):
     assert not (out / "summary.json").exists()
     assert main(["resume", str(out), "--quiet"]) == 0
     for name in SAME:
-        assert (out / name).read_text() == (uninterrupted / name).read_text(), name
+        assert contents(out / name) == contents(uninterrupted / name), name
     assert not (out / "model1" / "checkpoint").exists()  # removed once the model is done
 
 
@@ -87,7 +88,7 @@ def test_stop_request_checkpoints_and_resume_finishes(uninterrupted, tmp_path, m
     monkeypatch.setattr(cli, "GracefulStop", original)
     assert main(["resume", str(out), "--quiet"]) == 0
     for name in SAME:
-        assert (out / name).read_text() == (uninterrupted / name).read_text(), name
+        assert contents(out / name) == contents(uninterrupted / name), name
 
 
 def test_resume_of_a_finished_run_trains_nothing(uninterrupted, tmp_path):

@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -303,6 +303,7 @@ class CellBar:
         desc: str = "runs",
         quiet: bool = False,
         clock: Clock = time.monotonic,
+        file: Any = None,
     ) -> None:
         self.done, self.failed, self.reused = 0, 0, reused
         self.bar = tqdm(
@@ -311,8 +312,9 @@ class CellBar:
             desc=desc,
             unit="run",
             disable=quiet,
-            position=0,
             smoothing=0,
+            file=file,
+            mininterval=0,
         )
         self.bar._time = clock
         self.bar.start_t = self.bar.last_print_t = clock()
@@ -326,6 +328,16 @@ class CellBar:
             self.done += n
         self.bar.update(n)
         self._show()
+
+    @contextlib.contextmanager
+    def track(self, n: int = 1) -> Iterator[None]:
+        """``n`` cells run in the block: done when it ends, failed when it raises."""
+        try:
+            yield
+        except BaseException:
+            self.finished(n, failed=True)
+            raise
+        self.finished(n)
 
     def _show(self) -> None:
         parts = [f"done {self.done}", f"failed {self.failed}"]

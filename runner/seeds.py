@@ -16,7 +16,7 @@ import multiprocessing
 import shutil
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ from . import rundir
 from .aggregate import mean_interval
 from .compare import compare_many
 from .config import RunConfig
+from .progress import CellBar
 from .report import MODELS
 from .study import Backend, Job, parse_seeds
 
@@ -55,15 +56,18 @@ def compare_seeds(
     rundir.write_json(out / "sweep.json", {"seeds": list(seeds), "workers": workers,
                                            "config": config.model_dump(mode="json")})
     jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
-    if workers == 1:
-        _run_group(*jobs[0], quiet, eval_workers=default_workers())
-    else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = [pool.submit(_run_group, c, o, quiet or n > 0)
-                       for n, (c, o) in enumerate(jobs)]
-            for future in futures:
-                future.result()
+    with CellBar(len(seeds), desc="seeds", quiet=quiet) as cells:
+        if workers == 1:
+            with cells.track(len(seeds)):
+                _run_group(*jobs[0], quiet, eval_workers=default_workers())
+        else:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+                futures = {pool.submit(_run_group, c, o, quiet or n > 0): len(c)
+                           for n, (c, o) in enumerate(jobs)}
+                for future in as_completed(futures):
+                    cells.finished(futures[future], failed=future.exception() is not None)
+                    future.result()
     summary = summarize_seeds(out, seeds)
     write_seeds_report(out, config, summary, workers, time.perf_counter() - started)
     return summary
@@ -100,19 +104,22 @@ def batched_backend(workers: int = 1) -> Backend:
         pieces = [[group[i] for i in part]
                   for group in groups.values()
                   for part in np.array_split(np.arange(len(group)), min(cuts, len(group)))]
-        if workers == 1:
-            for piece in pieces:
-                _run_jobs(piece, quiet)
-            return
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = [pool.submit(_run_jobs, piece, True) for piece in pieces]
-            try:
-                for future in futures:
-                    future.result()
-            except BaseException:
-                pool.shutdown(cancel_futures=True)  # finished runs stay for a restart
-                raise
+        with CellBar(len(jobs), desc="study runs", quiet=quiet) as cells:
+            if workers == 1:
+                for piece in pieces:
+                    with cells.track(len(piece)):
+                        _run_jobs(piece, quiet)
+                return
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+                futures = {pool.submit(_run_jobs, piece, True): len(piece) for piece in pieces}
+                try:
+                    for future in as_completed(futures):
+                        cells.finished(futures[future], failed=future.exception() is not None)
+                        future.result()
+                except BaseException:
+                    pool.shutdown(cancel_futures=True)  # finished runs stay for a restart
+                    raise
 
     return backend
 

@@ -35,6 +35,7 @@ from acl_llm.envs import get_family
 from . import aggregate, rundir
 from .compare import check_teacher, compare
 from .config import RunConfig, resolve
+from .progress import CellBar
 
 log = logging.getLogger(__name__)
 
@@ -159,10 +160,12 @@ def run_job(job: Job, quiet: bool = True, threads: int = 1) -> None:
 
 def run_sequential(jobs: Sequence[Job], quiet: bool) -> None:
     """The default backend: one job after the other, in this process."""
-    for i, job in enumerate(jobs, 1):
-        log.info("study run %d/%d: %s seed %d -> %s", i, len(jobs), job.teacher, job.seed,
-                 job.out)
-        run_job(job, quiet, torch.get_num_threads())
+    with CellBar(len(jobs), desc="study runs", quiet=quiet) as cells:
+        for i, job in enumerate(jobs, 1):
+            log.info("study run %d/%d: %s seed %d -> %s", i, len(jobs), job.teacher, job.seed,
+                     job.out)
+            with cells.track():
+                run_job(job, quiet, torch.get_num_threads())
 
 
 def process_pool(workers: int, threads: int = 1) -> Backend:
@@ -170,11 +173,13 @@ def process_pool(workers: int, threads: int = 1) -> Backend:
 
     def backend(jobs: Sequence[Job], quiet: bool) -> None:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool, \
+                CellBar(len(jobs), desc="study runs", quiet=quiet) as cells:
             futures = {pool.submit(run_job, job, True, threads): job for job in jobs}
             try:
                 for n, future in enumerate(futures, 1):
-                    future.result()  # re-raises a failed run's error
+                    with cells.track():
+                        future.result()  # re-raises a failed run's error
                     job = futures[future]
                     log.info("study run %d/%d done: %s seed %d", n, len(jobs), job.teacher,
                              job.seed)

@@ -35,9 +35,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
-from tqdm import tqdm
 
 from . import aggregate, rundir, study
+from .progress import CellBar
 from .study import Job, StudyConfig
 
 log = logging.getLogger(__name__)
@@ -209,7 +209,7 @@ class Progress:
         self.done: list[str] = []
         self.failed: dict[str, dict[str, str]] = {}
         self.attempts: dict[str, list[dict[str, Any]]] = {}
-        self.bar = tqdm(total=total, initial=reused, desc="sweep", unit="cell", disable=quiet)
+        self.bar = CellBar(total, reused, desc="sweep", quiet=quiet)
         self._write()
 
     def name(self, job: Job) -> str:
@@ -229,8 +229,7 @@ class Progress:
             self.failed[name] = {"error": _one_line(error),
                                  "traceback": "".join(traceback.format_exception(error))}
             log.error("cell %s failed: %s", name, self.failed[name]["error"])
-            self.bar.set_postfix(failed=len(self.failed))
-        self.bar.update()
+        self.bar.finished(failed=error is not None)
         self._write()
 
     def running(self) -> list[str]:

@@ -48,7 +48,7 @@ def smoothing_window(n: int) -> int:
     return int(min(25, max(3, round(n / 20))))
 
 
-def rolling_mean(values: Sequence[float], window: int) -> np.ndarray:
+def rolling_mean(values: Sequence[float] | np.ndarray, window: int) -> np.ndarray:
     """Trailing mean over the last ``window`` points (fewer at the start)."""
     x = np.asarray(values, dtype=np.float64)
     sums = np.concatenate([[0.0], np.cumsum(x)])

@@ -11,7 +11,9 @@ What one model's log holds, all against the learner's global step:
   loss, Q mean/max/min, epsilon, env index), fed from memory as the rows are made;
 * ``env/<param>``: the parameters of the environment each row was trained on, and a text
   entry ``env/switch`` where each environment starts;
-* ``teacher/switch`` (1: switch, 0: keep) and ``teacher/wait_s`` at every decision, the
+* ``teacher/switch`` (1: switch, 0: keep) and ``teacher/wait_s`` at every decision of a
+  chunk teacher (an episode teacher decides inside training: its switches are the
+  ``env/switch`` entries; its first environment has a ``teacher/wait_s``), the
   teacher's own cumulative figures (``teacher/llm_fallbacks``, ``teacher/total_tokens``...)
   and, for LLM teachers, ``teacher/fallback`` and ``llm/latency_s``, ``llm/calls``,
   ``llm/prompt_tokens``, ``llm/completion_tokens`` of each decision;
@@ -36,7 +38,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from tensorboardX import SummaryWriter
+from tensorboardX import SummaryWriter  # type: ignore[import-untyped]
 
 if TYPE_CHECKING:
     from acl_llm.envs import EnvParams

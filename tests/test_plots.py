@@ -9,8 +9,10 @@ from acl_llm.runner.aggregate import MEASURES
 
 CONFIG = {"preset": "paper-50k", "seed": 3, "env": "lunar-lander"}
 LABELS = {"model1": "llm", "model2": "random order"}
-PARAMS = [{"gravity": -3.9, "wind_power": 4.3, "turbulence_power": 0.6},
-          {"gravity": -11.0, "wind_power": 19.9, "turbulence_power": 1.7}]
+PARAMS = [
+    {"gravity": -3.9, "wind_power": 4.3, "turbulence_power": 0.6},
+    {"gravity": -11.0, "wind_power": 19.9, "turbulence_power": 1.7},
+]
 
 
 def rows(n: int, outlier: float | None = None) -> list[dict]:
@@ -18,8 +20,10 @@ def rows(n: int, outlier: float | None = None) -> list[dict]:
     returns = np.linspace(-200, 150, n) + rng.normal(0, 20, n)
     if outlier is not None:
         returns[n // 2] = outlier
-    return [{"step": 1000 * (i + 1), "eval_return_mean": float(r), "env_index": i * 3 // n}
-            for i, r in enumerate(returns)]
+    return [
+        {"step": 1000 * (i + 1), "eval_return_mean": float(r), "env_index": i * 3 // n}
+        for i, r in enumerate(returns)
+    ]
 
 
 def legend_texts(ax) -> list[str]:
@@ -34,8 +38,11 @@ def outside(fig, ax) -> bool:
 
 
 def test_training_curves_smooth_mark_switches_and_clip_an_outlier():
-    curriculum = [{"params": PARAMS[0], "steps": 33_000}, {"params": PARAMS[1], "steps": 33_000},
-                  {"params": PARAMS[0], "steps": 34_000}]
+    curriculum = [
+        {"params": PARAMS[0], "steps": 33_000},
+        {"params": PARAMS[1], "steps": 33_000},
+        {"params": PARAMS[0], "steps": 34_000},
+    ]
     runs = {"model1": (rows(100, outlier=-1473.0), curriculum), "model2": (rows(100), curriculum)}
     fig = plots.training_figure(runs, LABELS, CONFIG)
     title = fig._suptitle.get_text()
@@ -64,12 +71,14 @@ def test_rolling_mean_and_robust_range():
 
 
 def summary() -> dict:
-    per_env = [{"params": p, "mean_return": m, "std_return": s, "max_return": x,
-                "episodes": 100} for p, m, s, x in zip(PARAMS, (120.0, -40.0), (30.0, 55.0),
-                                                         (240.0, 90.0), strict=True)]
-    return {"model1": {"per_env": per_env},
-            "model2": {"per_env": [{**e, "mean_return": e["mean_return"] - 20}
-                                   for e in per_env]}}
+    per_env = [
+        {"params": p, "mean_return": m, "std_return": s, "max_return": x, "episodes": 100}
+        for p, m, s, x in zip(PARAMS, (120.0, -40.0), (30.0, 55.0), (240.0, 90.0), strict=True)
+    ]
+    return {
+        "model1": {"per_env": per_env},
+        "model2": {"per_env": [{**e, "mean_return": e["mean_return"] - 20} for e in per_env]},
+    }
 
 
 def test_test_returns_have_error_bars_params_and_a_labelled_solved_line():
@@ -96,18 +105,28 @@ def test_study_returns_in_the_same_style():
     def stat(mean: float) -> dict:
         return {"mean": mean, "ci95": [mean - 10, mean + 10], "per_seed": [mean - 5, mean + 5]}
 
-    groups = [{"label": name, "baseline": "random", "seeds": [0, 1], "mastered_at": 200.0,
-               "config": {"preset": "paper-50k"},
-               "model1": {k: stat(0.5 if k == "mastered_share" else 100.0) for k in MEASURES},
-               "model2": {k: stat(0.25 if k == "mastered_share" else 50.0) for k in MEASURES}}
-              for name in ("llm", "rules")]
+    groups = [
+        {
+            "label": name,
+            "baseline": "random",
+            "seeds": [0, 1],
+            "mastered_at": 200.0,
+            "config": {"preset": "paper-50k"},
+            "model1": {k: stat(0.5 if k == "mastered_share" else 100.0) for k in MEASURES},
+            "model2": {k: stat(0.25 if k == "mastered_share" else 50.0) for k in MEASURES},
+        }
+        for name in ("llm", "rules")
+    ]
     fig = plots.study_figure(groups, MEASURES)
     assert "preset paper-50k" in fig._suptitle.get_text()
     first = fig.axes[0]
     assert first.get_ylabel() == MEASURES["mean_return"]
-    assert sorted(legend_texts(first)) == ["baseline (mean, 95 % interval)", "one seed",
-                                           "solved (200)", "teacher (mean, 95 % interval)"]
+    assert sorted(legend_texts(first)) == [
+        "baseline (mean, 95 % interval)",
+        "one seed",
+        "solved (200)",
+        "teacher (mean, 95 % interval)",
+    ]
     assert sum(isinstance(c, ErrorbarContainer) for c in first.containers) == 2
     assert outside(fig, first)
-    assert next(t.get_text() for t in fig.axes[-1].get_xticklabels()) == \
-        "llm\nvs random\n(2 seeds)"
+    assert next(t.get_text() for t in fig.axes[-1].get_xticklabels()) == "llm\nvs random\n(2 seeds)"

@@ -16,8 +16,15 @@ class Clock:
 
 
 def bar(clock: Clock, **kw) -> TrainBar:
-    return TrainBar(total=1000, desc="model1 (llm)", unit="step", file=io.StringIO(),
-                    mininterval=0, clock=clock, **kw)
+    return TrainBar(
+        total=1000,
+        desc="model1 (llm)",
+        unit="step",
+        file=io.StringIO(),
+        mininterval=0,
+        clock=clock,
+        **kw,
+    )
 
 
 def test_the_postfix_says_what_the_run_waits_for_and_for_how_long():

@@ -33,6 +33,8 @@ from matplotlib.figure import Figure
 COLORS = {"model1": "tab:blue", "model2": "tab:orange"}
 #: Curricula longer than this (episode teachers) get no switch lines.
 MAX_SWITCH_LINES = 40
+#: Switch lines labelled with the environment's index, at most (every k-th beyond).
+MAX_SWITCH_LABELS = 15
 #: Tukey's far-out fence: points beyond this many inter-quartile ranges are clipped.
 FENCE = 3.0
 LEGEND_OUTSIDE = {
@@ -150,6 +152,7 @@ def _curve(
             )
     if 1 < len(curriculum) <= MAX_SWITCH_LINES:
         starts = np.cumsum([c["steps"] for c in curriculum])[:-1]
+        every = -(-len(starts) // MAX_SWITCH_LABELS)  # label every k-th line at most
         for index, start in enumerate(starts, 1):
             ax.axvline(
                 start,
@@ -158,17 +161,19 @@ def _curve(
                 linewidth=1,
                 label="environment switch" if index == 1 else None,
             )
-            ax.annotate(
-                f"env {index}",
-                (start, 1.0),
-                xycoords=("data", "axes fraction"),
-                xytext=(2, -2),
-                textcoords="offset points",
-                ha="left",
-                va="top",
-                fontsize=7,
-                color="red",
-            )
+            if (index - 1) % every == 0:
+                ax.annotate(
+                    f"env {index}",
+                    (start, 1.0),
+                    xycoords=("data", "axes fraction"),
+                    xytext=(1, -3),
+                    textcoords="offset points",
+                    ha="left",
+                    va="top",
+                    rotation=90,
+                    fontsize=7,
+                    color="red",
+                )
     elif len(curriculum) > MAX_SWITCH_LINES:
         label += f" ({len(curriculum)} environments, switches not drawn)"
     ax.set_ylim(lo, hi)

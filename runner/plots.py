@@ -28,6 +28,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import EngFormatter
 
 #: Colours of Model 1 and Model 2 in every figure.
 COLORS = {"model1": "tab:blue", "model2": "tab:orange"}
@@ -177,6 +178,7 @@ def _curve(
     elif len(curriculum) > MAX_SWITCH_LINES:
         label += f" ({len(curriculum)} environments, switches not drawn)"
     ax.set_ylim(lo, hi)
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, 1M
     ax.set_title(f"{name}: {label}", fontsize=10)
     ax.set_ylabel("evaluation return")
     ax.grid(alpha=0.3)

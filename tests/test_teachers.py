@@ -1,3 +1,4 @@
+import itertools
 import json
 from collections import Counter
 
@@ -147,7 +148,7 @@ def test_easy_to_hard_rises_along_the_difficulty_axis_and_stops(name):
     assert len(plan) == 4 and teacher.horizon(1234) == 1234
     np.testing.assert_allclose(levels[0], 0.0, atol=1e-9)
     np.testing.assert_allclose(levels[-1], 1.0, atol=1e-9)
-    assert all((b > a).all() for a, b in zip(levels, levels[1:], strict=False))
+    assert all((b > a).all() for a, b in itertools.pairwise(levels))
     with pytest.raises(TeacherError, match="holds 4 environments"):
         teacher.next(make_feedback(plan[-1], [0.0]))
     with pytest.raises(ValueError, match="must not be below start"):

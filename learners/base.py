@@ -130,6 +130,13 @@ class Learner(ABC):
         call carries on the saved episode on the env it is given, which the caller must
         have rebuilt in the same state (see ``acl_llm.runner.checkpoint.RecordingEnv``)."""
 
+    @abstractmethod
+    def end_episode(self) -> None:
+        """End the running episode where it stands, as training on a new env object does:
+        the next `train` starts a fresh episode on the env it is given, and the training
+        statistics since the last metrics row carry on. After a full `load`, the saved
+        episode is dropped this way (its env was replaced after the save, at a switch)."""
+
     @property
     @abstractmethod
     def step(self) -> int:

@@ -180,6 +180,12 @@ class DoubleDQN(Learner):
         self._ep_return, self._ep_length = float(saved["return"]), int(saved["length"])
         self._stats = [tuple(s) for s in saved["stats"]]
 
+    def end_episode(self) -> None:
+        if self._saved_episode is not None:
+            self._stats = [tuple(s) for s in self._saved_episode["stats"]]
+            self._saved_episode = None
+        self._env, self._obs = None, None
+
     def _update(self) -> tuple[float, float, float, float]:
         cfg = self.config
         o, a, r, o2, d = (torch.from_numpy(x) for x in self.memory.sample(self.rng, cfg.batch_size))

@@ -168,6 +168,14 @@ class DQNBatch:
         (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
          self.q_min[row]) = saved["stats"]
 
+    def end_episode(self, row: int) -> None:
+        """Run ``row``'s next train starts a fresh episode; its statistics carry on."""
+        saved = self.saved_episodes.pop(row, None)
+        if saved is not None:
+            (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
+             self.q_min[row]) = saved["stats"]
+        self.envs[row] = None
+
     def episode_state(self, row: int) -> dict[str, Any] | None:
         """Run ``row``'s running episode and training statistics, or None before any."""
         if self.envs[row] is None:
@@ -345,6 +353,9 @@ class FastDQN(Learner):
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.batch.act(self.row, obs)
+
+    def end_episode(self) -> None:
+        self.batch.end_episode(self.row)
 
     def train(
         self,

@@ -1,6 +1,6 @@
 """The ``runner`` command: compare, train, evaluate.
 
-Only this module turns errors into messages and exit codes: 2 for bad usage or input.
+Only this module (with runner/errors.py) turns errors into messages and exit codes.
 """
 
 from __future__ import annotations
@@ -18,22 +18,16 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from pydantic import ValidationError
 
-from acl_llm.envs import UnknownNameError, get_family
-from acl_llm.teachers import TeacherError
+from acl_llm.envs import get_family
 
-from . import report, rundir
+from . import lock, report, rundir
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
-from .local_llm import LocalModelError
-from .loop import RunInterrupted
+from .errors import USAGE_ERRORS, UsageError, resume_command, run_command  # noqa: F401
+from .guards import params_file, refuse_unfinished, say_if_finished
 
 log = logging.getLogger("acl_llm")
-
-#: Errors that mean "bad input": reported in one line, exit code 2.
-USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
-                OSError, LocalModelError)
 
 
 #: compare flags passed on as teacher options when given.
@@ -136,6 +130,8 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
+    for command in sub.choices.values():
+        command.add_argument("--debug", action="store_true", help="tracebacks of errors")
     return ap
 
 
@@ -171,7 +167,7 @@ def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, 
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"{flag} {pair!r}: expected KEY=VALUE")
+            raise UsageError(f"{flag} {pair!r}: expected KEY=VALUE")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -229,6 +225,8 @@ def _run_config(run_dir: Path) -> RunConfig:
 def cmd_resume(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     config = _run_config(run_dir)
+    if say_if_finished(run_dir):  # nothing is changed
+        return 0
     rundir.prepare(run_dir, force=True)  # writable, before any training
     with GracefulStop() as stop:
         summary = compare(config, run_dir, quiet=args.quiet, resume=True,
@@ -268,7 +266,7 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
 
     seeds = parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be at least 1 (got {args.workers})")
+        raise UsageError(f"--workers must be at least 1 (got {args.workers})")
     out = rundir.prepare(args.out, force=args.force)
     summary = compare_seeds(config, seeds, out, workers=args.workers, quiet=args.quiet)
     for key, label in (("model1", config.teacher), ("model2", config.baseline)):
@@ -286,7 +284,7 @@ def _fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
     family = get_family(family_name)
     values: dict[str, Any] = dict(family.default_params)
     if args.params is not None:
-        values = json.loads(args.params.read_text())
+        values = params_file(args.params)
     for key in ("gravity", "wind_power", "turbulence_power"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
@@ -306,7 +304,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = rundir.prepare(args.out, force=args.force)
     family = get_family(config.env)
     teacher = build_teacher(family, "replay", config.teacher_options, config.seeds()["teacher"])
-    rundir.create(out)
+    lock.acquire(out)  # until the command ends
     rundir.write_json(out / "config.json", config.model_dump(mode="json"))
     spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
     model = train_model(config, family, spec, out, quiet=args.quiet)
@@ -323,6 +321,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                                  ("test_episodes", args.test_episodes)) if v is not None}
     config = config.model_copy(update=updates)
     out = args.out or run_dir
+    refuse_unfinished(run_dir)
+    for folder in {run_dir, out}:
+        lock.acquire(folder)
     family = get_family(config.env)
     models = [m for m in report.MODELS if (run_dir / m / "model.pt").exists()]
     if not models and (run_dir / "model.pt").exists():
@@ -348,9 +349,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     from .study import StudyConfig, parse_seeds, run_study
 
     if args.seed is not None:
-        raise ValueError("runner study takes --seeds (e.g. 0-4), not --seed")
+        raise UsageError("runner study takes --seeds (e.g. 0-4), not --seed")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1 (got {args.workers})")
+        raise UsageError(f"--workers must be >= 1 (got {args.workers})")
     overrides = {k: v for k, v in _overrides(args).items() if k != "seed" and v is not None}
     if args.baseline_budget is not None:
         overrides["baseline_budget"] = args.baseline_budget
@@ -379,7 +380,7 @@ def _teacher_options(pairs: Sequence[str]) -> dict[str, dict[str, Any]]:
     for pair in pairs:
         name, dot, rest = pair.partition(".")
         if not dot or not name:
-            raise ValueError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
+            raise UsageError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
         per_teacher.setdefault(name, {}).update(_options([rest]))
     return per_teacher
 
@@ -390,7 +391,7 @@ def _vary(pairs: Sequence[str]) -> dict[str, list[Any]]:
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"--vary {pair!r}: expected KEY=V1,V2 or KEY=[JSON, ...]")
+            raise UsageError(f"--vary {pair!r}: expected KEY=V1,V2 or KEY=[JSON, ...]")
         whole = _options([pair], "--vary")[key]
         out[key] = whole if isinstance(whole, list) else [
             _options([f"v={item}"], "--vary")["v"] for item in value.split(",")]
@@ -408,11 +409,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.spec is not None:
         given = [flag for flag, value in grid_flags.items() if value]
         if given:
-            raise ValueError(f"--spec {args.spec} holds the grid: drop {', '.join(given)}")
+            raise UsageError(f"--spec {args.spec} holds the grid: drop {', '.join(given)}")
         grid, executor = load_spec(args.spec)
     else:
         if not args.teachers:
-            raise ValueError("runner sweep needs --teachers (or --spec FILE)")
+            raise UsageError("runner sweep needs --teachers (or --spec FILE)")
         values: dict[str, Any] = {
             "teachers": _names(args.teachers), "set": _options(args.set, "--set"),
             "vary": _vary(args.vary), "teacher_options": _teacher_options(args.teacher_option),
@@ -480,31 +481,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
     started = time.perf_counter()
-    try:
-        code = COMMANDS[args.command](args)
-    except USAGE_ERRORS as exc:
-        print(f"runner {args.command}: error: {_message(exc)}", file=sys.stderr)
-        return 2
-    except RunInterrupted as exc:
-        run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
-        print(f"runner {args.command}: {exc}; checkpoint written. Continue with: "
-              f"runner resume {run_dir}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print(f"runner {args.command}: interrupted", file=sys.stderr)
-        return 130
+    code = run_command(args, lambda: COMMANDS[args.command](args))
+    if code:
+        return code
     log.info("%s finished in %.1f s", args.command, time.perf_counter() - started)
     return code
-
-
-def _message(exc: BaseException) -> str:
-    if isinstance(exc, ValidationError):
-        parts = []
-        for err in exc.errors():
-            where = ".".join(str(x) for x in err["loc"]) or exc.title
-            parts.append(f"{where}: {err['msg']} (got {err.get('input')!r})")
-        return "; ".join(parts)
-    return str(exc)
 
 
 if __name__ == "__main__":

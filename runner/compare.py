@@ -6,6 +6,7 @@ import logging
 import shutil
 import time
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,7 @@ from acl_llm.learners import Learner
 from acl_llm.teachers import Stage, Teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
-from . import checkpoint, local_llm, report, rundir
+from . import checkpoint, local_llm, lock, report, rundir
 from .config import RunConfig
 from .evaluation import evaluate_test_set, validation_set
 from .lockstep import run_together
@@ -279,11 +280,24 @@ def compare_many(
     started = time.perf_counter()
     if len({c.env for c in configs}) != 1:
         raise ValueError("runs compared together must share one env family")
-    family = get_family(configs[0].env)
     local = [(uses_local_model(c.teacher, c.teacher_options),
               c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
              for c in configs]
+    held = ExitStack()  # the run directories' locks, for the rest of this call
+    with held:
+        return _compare_held(held, configs, outs, local, quiet=quiet, resume=resume,
+                             stop_requested=stop_requested, eval_workers=eval_workers,
+                             started=started)
+
+
+def _compare_held(held: ExitStack, configs: Sequence[RunConfig], outs: Sequence[Path],
+                  local: list[tuple[bool, bool]], *, quiet: bool, resume: bool,
+                  stop_requested: Callable[[], bool] | None, eval_workers: int,
+                  started: float) -> list[dict[str, Any]]:
+    family = get_family(configs[0].env)
     with local_llm.serving(any(any(x) for x in local), outs[0]) as server:
+        if resume:  # the directories exist: held before the server's log goes into one
+            _hold(held, outs)
         teachers1, options2 = [], []
         # Model 1's teachers ask at once, then Model 2's: how many may queue at the server
         sharers = max(1, *(sum(column) for column in zip(*local, strict=True)))
@@ -301,7 +315,8 @@ def compare_many(
                     f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
                     f"environments; {config.teacher} changes them every episode: use 'same'")
             teachers1.append(teacher1)
-        if not resume:
+        if not resume:  # validated: held before the first file is written
+            _hold(held, outs)
             for config, out in zip(configs, outs, strict=True):
                 rundir.create(out)
                 rundir.write_json(out / "config.json", config.model_dump(mode="json"))
@@ -332,6 +347,11 @@ def compare_many(
                             wall_seconds=time.perf_counter() - started)
         summaries.append(summary)
     return summaries
+
+
+def _hold(stack: ExitStack, outs: Sequence[Path]) -> None:
+    for out in outs:
+        stack.enter_context(lock.hold(out))
 
 
 def _baseline_spec(config: RunConfig, family: EnvFamily, teacher1: Teacher,

@@ -129,6 +129,9 @@ class CurriculumRun:
     _eval_envs: list[gym.Env] = field(default_factory=list, init=False, repr=False)
     _first_step: int = field(default=0, init=False, repr=False)
     _credited: int = field(default=0, init=False, repr=False)
+    #: The learner has begun an episode on the current env (False from a switch until
+    #: the next training: a checkpoint then must not carry the old env's episode on).
+    _env_started: bool = field(default=False, init=False, repr=False)
 
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
@@ -193,6 +196,7 @@ class CurriculumRun:
                                            steps=self.current.steps,
                                            final_return=self._last_return(i)))
         self.curriculum.append(CurriculumEntry(params))
+        self._env_started = False
         seed = int(self.env_rng.integers(2**31 - 1))
         if self.teacher.decides == "episode" and self._env is not None:
             new = self.family.switch(self._env, params, seed)
@@ -221,6 +225,7 @@ class CurriculumRun:
                 piece = min(piece, every - self.steps_done % every)
             assert self._env is not None
             result = yield TrainJob(self.learner, self._env, piece, self._eval_envs, hook)
+            self._env_started = True
             self._credit_steps()
             new_rows = [{**r, "env_index": len(self.curriculum) - 1} for r in result.rows]
             self.rows.extend(new_rows)
@@ -253,6 +258,7 @@ class CurriculumRun:
             ],
             "chunk_left": self._chunk_left,
             "pending": self._pending,
+            "env_started": self._env_started,
             "first_step": self._first_step,
             "credited": self._credited,
             "env_rng": self.env_rng.bit_generator.state,
@@ -265,8 +271,8 @@ class CurriculumRun:
         }
 
     def load_state_dict(self, state: dict[str, object]) -> None:
-        """Restore a run saved by `state_dict`; the learner must be restored alongside
-        (from the full save written at the same moment); then call `run` to go on."""
+        """Restore a run saved by `state_dict`; the learner must be restored first (from
+        the full save written at the same moment); then call `run` to go on."""
         s: dict = state  # type: ignore[assignment]
         fam = self.family
         self.curriculum = [CurriculumEntry(fam.params(c["params"]), c["steps"])
@@ -279,6 +285,9 @@ class CurriculumRun:
         self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
         self._pending = bool(s.get("pending", False))
         self._credited = s["credited"]
+        self._env_started = bool(s.get("env_started", True))
+        if not self._env_started:  # saved at a switch: the learner's episode was the old env's
+            self.learner.end_episode()
         self.env_rng.bit_generator.state = s["env_rng"]
         self.teacher.load_state_dict(s["teacher"])
         env = s["env"]

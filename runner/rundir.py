@@ -9,6 +9,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from . import lock
+
 
 class RunDirError(ValueError):
     """The output directory cannot be used."""
@@ -22,7 +24,9 @@ def prepare(out: Path, *, force: bool) -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise RunDirError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not force:
+    if out.is_dir():
+        lock.check_free(out)
+    if out.is_dir() and any(p.name != lock.LOCKFILE for p in out.iterdir()) and not force:
         raise RunDirError(f"--out {out} is not empty (use --force to write into it)")
     parent = out if out.exists() else _existing_parent(out)
     if not parent.is_dir():

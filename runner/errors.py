@@ -1,0 +1,115 @@
+"""How a ``runner`` command ends: every error becomes one line and an exit code.
+
+* 2: input refused before any work started (`USAGE_ERRORS`: bad flags, options, files,
+  an unusable ``--out``). Nothing has been written.
+* 1: a failure during the work (a full disk, an unreachable model, a run directory held
+  by another process, a bug). ``--debug`` or ``ACL_LLM_DEBUG=1`` adds the traceback.
+* 130: stopped by Ctrl-C; after a safe stop the line gives the ``runner resume`` command.
+
+Every message, and every log line, passes `redact` first: no credential reaches the
+terminal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import shlex
+import sys
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from acl_llm.envs import UnknownNameError
+from acl_llm.teachers import TeacherError
+from acl_llm.teachers.llm.transcript import redact
+
+from . import lock
+from .local_llm import LocalModelError
+from .loop import RunInterrupted
+from .rundir import RunDirError
+
+
+class UsageError(ValueError):
+    """Input refused before any work started (exit code 2)."""
+
+
+#: Errors that mean "bad input, refused before work started": one line, exit code 2.
+USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, RunDirError, UsageError,
+                LocalModelError)
+
+
+def resume_command(run_dir: Path | str) -> str:
+    """The command that continues ``run_dir``, quoted for a shell."""
+    return f"runner resume {shlex.quote(str(run_dir))}"
+
+
+def debug_wanted(args: argparse.Namespace) -> bool:
+    return bool(getattr(args, "debug", False)) or os.environ.get("ACL_LLM_DEBUG") == "1"
+
+
+def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
+    """``command()``'s exit code, or the code of the error it raised (see the module)."""
+    redact_logs()
+    debug = debug_wanted(args)
+    name = f"runner {args.command}"
+    try:
+        return command()
+    except USAGE_ERRORS as exc:
+        _show(debug)
+        print(f"{name}: error: {redact(message(exc))}", file=sys.stderr)
+        return 2
+    except RunInterrupted as exc:
+        run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
+        print(f"{name}: {exc}; checkpoint written. Continue with: "
+              f"{resume_command(run_dir)}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a failure during the work
+        _show(debug)
+        hint = "" if debug else " (--debug shows the traceback)"
+        print(f"{name}: error: {redact(message(exc))}{hint}", file=sys.stderr)
+        return 1
+    finally:
+        lock.release_all()
+
+
+def _show(debug: bool) -> None:
+    if debug:
+        print(redact(traceback.format_exc()), file=sys.stderr, end="")
+
+
+def message(exc: BaseException) -> str:
+    """One line saying what went wrong."""
+    if isinstance(exc, ValidationError):
+        parts = []
+        for err in exc.errors():
+            where = ".".join(str(x) for x in err["loc"]) or exc.title
+            parts.append(f"{where}: {err['msg']} (got {err.get('input')!r})")
+        return "; ".join(parts)
+    if type(exc).__module__.startswith("acl_llm") or isinstance(exc, ValueError):
+        text = str(exc)  # our own errors (and refused values) say what happened
+    else:
+        text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return " ".join(text.split("\n"))
+
+
+class _RedactFilter(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        clean = redact(text)
+        if clean != text:
+            record.msg, record.args = clean, None
+        return True
+
+
+def redact_logs() -> None:
+    """Redact every record reaching the root logger's handlers."""
+    for handler in logging.getLogger().handlers:
+        if not any(isinstance(f, _RedactFilter) for f in handler.filters):
+            handler.addFilter(_RedactFilter())

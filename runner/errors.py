@@ -38,8 +38,14 @@ class UsageError(ValueError):
 
 
 #: Errors that mean "bad input, refused before work started": one line, exit code 2.
-USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, RunDirError, UsageError,
-                LocalModelError)
+USAGE_ERRORS = (
+    ValidationError,
+    UnknownNameError,
+    TeacherError,
+    RunDirError,
+    UsageError,
+    LocalModelError,
+)
 
 
 def resume_command(run_dir: Path | str) -> str:
@@ -64,8 +70,10 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
         return 2
     except RunInterrupted as exc:
         run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
-        print(f"{name}: {exc}; checkpoint written. Continue with: "
-              f"{resume_command(run_dir)}", file=sys.stderr)
+        print(
+            f"{name}: {exc}; checkpoint written. Continue with: {resume_command(run_dir)}",
+            file=sys.stderr,
+        )
         return 130
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)

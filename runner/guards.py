@@ -17,8 +17,10 @@ def say_if_finished(run_dir: Path) -> bool:
     """True (after saying so) when ``run_dir`` is a finished comparison: nothing to resume."""
     if not aggregate.is_complete(run_dir):
         return False
-    print(f"{run_dir} is finished (its summary.json holds both models): nothing to resume, "
-          "nothing changed")
+    print(
+        f"{run_dir} is finished (its summary.json holds both models): nothing to resume, "
+        "nothing changed"
+    )
     return True
 
 
@@ -31,8 +33,10 @@ def refuse_unfinished(run_dir: Path) -> None:
         raise RunDirError(f"{run_dir} is not finished: no model has finished training")
     missing = [m for m in MODELS if not (run_dir / m / DONE).exists()]
     if missing:
-        raise RunDirError(f"{run_dir} is not finished ({' and '.join(missing)} not trained "
-                          f"to the end); continue it with: {resume_command(run_dir)}")
+        raise RunDirError(
+            f"{run_dir} is not finished ({' and '.join(missing)} not trained "
+            f"to the end); continue it with: {resume_command(run_dir)}"
+        )
 
 
 def params_file(path: Path, flag: str = "--params") -> dict[str, Any]:
@@ -44,6 +48,7 @@ def params_file(path: Path, flag: str = "--params") -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise UsageError(f"{flag} {path}: not valid JSON: {exc}") from None
     if not isinstance(values, dict):
-        raise UsageError(f"{flag} {path}: expected a JSON object of parameters, got "
-                         f"{type(values).__name__}")
+        raise UsageError(
+            f"{flag} {path}: expected a JSON object of parameters, got {type(values).__name__}"
+        )
     return values

@@ -55,8 +55,10 @@ def check_free(folder: Path) -> None:
 
 
 def _locked(folder: Path) -> RunLocked:
-    return RunLocked(f"{folder} is in use by another runner process (pid {holder(folder)}); "
-                     "wait for it to end or use another --out")
+    return RunLocked(
+        f"{folder} is in use by another runner process (pid {holder(folder)}); "
+        "wait for it to end or use another --out"
+    )
 
 
 def acquire(folder: Path) -> None:

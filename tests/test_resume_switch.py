@@ -1,0 +1,209 @@
+"""Resume after a kill at any point of a run without periodic checkpoints: before the
+first switch, just after one, in the middle of an environment, during Model 2; for a
+chunk teacher, an episode teacher and the LLM teacher; for ``compare --seeds`` and a
+study cell. The resumed run directory equals the uninterrupted one."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from acl_llm.runner import checkpoint, rundir
+from acl_llm.runner.cli import main
+
+BASE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
+TEACHERS = {
+    "rules": ["--teacher", "rules"],
+    "dr": ["--teacher", "dr"],
+    "llm": ["--teacher", "llm", "--model", "mock/rules"],
+}
+SAME = [
+    "summary.json",
+    "model1/curriculum.json",
+    "model2/curriculum.json",
+    "model1/metrics.jsonl",
+    "model2/metrics.jsonl",
+]
+
+
+class Killed(BaseException):
+    """Stands for SIGKILL: raised where the process would die, caught by nothing."""
+
+
+def kill_at(monkeypatch: pytest.MonkeyPatch, model: str, checkpoints: int, rows: int) -> dict:
+    """Die once ``model`` has written ``checkpoints`` checkpoints and ``rows`` more
+    metrics rows since its last one (0 rows: right after a checkpoint is complete)."""
+    seen = {"checkpoints": 0, "rows": 0, "killed": False}
+    save, append = checkpoint.save, rundir.append_jsonl
+
+    def die_if_due() -> None:
+        if seen["checkpoints"] >= checkpoints and seen["rows"] >= rows:
+            seen["killed"] = True
+            raise Killed
+
+    def saving(folder: Path, *args, **kwargs):
+        target = save(folder, *args, **kwargs)
+        if folder.parent.name == model:
+            seen["checkpoints"] += 1
+            seen["rows"] = 0
+            die_if_due()
+        return target
+
+    def appending(path: Path, new_rows: list) -> None:
+        append(path, new_rows)
+        if path.parent.name == model and path.name == "metrics.jsonl" and new_rows:
+            seen["rows"] += len(new_rows)
+            die_if_due()
+
+    monkeypatch.setattr(checkpoint, "save", saving)
+    monkeypatch.setattr(rundir, "append_jsonl", appending)
+    return seen
+
+
+def without_latency(data):
+    """``data`` without the LLM's wall-clock latencies, which no two runs share."""
+    if isinstance(data, dict):
+        return {k: without_latency(v) for k, v in data.items() if "latency" not in k}
+    if isinstance(data, list):
+        return [without_latency(v) for v in data]
+    return data
+
+
+def assert_same(run: Path, whole: Path) -> None:
+    """Byte for byte (the LLM's latencies aside)."""
+    for name in SAME:
+        text, expected = (run / name).read_text(), (whole / name).read_text()
+        if "latency" in expected:
+            assert without_latency(json.loads(text)) == without_latency(json.loads(expected))
+        else:
+            assert text == expected, name
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    runs = {}
+    for name, flags in TEACHERS.items():
+        out = tmp_path_factory.mktemp(name) / "run"
+        assert main(["compare", *BASE, *flags, "--out", str(out)]) == 0
+        runs[name] = out
+    return runs
+
+
+#: (model, checkpoints written, metrics rows since): where the run dies.
+POINTS = {
+    "before-first-switch": ("model1", 0, 2),
+    "just-after-a-switch": ("model1", 1, 0),
+    "mid-environment": ("model1", 1, 1),
+    "during-model2": ("model2", 1, 1),
+}
+#: Episode teachers checkpoint at no switch of Model 1 (it changes every episode).
+EPISODE_POINTS = {
+    "model1-no-checkpoint": ("model1", 0, 3),
+    **{k: v for k, v in POINTS.items() if v[0] == "model2"},
+}
+
+
+@pytest.mark.parametrize(
+    ("teacher", "point"),
+    [
+        *[("rules", p) for p in POINTS],
+        *[("llm", p) for p in POINTS],
+        *[("dr", p) for p in EPISODE_POINTS],
+    ],
+)
+def test_killed_then_resumed_equals_uninterrupted(
+    uninterrupted, tmp_path, monkeypatch, teacher, point
+):
+    out = tmp_path / "run"
+    seen = kill_at(monkeypatch, *{**POINTS, **EPISODE_POINTS}[point])
+    with pytest.raises(Killed):
+        main(["compare", *BASE, *TEACHERS[teacher], "--out", str(out)])
+    assert seen["killed"] and not (out / "summary.json").exists()
+    monkeypatch.undo()
+    assert main(["resume", str(out), "--quiet"]) == 0
+    assert_same(out, uninterrupted[teacher])
+    if teacher == "llm":
+        lines = [json.loads(x) for x in (out / "model1/transcript.jsonl").read_text().splitlines()]
+        whole = [
+            json.loads(x)
+            for x in (uninterrupted[teacher] / "model1/transcript.jsonl").read_text().splitlines()
+        ]
+        for record in (*lines, *whole):
+            record.pop("latency_s", None)
+        assert lines == whole
+
+
+def test_sigkill_after_a_switch_checkpoint_then_resume(uninterrupted, tmp_path):
+    """A real SIGKILL, once Model 1's switch checkpoint is written and an evaluation
+    after it (no --checkpoint-every): the case of the issue."""
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "acl_llm.runner",
+            "compare",
+            *BASE,
+            *TEACHERS["rules"],
+            "--out",
+            str(out),
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    pointer = out / "model1" / "checkpoint" / "latest.json"
+    metrics = out / "model1" / "metrics.jsonl"
+    step = None
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if step is None and pointer.exists():
+            step = json.loads(pointer.read_text())["step"]
+        rows = metrics.read_text().splitlines() if metrics.exists() else []
+        if step is not None and rows and json.loads(rows[-1])["step"] > step:
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert step is not None and not (out / "summary.json").exists()
+    assert main(["resume", str(out), "--quiet"]) == 0
+    assert_same(out, uninterrupted["rules"])
+
+
+def test_compare_seeds_killed_then_each_seed_resumed(tmp_path, monkeypatch):
+    seeds = ["compare", *BASE, "--teacher", "rules", "--seeds", "0-1", "--workers", "1"]
+    whole = tmp_path / "whole"
+    assert main([*seeds, "--out", str(whole)]) == 0
+    out = tmp_path / "killed"
+    kill_at(monkeypatch, "model1", 1, 1)
+    with pytest.raises(Killed):
+        main([*seeds, "--out", str(out)])
+    monkeypatch.undo()
+    for seed in ("seed-0", "seed-1"):
+        assert main(["resume", str(out / seed), "--quiet"]) == 0
+        assert_same(out / seed, whole / seed)
+
+
+def test_study_cell_killed_then_resumed(tmp_path, monkeypatch):
+    study = ["study", *BASE, "--teachers", "rules", "--seeds", "0", "--workers", "1"]
+    whole = tmp_path / "whole"
+    assert main([*study, "--out", str(whole)]) == 0
+    out = tmp_path / "killed"
+    kill_at(monkeypatch, "model2", 1, 0)
+    with pytest.raises(Killed):
+        main([*study, "--out", str(out)])
+    monkeypatch.undo()
+    cell = Path("runs") / "rules" / "seed-0"
+    assert main(["resume", str(out / cell), "--quiet"]) == 0
+    assert_same(out / cell, whole / cell)
+    assert main([*study, "--out", str(out)]) == 0  # the resumed cell is reused
+    assert json.loads((out / "study.json").read_text())["reused"] == 1

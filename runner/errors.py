@@ -80,7 +80,8 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
         return 130
     except Exception as exc:  # a failure during the work
         _show(debug)
-        hint = "" if debug else " (--debug shows the traceback)"
+        ours = type(exc).__module__.startswith("acl_llm")  # says all there is to say
+        hint = "" if debug or ours else " (--debug shows the traceback)"
         print(f"{name}: error: {redact(message(exc))}{hint}", file=sys.stderr)
         return 1
     finally:

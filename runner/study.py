@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from acl_llm.envs import get_family
 
-from . import aggregate, rundir
+from . import aggregate, lock, rundir
 from .compare import check_teacher, compare
 from .config import RunConfig, resolve
 
@@ -136,7 +136,8 @@ def is_done(job: Job, *, force: bool = False) -> bool:
 
 def check_out(out: Path, marker: str, kind: str, *, force: bool = False) -> None:
     """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it)."""
-    if out.is_dir() and any(out.iterdir()) and not (out / marker).exists() and not force:
+    busy = out.is_dir() and any(p.name != lock.LOCKFILE for p in out.iterdir())
+    if busy and not (out / marker).exists() and not force:
         raise rundir.RunDirError(f"--out {out} is not empty and holds no {kind} "
                                  f"(use --force to write into it)")
 
@@ -196,12 +197,12 @@ def run_study(study: StudyConfig, out: Path, *, backend: Backend = run_sequentia
     pending = unfinished(jobs, force=force)
     log.info("study: %d runs planned, %d reused, %d to run", len(jobs),
              len(jobs) - len(pending), len(pending))
-    rundir.create(out)
-    rundir.write_json(out / STUDY_CONFIG, study.model_dump(mode="json"))
-    if pending:
-        backend(pending, quiet)
-    result = aggregate.aggregate([job.out for job in jobs], root=out)
-    result = {"study": study.model_dump(mode="json"), "command": command,
-              "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
-              "ran": len(pending), "reused": len(jobs) - len(pending), **result}
-    return aggregate.write_study(out, result)
+    with lock.hold(out):  # validated: held before the first file is written
+        rundir.write_json(out / STUDY_CONFIG, study.model_dump(mode="json"))
+        if pending:
+            backend(pending, quiet)
+        result = aggregate.aggregate([job.out for job in jobs], root=out)
+        result = {"study": study.model_dump(mode="json"), "command": command,
+                  "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
+                  "ran": len(pending), "reused": len(jobs) - len(pending), **result}
+        return aggregate.write_study(out, result)

@@ -210,7 +210,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
-          f"delta: {summary['delta_mean_return']:+.2f}")
+          f"delta: {summary['delta_mean_return']:+.2f}", *filter(None, map(
+              report.llm_line, (summary["model1"], summary["model2"]))), sep="  ")
     print(f"report: {out / 'report.md'}")
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
@@ -146,7 +147,8 @@ def train_models(
         label = specs[todo[0]].label if len({specs[i].label for i in todo}) == 1 else "runs"
         desc = f"{specs[todo[0]].name} ({label})" + (f" x {len(todo)}" if len(todo) > 1 else "")
         with tqdm(total=sum(specs[i].total_steps for i in todo), desc=desc, unit="step",
-                  disable=quiet, leave=False, initial=sum(r.steps_done for r in runs)) as bar:
+                  disable=quiet, leave=False, initial=sum(r.steps_done for r in runs)) as bar, \
+                logging_redirect_tqdm():  # log lines above the bar, not glued to it
             hooks = [_progress(outs[i] / "metrics.jsonl", bar) for i in todo]
             run_together([r.plan(h) for r, h in zip(runs, hooks, strict=True)])
         for i, run in zip(todo, runs, strict=True):

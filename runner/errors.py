@@ -20,6 +20,7 @@ import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -108,17 +109,20 @@ def message(exc: BaseException) -> str:
     return " ".join(text.split("\n"))
 
 
-class _RedactFilter(logging.Filter):
-    def filter(self, record: logging.LogRecord) -> bool:
+def redact_logs() -> None:
+    """Redact every log record of this process as it is made (whatever handler, even
+    tqdm's, prints it)."""
+    factory = logging.getLogRecordFactory()
+    if getattr(factory, "redacts", False):
+        return
+
+    def make(*args: Any, **kwargs: Any) -> logging.LogRecord:
+        record = factory(*args, **kwargs)
         text = record.getMessage()
         clean = redact(text)
         if clean != text:
             record.msg, record.args = clean, None
-        return True
+        return record
 
-
-def redact_logs() -> None:
-    """Redact every record reaching the root logger's handlers."""
-    for handler in logging.getLogger().handlers:
-        if not any(isinstance(f, _RedactFilter) for f in handler.filters):
-            handler.addFilter(_RedactFilter())
+    make.redacts = True  # type: ignore[attr-defined]
+    logging.setLogRecordFactory(make)

@@ -102,6 +102,13 @@ def plot_test(out: Path, summary: dict[str, Any], labels: dict[str, str]) -> Pat
     return path
 
 
+def llm_line(model: dict[str, Any] | None) -> str | None:
+    """``llm: N decisions, K fallbacks`` for a model taught by an LLM teacher."""
+    if not model or "llm_fallbacks" not in model:
+        return None
+    return f"llm: {model['llm_decisions']} decisions, {model['llm_fallbacks']} fallbacks"
+
+
 def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
                  labels: dict[str, str], wall_seconds: float | None = None) -> Path:
     """``report.md``: settings, the comparison table, per-env results and both plots."""
@@ -130,6 +137,7 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
     if "delta_mean_return" in summary:
         delta = summary["delta_mean_return"]
         lines += ["", f"Model 1 - Model 2 mean test return: **{delta:+.2f}**"]
+    lines += [f"\n{name}: {line}" for name in MODELS if (line := llm_line(summary.get(name)))]
     if wall_seconds is not None:
         lines += ["", f"Wall time: {wall_seconds:.1f} s."]
     for name in MODELS:

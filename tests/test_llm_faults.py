@@ -26,6 +26,7 @@ from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
 from acl_llm.teachers import Feedback
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
+from acl_llm.teachers.llm.client import ModelUnreachable
 
 LUNAR = get_family("lunar-lander")
 #: Small timeouts and backoffs keep the file fast.
@@ -123,12 +124,15 @@ def test_transport_fault_that_persists_keeps_the_current_env(mode, tmp_path):
     assert s["llm_failed_attempts"] == {kind: 3}
 
 
-def test_refused_connections_fall_back_to_defaults_then_the_current_env(tmp_path):
-    t = teacher(f"http://127.0.0.1:{closed_port()}/v1", tmp_path)
-    assert valid(t.initial()).as_dict() == LUNAR.default_params
-    assert t.next(feedback()) is CURRENT
+def test_refused_connections_stop_the_first_decision_then_keep_the_current_env(tmp_path):
+    port = closed_port()
+    t = teacher(f"http://127.0.0.1:{port}/v1", tmp_path)
+    reached = f"openai/fake cannot be reached at 127.0.0.1:{port}"
+    with pytest.raises(ModelUnreachable, match=reached):
+        t.initial()  # the first decision: no model at all, so no run
+    assert t.next(feedback()) is CURRENT  # a later outage: the current env is kept
     s = t.summary()
-    assert s["llm_fallbacks"] == 2 and s["llm_call_errors"] == 2 and s["llm_retries"] == 4
+    assert s["llm_fallbacks"] == 1 and s["llm_call_errors"] == 2 and s["llm_retries"] == 4
     assert sum(s["llm_failed_attempts"].values()) == 6
     assert all(len(e["failures"]) == 3 and "Connection error" in e["error"]
                for e in exchanges(tmp_path))

@@ -48,6 +48,8 @@ MOCK_PREFIX = "mock/"
 #: Sent as the key to an OpenAI-compatible server at ``api_base`` when no key is set:
 #: local servers ignore it, and the OpenAI client refuses to run without one.
 NO_KEY = "no-key"
+#: Where litellm sends a provider's requests when no api_base is given (local servers).
+DEFAULT_BASES = {"ollama": "http://localhost:11434", "ollama_chat": "http://localhost:11434"}
 
 
 def load_litellm() -> ModuleType:
@@ -69,11 +71,18 @@ class LLMCallError(TeacherError):
     """A call failed for good (after retries, or at once for errors not worth retrying)."""
 
     def __init__(self, message: str, *, retries: int, transient: bool,
-                 failures: tuple[str, ...] = ()) -> None:
+                 failures: tuple[str, ...] = (), unreachable: bool = False) -> None:
         super().__init__(message)
         self.retries = retries
         self.transient = transient
         self.failures = failures
+        #: Every attempt was a transport error (refused, DNS, timeout, 5xx): no answer came.
+        self.unreachable = unreachable
+
+
+class ModelUnreachable(RuntimeError):
+    """The run's first decision could not reach the model at all: training would be
+    the family's defaults only, so the run stops before it starts."""
 
 
 class BadResponse(Exception):
@@ -146,6 +155,15 @@ def is_transient(exc: BaseException) -> bool:
         return True
     status = getattr(exc, "status_code", None)
     return isinstance(exc, openai.APIStatusError) and isinstance(status, int) and status >= 500
+
+
+def no_answer(exc: BaseException) -> bool:
+    """The server gave no answer at all: refused, DNS, timeout, dropped, 5xx."""
+    import openai
+
+    status = getattr(exc, "status_code", None)
+    return isinstance(exc, openai.APIConnectionError) or (
+        isinstance(exc, openai.APIStatusError) and isinstance(status, int) and status >= 500)
 
 
 def retry_after(exc: BaseException) -> float | None:
@@ -277,10 +295,12 @@ class LLMClient:
         """The model's answer to ``messages``; raises `LLMCallError` when it cannot be had."""
         kwargs = self._kwargs(messages)
         failures: list[str] = []
+        errors: list[BaseException] = []
 
         def before_sleep(state: tenacity.RetryCallState) -> None:
             exc = state.outcome.exception() if state.outcome else None
             if exc is not None:
+                errors.append(exc)
                 failures.append(describe_failure(exc))
             self._log_retry(state)
 
@@ -308,8 +328,19 @@ class LLMClient:
         except (openai.OpenAIError, BadResponse) as exc:
             raise LLMCallError(redact(f"{type(exc).__name__}: {exc}"), retries=max(tries - 1, 0),
                                transient=is_transient(exc),
-                               failures=(*failures, describe_failure(exc))) from exc
+                               failures=(*failures, describe_failure(exc)),
+                               unreachable=all(map(no_answer, (*errors, exc)))) from exc
         return dataclasses.replace(done, failures=tuple(failures))
+
+    def endpoint(self) -> str:
+        """``host:port`` the model is reached at (credentials never shown)."""
+        s = self.settings
+        base = s.api_base or DEFAULT_BASES.get(s.model.partition("/")[0])
+        if base is None:
+            return "the provider's default endpoint"
+        parts = urlsplit(base)
+        port = parts.port or {"http": 80, "https": 443}.get(parts.scheme, "")
+        return f"{parts.hostname}:{port}"
 
     def _kwargs(self, messages: list[dict[str, str]]) -> dict[str, Any]:
         s = self.settings

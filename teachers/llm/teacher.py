@@ -27,7 +27,7 @@ from pydantic import Field, field_validator
 from acl_llm.envs import EnvParams
 
 from ..base import Feedback, Teacher, TeacherConfig, TeacherError
-from .client import ClientSettings, LLMCallError, LLMClient, is_mock, redact_url
+from .client import ClientSettings, LLMCallError, LLMClient, ModelUnreachable, is_mock, redact_url
 from .feedback import FeedbackOptions
 from .parse import AnswerError, parse_params
 from .prompts import PromptBuilder, PromptSet, response_schema
@@ -189,10 +189,14 @@ class LLMTeacher(Teacher):
         try:
             done = self.client.complete(exchange["messages"])
         except LLMCallError as exc:
-            return {**exchange, "outcome": "call_error", "raw": None, "params": None,
-                    "error": str(exc), "prompt_tokens": 0, "completion_tokens": 0,
-                    "cost_usd": 0.0, "priced": False, "latency_s": 0.0,
-                    "retries": exc.retries, "failures": list(exc.failures)}
+            record = {**exchange, "outcome": "call_error", "raw": None, "params": None,
+                      "error": str(exc), "prompt_tokens": 0, "completion_tokens": 0,
+                      "cost_usd": 0.0, "priced": False, "latency_s": 0.0,
+                      "retries": exc.retries, "failures": list(exc.failures)}
+            if exc.unreachable and exchange["kind"] == "initial":
+                self._records().append(record)
+                raise ModelUnreachable(self._unreachable(exc)) from exc
+            return record
         figures = {"prompt_tokens": done.prompt_tokens,
                    "completion_tokens": done.completion_tokens, "cost_usd": done.cost_usd,
                    "priced": done.priced, "latency_s": round(done.latency_s, 6),
@@ -205,6 +209,14 @@ class LLMTeacher(Teacher):
                     "error": str(exc), **figures}
         return {**exchange, "outcome": "ok", "raw": done.text, "params": params.as_dict(),
                 "error": None, **figures}
+
+    def _unreachable(self, exc: LLMCallError) -> str:
+        s = self.client.settings
+        return (f"model {s.model} cannot be reached at {self.client.endpoint()}: "
+                f"{exc.retries + 1} attempts ({exc.retries} retries with backoff, "
+                f"{s.timeout:g} s timeout each) all failed without an answer (last: "
+                f"{exc.failures[-1] if exc.failures else exc}); nothing was trained. Start "
+                "the model's server or check --model and --api-base")
 
     # -- a resumed run: the transcript's calls answered from it --------------------------
     def _recorded(self, exchange: dict[str, Any]) -> dict[str, Any] | None:

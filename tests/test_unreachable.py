@@ -1,0 +1,87 @@
+"""A model that cannot be reached at the first decision stops the run before training
+(exit 1, naming the model, host:port and what was tried); a later outage keeps the
+fallback, and the summary line and report.md count decisions and fallbacks."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+from llm_server import FakeLLMServer, answer, closed_port, status
+
+from acl_llm.runner.cli import main
+
+SMOKE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
+QUICK = [
+    "--timeout",
+    "1",
+    "--teacher-option",
+    "backoff_base=0.01",
+    "--teacher-option",
+    "backoff_max=0.02",
+]
+
+
+def test_a_closed_port_stops_before_training_with_exit_1(tmp_path, capsys, caplog):
+    port = closed_port()
+    out = tmp_path / "run"
+    with caplog.at_level(logging.WARNING):
+        code = main(
+            [
+                "compare",
+                *SMOKE,
+                *QUICK,
+                "--teacher",
+                "llm",
+                "--model",
+                "openai/fake",
+                "--api-base",
+                f"http://127.0.0.1:{port}/v1",
+                "--out",
+                str(out),
+            ]
+        )
+    assert code == 1
+    err = capsys.readouterr().err.splitlines()[-1]  # after the retries' warnings
+    assert err.startswith("runner compare: error: model openai/fake"), err
+    assert f"127.0.0.1:{port}" in err and "4 attempts" in err and "nothing was trained" in err
+    retries = [r.getMessage() for r in caplog.records if "retry" in r.getMessage()]
+    assert "retry 1/3" in retries[0] and "retry 3/3" in retries[-1], retries
+    assert not (out / "model1" / "model.pt").exists()
+    assert (out / "model1" / "metrics.jsonl").read_text() == ""
+    (call,) = [
+        json.loads(x)
+        for x in (out / "model1" / "transcript.jsonl").read_text().splitlines()
+        if json.loads(x)["type"] == "exchange"
+    ]
+    assert call["outcome"] == "call_error" and call["retries"] == 3
+
+
+def test_a_later_outage_keeps_the_current_env_and_is_counted(tmp_path, capsys):
+    def script(n, messages):  # the first decision answers, every later request is a 500
+        return answer(messages) if n == 0 else status(500)
+
+    out = tmp_path / "run"
+    with FakeLLMServer(script) as server:
+        code = main(
+            [
+                "compare",
+                *SMOKE,
+                *QUICK,
+                "--teacher",
+                "llm",
+                "--model",
+                "openai/fake",
+                "--api-base",
+                server.url,
+                "--out",
+                str(out),
+            ]
+        )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())["model1"]
+    n, k = summary["llm_decisions"], summary["llm_fallbacks"]
+    assert n >= 2 and k == n - 1
+    line = f"llm: {n} decisions, {k} fallbacks"
+    assert line in capsys.readouterr().out
+    assert f"model1: {line}" in (out / "report.md").read_text()

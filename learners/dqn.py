@@ -22,6 +22,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from . import serial
 from .base import EpisodeHook, Learner, TrainLog
 from .evaluate import run_episodes
 from .replay import ReplayMemory
@@ -257,7 +258,11 @@ class DoubleDQN(Learner):
         self._saved_episode = state.get("episode")
 
     def save(self, path: Path, *, include_memory: bool = False) -> None:
-        torch.save(self.state_dict(include_memory=include_memory), path)
+        serial.save(self.state_dict(include_memory=include_memory), path)
 
     def load(self, path: Path) -> None:
-        self.load_state_dict(torch.load(path, weights_only=False))
+        state = serial.load(path)
+        for key in ("memory", "episode"):  # numpy parts, stored as tensors
+            if key in state:
+                state[key] = serial.to_numpy(state[key])
+        self.load_state_dict(state)

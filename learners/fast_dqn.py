@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from . import flat_mlp
+from . import flat_mlp, serial
 from .base import EpisodeHook, Learner, TrainJob, TrainLog
 from .batch_replay import BatchReplay
 from .dqn import DQNConfig, QNetwork
@@ -413,7 +413,7 @@ class FastDQN(Learner):
             b.saved_episodes[k] = state["episode"]
 
     def save(self, path: Path, *, include_memory: bool = False) -> None:
-        torch.save(self.state_dict(include_memory=include_memory), path)
+        serial.save(self.state_dict(include_memory=include_memory), path)
 
     def load(self, path: Path) -> None:
-        self.load_state_dict(torch.load(path, weights_only=False))
+        self.load_state_dict(serial.to_numpy(serial.load(path)))

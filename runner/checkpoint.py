@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import torch
+
+from acl_llm.learners import serial
 
 from .rundir import write_json
 
@@ -83,7 +84,7 @@ def save(folder: Path, step: int, run_state: dict[str, Any],
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     write_learner(tmp / "learner.pt")
-    torch.save(run_state, tmp / "run.pt")
+    serial.save(run_state, tmp / "run.pt")
     _fsync_dir(tmp)
     shutil.rmtree(target, ignore_errors=True)
     os.replace(tmp, target)
@@ -104,7 +105,7 @@ def latest(folder: Path) -> Path | None:
 
 
 def load_run_state(target: Path) -> dict[str, Any]:
-    return torch.load(target / "run.pt", weights_only=False)
+    return serial.to_numpy(serial.load(target / "run.pt"))
 
 
 def _fsync_dir(path: Path) -> None:

@@ -12,8 +12,10 @@ since. Rebuilding replays those actions on a fresh environment.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import shlex
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -74,21 +76,56 @@ def set_generator_state(env: gym.Env, state: dict[str, Any]) -> None:
     env.unwrapped.np_random.bit_generator.state = state
 
 
+class CheckpointWriteError(RuntimeError):
+    """A checkpoint could not be written; its partial files are gone, the last good
+    checkpoint is kept."""
+
+    def __init__(self, folder: Path, tmp: Path, exc: BaseException,
+                 resume_dir: Path | None) -> None:
+        if getattr(exc, "errno", None) == errno.ENOSPC or _full(folder):
+            cause = "no space left on device"
+        else:
+            cause = " ".join(str(exc).split()) or type(exc).__name__
+        kept = "there is no earlier checkpoint"
+        if latest(folder) is not None:
+            step = json.loads((folder / POINTER).read_text())["step"]
+            kept = f"the last good checkpoint (step {step}) is kept"
+        then = f"; then continue with: runner resume {shlex.quote(str(resume_dir))}" \
+            if resume_dir is not None else ""
+        super().__init__(f"checkpoint {tmp} could not be written: {cause}; it was removed and "
+                         f"{kept}. Free some space{then}")
+
+
+def _full(folder: Path) -> bool:
+    try:
+        return shutil.disk_usage(folder).free < 1 << 20
+    except OSError:
+        return False
+
+
 def save(folder: Path, step: int, run_state: dict[str, Any],
-         write_learner: Callable[[Path], None]) -> Path:
-    """Write a complete checkpoint for ``step`` and point ``latest.json`` at it."""
-    folder.mkdir(parents=True, exist_ok=True)
+         write_learner: Callable[[Path], None], resume_dir: Path | None = None) -> Path:
+    """Write a complete checkpoint for ``step`` and point ``latest.json`` at it; on
+    failure remove what was written and raise `CheckpointWriteError` (``resume_dir``:
+    the run directory its message tells to resume)."""
     name = f"ckpt-{step:012d}"
     target = folder / name
     tmp = folder / f".{name}.tmp"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    write_learner(tmp / "learner.pt")
-    serial.save(run_state, tmp / "run.pt")
-    _fsync_dir(tmp)
-    shutil.rmtree(target, ignore_errors=True)
-    os.replace(tmp, target)
-    write_json(folder / POINTER, {"checkpoint": name, "step": step})
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        write_learner(tmp / "learner.pt")
+        serial.save(run_state, tmp / "run.pt")
+        _fsync_dir(tmp)
+        shutil.rmtree(target, ignore_errors=True)
+        os.replace(tmp, target)
+        write_json(folder / POINTER, {"checkpoint": name, "step": step})
+    except (OSError, RuntimeError) as exc:  # torch reports a full disk as a RuntimeError
+        shutil.rmtree(tmp, ignore_errors=True)
+        if latest(folder) != target:
+            shutil.rmtree(target, ignore_errors=True)
+        raise CheckpointWriteError(folder, tmp, exc, resume_dir) from exc
     for old in folder.glob("ckpt-*"):
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)

@@ -186,7 +186,8 @@ def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
 
     def save_checkpoint(r: CurriculumRun) -> None:
         checkpoint.save(folder, r.learner.step, r.state_dict(),
-                        lambda path: r.learner.save(path, include_memory=True))
+                        lambda path: r.learner.save(path, include_memory=True),
+                        out.parent if out.name in report.MODELS else None)
 
     run.on_checkpoint = save_checkpoint
     metrics = out / "metrics.jsonl"

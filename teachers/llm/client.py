@@ -40,6 +40,7 @@ import tenacity
 
 from ..base import TeacherError
 from .transcript import redact
+from .urls import redact_urls
 
 log = logging.getLogger(__name__)
 
@@ -133,15 +134,8 @@ def is_mock(model: str) -> bool:
 
 
 def redact_url(url: str | None) -> str | None:
-    """``url`` without user name or password (safe to record)."""
-    if url is None:
-        return None
-    parts = urlsplit(url)
-    if parts.username is None and parts.password is None:
-        return url
-    host = parts.hostname or ""
-    netloc = f"{host}:{parts.port}" if parts.port else host
-    return parts._replace(netloc=netloc).geturl()
+    """``url`` without user name, password or secret query values (safe to record)."""
+    return None if url is None else redact_urls(url)
 
 
 def is_transient(exc: BaseException) -> bool:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from ..base import TeacherError
+from .urls import redact_urls
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ def redact(text: str) -> str:
     for name, value in os.environ.items():
         if len(value) >= 8 and _SECRET_NAME.search(name) and value in text:
             text = text.replace(value, f"[{name} redacted]")
-    return _KEY_SHAPE.sub("[key redacted]", text)
+    return redact_urls(_KEY_SHAPE.sub("[key redacted]", text))
 
 
 def redacted(data: Any) -> Any:

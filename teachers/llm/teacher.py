@@ -19,7 +19,6 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 from typing import Any, Literal
-from urllib.parse import urlsplit
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -32,6 +31,7 @@ from .feedback import FeedbackOptions
 from .parse import AnswerError, parse_params
 from .prompts import PromptBuilder, PromptSet, response_schema
 from .transcript import FILENAME, Transcript, redacted, summarize
+from .urls import redact_urls
 
 log = logging.getLogger(__name__)
 
@@ -77,9 +77,9 @@ class LLMConfig(TeacherConfig):
     @field_validator("api_base")
     @classmethod
     def _no_credentials(cls, value: str | None) -> str | None:
-        if value is not None and (urlsplit(value).username or urlsplit(value).password):
-            raise ValueError("api_base must not hold credentials; keys come from the "
-                             "environment only")
+        if value is not None and redact_urls(value) != value:
+            raise ValueError("api_base must not hold credentials (user info, or a key or "
+                             "token in the query); keys come from the environment only")
         return value
 
 

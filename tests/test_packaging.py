@@ -42,3 +42,15 @@ def test_the_ci_lock_is_hashed_and_clean():
     # no machine-specific source: no file URLs, no index or find-links options
     assert "file://" not in text
     assert not re.search(r"^--(extra-)?index-url|^--find-links", text, flags=re.M)
+
+
+def test_the_readme_test_command_adds_pytorchs_cpu_index_without_naming_a_host():
+    readme = (ROOT / "README.md").read_text()
+    command = next(line for line in readme.splitlines()
+                   if "--require-hashes" in line and "pytest" in line)
+    assert '--extra-index-url "$TORCH_CPU_INDEX"' in command and "-r requirements-ci.txt" in command
+    assert "export TORCH_CPU_INDEX=" in readme and "pytorch.org's install page" in readme
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert '${TORCH_CPU_INDEX:+--extra-index-url "$TORCH_CPU_INDEX"}' in ci
+    for text in (readme, ci):
+        assert not re.search(r"download\.pytorch|pypi\.org|files\.pythonhosted", text)

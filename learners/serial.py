@@ -52,5 +52,7 @@ def load(path: Path) -> dict[str, Any]:
         return torch.load(path, weights_only=True)
     except pickle.UnpicklingError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        raise UnsafeFile(f"{path}: refused to load: it holds objects other than tensors and "
-                         f"plain data ({first[:200]})") from None
+        raise UnsafeFile(
+            f"{path}: refused to load: it holds objects other than tensors and "
+            f"plain data ({first[:200]})"
+        ) from None

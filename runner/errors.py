@@ -72,7 +72,7 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
     except RunInterrupted as exc:
         run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
         print(
-            f"{name}: {exc}; checkpoint written. Continue with: {resume_command(run_dir)}",
+            f"{name}: {exc}; checkpoint written. Continue with: {resume_command(run_dir or 'DIR')}",
             file=sys.stderr,
         )
         return 130

@@ -333,8 +333,8 @@ class LLMClient:
         if base is None:
             return "the provider's default endpoint"
         parts = urlsplit(base)
-        port = parts.port or {"http": 80, "https": 443}.get(parts.scheme, "")
-        return f"{parts.hostname}:{port}"
+        port = parts.port or {"http": 80, "https": 443}.get(parts.scheme)
+        return f"{parts.hostname}:{port}" if port else str(parts.hostname)
 
     def _kwargs(self, messages: list[dict[str, str]]) -> dict[str, Any]:
         s = self.settings

@@ -9,7 +9,9 @@ _USERINFO = re.compile(r"(?P<scheme>\b[a-zA-Z][a-zA-Z0-9+.\-]*://)[^/\s@'\"]+@")
 #: A query or fragment parameter whose name says it holds a secret.
 _SECRET_PARAM = re.compile(
     r"(?P<name>[?&#;](?:[\w.\-]*(?:key|token|secret|password|passwd|pwd|auth|signature|sig|"
-    r"credential|session)[\w.\-]*)=)[^&#\s'\"]+", re.IGNORECASE)
+    r"credential|session)[\w.\-]*)=)[^&#\s'\"]+",
+    re.IGNORECASE,
+)
 
 
 def redact_urls(text: str) -> str:

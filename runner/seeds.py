@@ -121,6 +121,7 @@ def _run_jobs(jobs: list[Job], quiet: bool) -> None:
     """Study jobs of one batch, from scratch, with ``timing.json`` for each."""
     for job in jobs:
         if job.out.exists():
+            lock.check_free(job.out)  # not a cell another process is resuming
             shutil.rmtree(job.out)
     started = time.perf_counter()
     _run_group([j.config for j in jobs], [rundir.create(j.out) for j in jobs], quiet)

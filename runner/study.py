@@ -151,6 +151,7 @@ def run_job(job: Job, quiet: bool = True, threads: int = 1) -> None:
     """Run one comparison from scratch into ``job.out`` and time it (``timing.json``)."""
     torch.set_num_threads(threads)
     if job.out.exists():
+        lock.check_free(job.out)  # not a cell another process is resuming
         shutil.rmtree(job.out)
     started = time.perf_counter()
     compare(job.config, rundir.create(job.out), quiet=quiet)

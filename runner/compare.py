@@ -22,6 +22,7 @@ from acl_llm.teachers.llm import LOCAL_MODEL
 
 from . import checkpoint, local_llm, lock, report, rundir
 from .config import RunConfig
+from .errors import UsageError
 from .evaluation import evaluate_test_set, validation_set
 from .lockstep import run_together
 from .loop import CurriculumRun, ProgressHook
@@ -282,7 +283,7 @@ def compare_many(
     """
     started = time.perf_counter()
     if len({c.env for c in configs}) != 1:
-        raise ValueError("runs compared together must share one env family")
+        raise UsageError("runs compared together must share one env family")
     local = [(uses_local_model(c.teacher, c.teacher_options),
               c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
              for c in configs]
@@ -314,7 +315,7 @@ def _compare_held(held: ExitStack, configs: Sequence[RunConfig], outs: Sequence[
             if config.baseline != "random":
                 get_teacher(config.baseline)  # unknown names fail before anything is written
             elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
-                raise ValueError(
+                raise UsageError(
                     f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
                     f"environments; {config.teacher} changes them every episode: use 'same'")
             teachers1.append(teacher1)

@@ -26,6 +26,7 @@ from . import lock, rundir
 from .aggregate import mean_interval
 from .compare import compare_many
 from .config import RunConfig
+from .errors import UsageError
 from .report import MODELS
 from .study import Backend, Job, parse_seeds
 
@@ -46,7 +47,7 @@ def compare_seeds(
 ) -> dict[str, Any]:
     """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the summary."""
     if not seeds:
-        raise ValueError("no seeds to run")
+        raise UsageError("no seeds to run")
     started = time.perf_counter()
     workers = max(1, min(workers or default_workers(), len(seeds)))
     configs = [config.model_copy(update={"seed": s}) for s in seeds]

@@ -35,6 +35,7 @@ from acl_llm.envs import get_family
 from . import aggregate, lock, rundir
 from .compare import check_teacher, compare
 from .config import RunConfig, resolve
+from .errors import UsageError
 
 log = logging.getLogger(__name__)
 
@@ -85,12 +86,12 @@ def parse_seeds(text: str) -> tuple[int, ...]:
         try:
             first, last = int(lo), int(hi if sep else lo)
         except ValueError:
-            raise ValueError(f"--seeds {text!r}: expected e.g. 0-4 or 0,3,7") from None
+            raise UsageError(f"--seeds {text!r}: expected e.g. 0-4 or 0,3,7") from None
         if first < 0 or last < first:
-            raise ValueError(f"--seeds {text!r}: {part!r} is not a range of seeds >= 0")
+            raise UsageError(f"--seeds {text!r}: {part!r} is not a range of seeds >= 0")
         seeds.extend(range(first, last + 1))
     if len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds {text!r} names a seed twice")
+        raise UsageError(f"--seeds {text!r} names a seed twice")
     return tuple(seeds)
 
 
@@ -110,7 +111,7 @@ def plan(study: StudyConfig, out: Path) -> list[Job]:
             jobs.append(Job(teacher, seed, config, Path(out) / "runs" / teacher / f"seed-{seed}"))
     unknown = set(study.teacher_options) - set(study.teachers)
     if unknown:
-        raise ValueError(f"options given for teacher(s) not in the study: {sorted(unknown)}")
+        raise UsageError(f"options given for teacher(s) not in the study: {sorted(unknown)}")
     family = get_family(jobs[0].config.env)
     for job in {j.teacher: j for j in jobs}.values():
         check_teacher(family, job.teacher, job.config.teacher_options)

@@ -38,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from tqdm import tqdm
 
 from . import aggregate, lock, rundir, study
+from .errors import UsageError
 from .study import Job, StudyConfig
 
 log = logging.getLogger(__name__)
@@ -148,11 +149,14 @@ def nest(flat: dict[str, Any]) -> dict[str, Any]:
 
 def load_spec(path: Path) -> tuple[SweepGrid, dict[str, Any]]:
     """The grid and the ``[executor]`` table of a TOML sweep file."""
-    with Path(path).open("rb") as fh:
-        data = tomllib.load(fh)
+    try:
+        with Path(path).open("rb") as fh:
+            data = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"--spec {path}: {getattr(exc, 'strerror', None) or exc}") from None
     executor = data.pop("executor", {})
     if not isinstance(executor, dict):
-        raise ValueError(f"{path}: executor must be a table")
+        raise UsageError(f"{path}: executor must be a table")
     return SweepGrid.model_validate(data), executor
 
 
@@ -191,7 +195,7 @@ def plan(grid: SweepGrid, out: Path) -> list[Job]:
                 jobs.append(replace(job, out=Path(out) / "runs" / name))
     names = [job.out for job in jobs]
     if len(set(names)) != len(names):
-        raise ValueError("two cells of the sweep get the same directory name: make the "
+        raise UsageError("two cells of the sweep get the same directory name: make the "
                          "vary values differ in letters, digits or . _ + -")
     return jobs
 

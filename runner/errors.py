@@ -29,6 +29,7 @@ from acl_llm.teachers import TeacherError
 from acl_llm.teachers.llm.transcript import redact
 
 from . import lock
+from .config import UnknownPresetError
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
 from .rundir import RunDirError
@@ -42,6 +43,7 @@ class UsageError(ValueError):
 USAGE_ERRORS = (
     ValidationError,
     UnknownNameError,
+    UnknownPresetError,
     TeacherError,
     RunDirError,
     UsageError,

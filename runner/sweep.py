@@ -52,7 +52,7 @@ AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_
                   "seed"})
 
 
-class MissingExtraError(ValueError):
+class MissingExtraError(UsageError):
     """The command needs an optional dependency that is not installed."""
 
 

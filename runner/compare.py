@@ -6,7 +6,6 @@ import logging
 import shutil
 import time
 from collections.abc import Callable, Sequence
-from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -284,24 +283,14 @@ def compare_many(
     started = time.perf_counter()
     if len({c.env for c in configs}) != 1:
         raise UsageError("runs compared together must share one env family")
+    family = get_family(configs[0].env)
     local = [(uses_local_model(c.teacher, c.teacher_options),
               c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
              for c in configs]
-    held = ExitStack()  # the run directories' locks, for the rest of this call
-    with held:
-        return _compare_held(held, configs, outs, local, quiet=quiet, resume=resume,
-                             stop_requested=stop_requested, eval_workers=eval_workers,
-                             started=started)
-
-
-def _compare_held(held: ExitStack, configs: Sequence[RunConfig], outs: Sequence[Path],
-                  local: list[tuple[bool, bool]], *, quiet: bool, resume: bool,
-                  stop_requested: Callable[[], bool] | None, eval_workers: int,
-                  started: float) -> list[dict[str, Any]]:
-    family = get_family(configs[0].env)
     with local_llm.serving(any(any(x) for x in local), outs[0]) as server:
         if resume:  # the directories exist: held before the server's log goes into one
-            _hold(held, outs)
+            for out in outs:
+                lock.acquire(out)  # until the process ends
         teachers1, options2 = [], []
         # Model 1's teachers ask at once, then Model 2's: how many may queue at the server
         sharers = max(1, *(sum(column) for column in zip(*local, strict=True)))
@@ -320,7 +309,8 @@ def _compare_held(held: ExitStack, configs: Sequence[RunConfig], outs: Sequence[
                     f"environments; {config.teacher} changes them every episode: use 'same'")
             teachers1.append(teacher1)
         if not resume:  # validated: held before the first file is written
-            _hold(held, outs)
+            for out in outs:
+                lock.acquire(out)  # until the process ends
             for config, out in zip(configs, outs, strict=True):
                 rundir.create(out)
                 rundir.write_json(out / "config.json", config.model_dump(mode="json"))
@@ -351,11 +341,6 @@ def _compare_held(held: ExitStack, configs: Sequence[RunConfig], outs: Sequence[
                             wall_seconds=time.perf_counter() - started)
         summaries.append(summary)
     return summaries
-
-
-def _hold(stack: ExitStack, outs: Sequence[Path]) -> None:
-    for out in outs:
-        stack.enter_context(lock.hold(out))
 
 
 def _baseline_spec(config: RunConfig, family: EnvFamily, teacher1: Teacher,

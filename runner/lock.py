@@ -1,11 +1,12 @@
 """One process per run directory: an exclusive ``fcntl.flock`` on ``DIR/.lock``.
 
-The lock is taken before anything else is written into the directory and held until
-the command ends (the operating system drops it when the holder dies, even by
-``SIGKILL``, so a crashed run never blocks the next one). The holder writes its pid into
-the lock file; a second process is refused with `RunLocked`, naming the directory and
-that pid, and writes nothing. Taking a lock this process already holds nests (a study
-locks its directory, then each of its cells).
+The lock is taken before anything else is written into the directory and held for the
+life of the process (`release_all` at the end of a command; `hold` for a block). The
+operating system drops it when the holder dies, even by ``SIGKILL``, so a crashed run
+never blocks the next one. The holder writes its pid into the lock file; a second
+process is refused with `RunLocked`, naming the directory and that pid, and writes
+nothing. Taking a lock this process already holds nests (a study locks its directory,
+then each of its cells).
 """
 
 from __future__ import annotations

@@ -52,22 +52,22 @@ def compare_seeds(
     workers = max(1, min(workers or default_workers(), len(seeds)))
     configs = [config.model_copy(update={"seed": s}) for s in seeds]
     groups = [list(g) for g in np.array_split(np.arange(len(seeds)), workers)]
-    with lock.hold(out):  # validated: held before the first file is written
-        rundir.write_json(out / "sweep.json", {"seeds": list(seeds), "workers": workers,
-                                               "config": config.model_dump(mode="json")})
-        jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
-        if workers == 1:
-            _run_group(*jobs[0], quiet, eval_workers=default_workers())
-        else:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-                futures = [pool.submit(_run_group, c, o, quiet or n > 0)
-                           for n, (c, o) in enumerate(jobs)]
-                for future in futures:
-                    future.result()
-        summary = summarize_seeds(out, seeds)
-        write_seeds_report(out, config, summary, workers, time.perf_counter() - started)
-        return summary
+    lock.acquire(out)  # validated: held from the first write to the process's end
+    rundir.write_json(out / "sweep.json", {"seeds": list(seeds), "workers": workers,
+                                           "config": config.model_dump(mode="json")})
+    jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
+    if workers == 1:
+        _run_group(*jobs[0], quiet, eval_workers=default_workers())
+    else:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = [pool.submit(_run_group, c, o, quiet or n > 0)
+                       for n, (c, o) in enumerate(jobs)]
+            for future in futures:
+                future.result()
+    summary = summarize_seeds(out, seeds)
+    write_seeds_report(out, config, summary, workers, time.perf_counter() - started)
+    return summary
 
 
 def default_workers() -> int:

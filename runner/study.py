@@ -199,12 +199,12 @@ def run_study(study: StudyConfig, out: Path, *, backend: Backend = run_sequentia
     pending = unfinished(jobs, force=force)
     log.info("study: %d runs planned, %d reused, %d to run", len(jobs),
              len(jobs) - len(pending), len(pending))
-    with lock.hold(out):  # validated: held before the first file is written
-        rundir.write_json(out / STUDY_CONFIG, study.model_dump(mode="json"))
-        if pending:
-            backend(pending, quiet)
-        result = aggregate.aggregate([job.out for job in jobs], root=out)
-        result = {"study": study.model_dump(mode="json"), "command": command,
-                  "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
-                  "ran": len(pending), "reused": len(jobs) - len(pending), **result}
-        return aggregate.write_study(out, result)
+    lock.acquire(out)  # validated: held from the first write to the process's end
+    rundir.write_json(out / STUDY_CONFIG, study.model_dump(mode="json"))
+    if pending:
+        backend(pending, quiet)
+    result = aggregate.aggregate([job.out for job in jobs], root=out)
+    result = {"study": study.model_dump(mode="json"), "command": command,
+              "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
+              "ran": len(pending), "reused": len(jobs) - len(pending), **result}
+    return aggregate.write_study(out, result)

@@ -334,23 +334,23 @@ def run_sweep(grid: SweepGrid, executor: ExecutorSpec, out: Path, *, force: bool
     log.info("sweep: %d cells, %d finished before, %d to run on %s", len(jobs),
              len(jobs) - len(pending), len(pending), executor.kind)
     execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now
-    with lock.hold(out):  # validated: held before the first file is written
-        rundir.write_json(out / SWEEP_CONFIG, {"grid": grid.model_dump(mode="json", by_alias=True),
-                                               "executor": executor.model_dump(mode="json")})
-        progress = Progress(out, len(jobs), len(jobs) - len(pending), quiet=quiet)
-        try:
-            if execute is not None:
-                execute(pending, executor, progress)
-        finally:
-            progress.close()
-        finished = [job.out for job in jobs if aggregate.is_complete(job.out)]
-        result = aggregate.aggregate(finished, root=out)
-        for group in result["groups"]:  # the cell's directory without the seed names the group
-            group["label"] = Path(group["runs"][0]).parent.relative_to("runs").as_posix()
-        failed = [{"run": name, **info} for name, info in sorted(progress.failed.items())]
-        result = {"sweep": grid.model_dump(mode="json", by_alias=True),
-                  "executor": executor.model_dump(mode="json"), "command": command,
-                  "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
-                  "cells": len(jobs), "ran": len(progress.done), "reused": len(jobs) - len(pending),
-                  "failed": failed, **result}
-        return aggregate.write_study(out, result)
+    lock.acquire(out)  # validated: held from the first write to the process's end
+    rundir.write_json(out / SWEEP_CONFIG, {"grid": grid.model_dump(mode="json", by_alias=True),
+                                           "executor": executor.model_dump(mode="json")})
+    progress = Progress(out, len(jobs), len(jobs) - len(pending), quiet=quiet)
+    try:
+        if execute is not None:
+            execute(pending, executor, progress)
+    finally:
+        progress.close()
+    finished = [job.out for job in jobs if aggregate.is_complete(job.out)]
+    result = aggregate.aggregate(finished, root=out)
+    for group in result["groups"]:  # the cell's directory without the seed names the group
+        group["label"] = Path(group["runs"][0]).parent.relative_to("runs").as_posix()
+    failed = [{"run": name, **info} for name, info in sorted(progress.failed.items())]
+    result = {"sweep": grid.model_dump(mode="json", by_alias=True),
+              "executor": executor.model_dump(mode="json"), "command": command,
+              "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
+              "cells": len(jobs), "ran": len(progress.done), "reused": len(jobs) - len(pending),
+              "failed": failed, **result}
+    return aggregate.write_study(out, result)

@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from . import flat_mlp
+from . import flat_mlp, serial
 from .base import EpisodeHook, Learner, TrainJob, TrainLog
 from .batch_replay import BatchReplay
 from .dqn import DQNConfig, QNetwork
@@ -167,6 +167,14 @@ class DQNBatch:
         self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
         (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
          self.q_min[row]) = saved["stats"]
+
+    def end_episode(self, row: int) -> None:
+        """Run ``row``'s next train starts a fresh episode; its statistics carry on."""
+        saved = self.saved_episodes.pop(row, None)
+        if saved is not None:
+            (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
+             self.q_min[row]) = saved["stats"]
+        self.envs[row] = None
 
     def episode_state(self, row: int) -> dict[str, Any] | None:
         """Run ``row``'s running episode and training statistics, or None before any."""
@@ -346,6 +354,9 @@ class FastDQN(Learner):
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.batch.act(self.row, obs)
 
+    def end_episode(self) -> None:
+        self.batch.end_episode(self.row)
+
     def train(
         self,
         env: gym.Env,
@@ -402,7 +413,7 @@ class FastDQN(Learner):
             b.saved_episodes[k] = state["episode"]
 
     def save(self, path: Path, *, include_memory: bool = False) -> None:
-        torch.save(self.state_dict(include_memory=include_memory), path)
+        serial.save(self.state_dict(include_memory=include_memory), path)
 
     def load(self, path: Path) -> None:
-        self.load_state_dict(torch.load(path, weights_only=False))
+        self.load_state_dict(serial.to_numpy(serial.load(path)))

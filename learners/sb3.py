@@ -194,6 +194,12 @@ class SB3Learner(Learner):
         log.steps = steps
         return log
 
+    def end_episode(self) -> None:
+        """Drop the running (or loaded) episode: the next `train` resets its env first."""
+        self._saved_episode = None
+        self._slot.inner = None
+        self.model._last_obs = None
+
     # -- persistence -------------------------------------------------------------------
     def state_dict(self, *, include_memory: bool = True) -> dict[str, Any]:
         buf = io.BytesIO()
@@ -238,6 +244,8 @@ class SB3Learner(Learner):
         torch.save(self.state_dict(include_memory=include_memory), path)
 
     def load(self, path: Path) -> None:
+        # SB3's own formats (its model zip, replay buffer, rollout) are pickles: an SB3
+        # learner's files are trusted like SB3's own `load` trusts them (README, Faults).
         self.load_state_dict(torch.load(path, weights_only=False))
 
 

@@ -1,6 +1,6 @@
 """The ``runner`` command: compare, train, evaluate.
 
-Only this module turns errors into messages and exit codes: 2 for bad usage or input.
+Only this module (with runner/errors.py) turns errors into messages and exit codes.
 """
 
 from __future__ import annotations
@@ -18,26 +18,20 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from pydantic import ValidationError
 
-from acl_llm.envs import UnknownNameError, get_family
-from acl_llm.learners.sb3_config import MissingExtraError
-from acl_llm.teachers import TEACHERS, TeacherError
+from acl_llm.envs import get_family
+from acl_llm.teachers import TEACHERS
 
-from . import report, rundir, teacher_warnings, tensorboard
+from . import lock, report, rundir, teacher_warnings, tensorboard
 from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params, names
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, load_run_config, resolve
+from .errors import USAGE_ERRORS, UsageError, resume_command, run_command  # noqa: F401
+from .guards import refuse_unfinished, say_if_finished
 from .llm_flags import DefaultsFormatter, add_llm_flags, llm_options
-from .local_llm import LocalModelError
-from .loop import RunInterrupted
 from .registry import LEARNERS
 
 log = logging.getLogger("acl_llm")
-
-#: Errors that mean "bad input": reported in one line, exit code 2.
-USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirError, ValueError,
-                OSError, LocalModelError, MissingExtraError)
 
 
 
@@ -129,6 +123,7 @@ def parser() -> argparse.ArgumentParser:
     add_list(sub)
     for command in sub.choices.values():
         command.formatter_class = DefaultsFormatter
+        command.add_argument("--debug", action="store_true", help="tracebacks of errors")
     return ap
 
 
@@ -165,7 +160,7 @@ def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, 
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"{flag} {pair!r}: expected KEY=VALUE")
+            raise UsageError(f"{flag} {pair!r}: expected KEY=VALUE")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -207,7 +202,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
-          f"{teacher_warnings.delta_text(summary)}")
+          f"{teacher_warnings.delta_text(summary)}", *filter(None, map(
+              report.llm_line, (summary["model1"], summary["model2"]))), sep="  ")
     print("teacher wait: " + ", ".join(f"{m} {summary[m].get('teacher_wait_s', 0):.1f} s"
                                        for m in report.MODELS))
     print(f"report: {out / 'report.md'}")
@@ -225,6 +221,8 @@ def _run_config(run_dir: Path) -> RunConfig:
 def cmd_resume(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     config = _run_config(run_dir)
+    if say_if_finished(run_dir):  # nothing is changed
+        return 0
     rundir.prepare(run_dir, force=True)  # writable, before any training
     with GracefulStop() as stop:
         summary = compare(config, run_dir, quiet=args.quiet, resume=True,
@@ -264,7 +262,7 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
 
     seeds = parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be at least 1 (got {args.workers})")
+        raise UsageError(f"--workers must be at least 1 (got {args.workers})")
     out = rundir.prepare(args.out, force=args.force)
     summary = compare_seeds(config, seeds, out, workers=args.workers, quiet=args.quiet)
     for key, label in (("model1", config.teacher), ("model2", config.baseline)):
@@ -292,7 +290,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = rundir.prepare(args.out, force=args.force)
     family = get_family(config.env)
     teacher = build_teacher(family, "replay", config.teacher_options, config.seeds()["teacher"])
-    rundir.create(out)
+    lock.acquire(out)  # until the command ends
     rundir.write_json(out / "config.json", config.model_dump(mode="json"))
     spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
     model = train_model(config, family, spec, out, quiet=args.quiet)
@@ -309,6 +307,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                                  ("test_episodes", args.test_episodes)) if v is not None}
     config = config.model_copy(update=updates)
     out = args.out or run_dir
+    refuse_unfinished(run_dir)
+    for folder in {run_dir, out}:
+        lock.acquire(folder)
     family = get_family(config.env)
     models = [m for m in report.MODELS if (run_dir / m / "model.pt").exists()]
     if not models and (run_dir / "model.pt").exists():
@@ -334,9 +335,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     from .study import StudyConfig, parse_seeds, run_study
 
     if args.seed is not None:
-        raise ValueError("runner study takes --seeds (e.g. 0-4), not --seed")
+        raise UsageError("runner study takes --seeds (e.g. 0-4), not --seed")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1 (got {args.workers})")
+        raise UsageError(f"--workers must be >= 1 (got {args.workers})")
     overrides = {k: v for k, v in _overrides(args).items() if k != "seed" and v is not None}
     if args.baseline_budget is not None:
         overrides["baseline_budget"] = args.baseline_budget
@@ -364,7 +365,7 @@ def _teacher_options(pairs: Sequence[str]) -> dict[str, dict[str, Any]]:
     for pair in pairs:
         name, dot, rest = pair.partition(".")
         if not dot or not name:
-            raise ValueError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
+            raise UsageError(f"--teacher-option {pair!r}: expected TEACHER.KEY=VALUE")
         per_teacher.setdefault(name, {}).update(_options([rest]))
     return per_teacher
 
@@ -375,7 +376,7 @@ def _vary(pairs: Sequence[str]) -> dict[str, list[Any]]:
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"--vary {pair!r}: expected KEY=V1,V2 or KEY=[JSON, ...]")
+            raise UsageError(f"--vary {pair!r}: expected KEY=V1,V2 or KEY=[JSON, ...]")
         whole = _options([pair], "--vary")[key]
         out[key] = whole if isinstance(whole, list) else [
             _options([f"v={item}"], "--vary")["v"] for item in value.split(",")]
@@ -393,11 +394,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.spec is not None:
         given = [flag for flag, value in grid_flags.items() if value]
         if given:
-            raise ValueError(f"--spec {args.spec} holds the grid: drop {', '.join(given)}")
+            raise UsageError(f"--spec {args.spec} holds the grid: drop {', '.join(given)}")
         grid, executor = load_spec(args.spec)
     else:
         if not args.teachers:
-            raise ValueError("runner sweep needs --teachers (or --spec FILE)")
+            raise UsageError("runner sweep needs --teachers (or --spec FILE)")
         values: dict[str, Any] = {
             "teachers": _names(args.teachers), "set": _options(args.set, "--set"),
             "vary": _vary(args.vary), "teacher_options": _teacher_options(args.teacher_option),
@@ -464,32 +465,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
     started = time.perf_counter()
-    try:
-        with tensorboard.turned_off(getattr(args, "no_tensorboard", False)):
-            code = COMMANDS[args.command](args)
-    except USAGE_ERRORS as exc:
-        print(f"runner {args.command}: error: {_message(exc)}", file=sys.stderr)
-        return 2
-    except RunInterrupted as exc:
-        run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
-        print(f"runner {args.command}: {exc}; checkpoint written. Continue with: "
-              f"runner resume {run_dir}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print(f"runner {args.command}: interrupted", file=sys.stderr)
-        return 130
+    with tensorboard.turned_off(getattr(args, "no_tensorboard", False)):
+        code = run_command(args, lambda: COMMANDS[args.command](args))
+    if code:
+        return code
     log.info("%s finished in %.1f s", args.command, time.perf_counter() - started)
     return code
-
-
-def _message(exc: BaseException) -> str:
-    if isinstance(exc, ValidationError):
-        parts = []
-        for err in exc.errors():
-            where = ".".join(str(x) for x in err["loc"]) or exc.title
-            parts.append(f"{where}: {err['msg']} (got {err.get('input')!r})")
-        return "; ".join(parts)
-    return str(exc)
 
 
 if __name__ == "__main__":

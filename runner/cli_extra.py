@@ -4,7 +4,6 @@ environment parameters of ``runner train`` (any family's, by name)."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +11,8 @@ from acl_llm.envs import FAMILIES, Registry, get_family
 from acl_llm.teachers import TEACHERS
 
 from .config import PRESETS
+from .errors import UsageError
+from .guards import params_file
 from .registry import LEARNERS
 
 #: ``runner train`` flags kept from when LunarLander was the only family.
@@ -52,18 +53,18 @@ def fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
     family = get_family(family_name)
     values: dict[str, Any] = dict(family.default_params)
     if args.params is not None:
-        values = json.loads(args.params.read_text())
+        values = params_file(args.params)
     for key in LUNAR_FLAGS:
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
     for pair in args.param:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"--param {pair!r}: expected KEY=VALUE")
+            raise UsageError(f"--param {pair!r}: expected KEY=VALUE")
         try:
             values[key] = float(value)
         except ValueError:
-            raise ValueError(f"--param {pair!r}: {value!r} is not a number") from None
+            raise UsageError(f"--param {pair!r}: {value!r} is not a number") from None
     return family.params(values).as_dict()
 
 

@@ -17,8 +17,9 @@ from acl_llm.learners import Learner
 from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
-from . import checkpoint, local_llm, progress, report, rundir, teacher_warnings, tensorboard
+from . import checkpoint, local_llm, lock, progress, report, rundir, teacher_warnings, tensorboard
 from .config import RESOLVED, RunConfig
+from .errors import UsageError
 from .evaluation import evaluate_test_set, validation_set
 from .loop import CurriculumRun
 from .registry import make_learner, make_learners
@@ -173,7 +174,8 @@ def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
 
     def save_checkpoint(r: CurriculumRun) -> None:
         checkpoint.save(folder, r.learner.step, r.state_dict(),
-                        lambda path: r.learner.save(path, include_memory=True))
+                        lambda path: r.learner.save(path, include_memory=True),
+                        out.parent if out.name in report.MODELS else None)
 
     run.on_checkpoint = save_checkpoint
     metrics = out / "metrics.jsonl"
@@ -257,7 +259,7 @@ def compare_many(
     """
     started = time.perf_counter()
     if len({c.env for c in configs}) != 1:
-        raise ValueError("runs compared together must share one env family")
+        raise UsageError("runs compared together must share one env family")
     family = get_family(configs[0].env)
     local = [(uses_local_model(c.teacher, c.teacher_options),
               c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
@@ -268,6 +270,9 @@ def compare_many(
         wanted += [get_teacher(c.baseline).Config.model_validate(c.baseline_options)] * local2
     settings = local_llm.ServerSettings.common(wanted)
     with local_llm.serving(bool(wanted), outs[0], settings) as server:
+        if resume:  # the directories exist: held before the server's log goes into one
+            for out in outs:
+                lock.acquire(out)  # until the process ends
         teachers1, options2 = [], []
         # Model 1's teachers ask at once, then Model 2's: how many may queue at the server
         sharers = max(1, *(sum(column) for column in zip(*local, strict=True)))
@@ -281,11 +286,13 @@ def compare_many(
             if config.baseline != "random":
                 get_teacher(config.baseline)  # unknown names fail before anything is written
             elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
-                raise ValueError(
+                raise UsageError(
                     f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
                     f"environments; {config.teacher} changes them every episode: use 'same'")
             teachers1.append(teacher1)
-        if not resume:
+        if not resume:  # validated: held before the first file is written
+            for out in outs:
+                lock.acquire(out)  # until the process ends
             for config, out in zip(configs, outs, strict=True):
                 rundir.create(out)
                 rundir.write_json(out / "config.json", _config_record(config, server))

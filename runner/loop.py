@@ -120,6 +120,9 @@ class CurriculumRun:
     _eval_envs: list[gym.Env] = field(default_factory=list, init=False, repr=False)
     _first_step: int = field(default=0, init=False, repr=False)
     _core: CurriculumCore = field(init=False, repr=False)
+    #: The learner has begun an episode on the current env (False from a switch until
+    #: the next training: a checkpoint then must not carry the old env's episode on).
+    _env_started: bool = field(default=False, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._core = CurriculumCore(self.family, self.teacher, self.env_rng, self.steps_per_env,
@@ -196,6 +199,7 @@ class CurriculumRun:
     def _start_env(self, seed: int) -> None:
         """Build (or re-parametrise) the training env of the entry just switched to."""
         params = self.current.params
+        self._env_started = False
         if self.teacher.decides == "episode" and self._env is not None:
             new = self.family.switch(self._env, params, seed)
             self._env = new if new is self._env else RecordingEnv(new, seed)
@@ -224,6 +228,7 @@ class CurriculumRun:
                 piece = min(piece, every - self.steps_done % every)
             assert self._env is not None
             result = yield TrainJob(self.learner, self._env, piece, self._eval_envs, hook)
+            self._env_started = True
             self._core.credit(self.learner.step)
             new_rows = self._core.add_rows(result.rows)
             self._chunk_left -= piece
@@ -248,6 +253,7 @@ class CurriculumRun:
             **self._core.state_dict(),  # curriculum, rows, decisions, history, credit, ...
             "chunk_left": self._chunk_left,
             "pending": self._pending,
+            "env_started": self._env_started,
             "first_step": self._first_step,
             "env": {"params": self.current.params.as_dict(), **self._env.snapshot()},
             "eval_envs": [
@@ -257,13 +263,16 @@ class CurriculumRun:
         }
 
     def load_state_dict(self, state: dict[str, object]) -> None:
-        """Restore a run saved by `state_dict`; the learner must be restored alongside
-        (from the full save written at the same moment); then call `run` to go on."""
+        """Restore a run saved by `state_dict`; the learner must be restored first (from
+        the full save written at the same moment); then call `run` to go on."""
         s: dict = state  # type: ignore[assignment]
         fam = self.family
         self._core.load_state_dict(s)
         self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
         self._pending = bool(s.get("pending", False))
+        self._env_started = bool(s.get("env_started", True))
+        if not self._env_started:  # saved at a switch: the learner's episode was the old env's
+            self.learner.end_episode()
         env = s["env"]
         params = fam.params(env["params"])
         self._env = RecordingEnv.rebuild(lambda seed: fam.make(params, seed), env)

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from . import rundir, tensorboard
 from .lockstep import run_together
@@ -283,7 +284,8 @@ def train_watched(
                 zip(runs, specs, outs, configs, strict=True)
             )
         ]
-        with Ticker(bar.tick), contextlib.ExitStack() as logs:
+        # log lines go above the bar, not glued to it
+        with Ticker(bar.tick), contextlib.ExitStack() as logs, logging_redirect_tqdm():
             for watch in watches:
                 logs.callback(watch.close)
             run_together([w.plan(run.plan(w.hook())) for w, run in zip(watches, runs, strict=True)])

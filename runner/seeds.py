@@ -22,10 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from . import rundir, teacher_warnings
+from . import lock, rundir, teacher_warnings
 from .aggregate import mean_interval
 from .compare import compare_many
 from .config import RunConfig
+from .errors import UsageError
 from .progress import CellBar
 from .report import MODELS
 from .study import Backend, Job, parse_seeds
@@ -47,12 +48,12 @@ def compare_seeds(
 ) -> dict[str, Any]:
     """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the summary."""
     if not seeds:
-        raise ValueError("no seeds to run")
+        raise UsageError("no seeds to run")
     started = time.perf_counter()
     workers = max(1, min(workers or default_workers(), len(seeds)))
     configs = [config.model_copy(update={"seed": s}) for s in seeds]
     groups = [list(g) for g in np.array_split(np.arange(len(seeds)), workers)]
-    rundir.create(out)
+    lock.acquire(out)  # validated: held from the first write to the process's end
     rundir.write_json(out / "sweep.json", {"seeds": list(seeds), "workers": workers,
                                            "config": config.model_dump(mode="json")})
     jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
@@ -128,6 +129,7 @@ def _run_jobs(jobs: list[Job], quiet: bool) -> None:
     """Study jobs of one batch, from scratch, with ``timing.json`` for each."""
     for job in jobs:
         if job.out.exists():
+            lock.check_free(job.out)  # not a cell another process is resuming
             shutil.rmtree(job.out)
     started = time.perf_counter()
     _run_group([j.config for j in jobs], [rundir.create(j.out) for j in jobs], quiet)

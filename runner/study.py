@@ -32,9 +32,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from acl_llm.envs import get_family
 
-from . import aggregate, rundir
+from . import aggregate, lock, rundir
 from .compare import check_teacher, compare
 from .config import RunConfig, resolve, settings_of
+from .errors import UsageError
 from .progress import CellBar
 
 log = logging.getLogger(__name__)
@@ -86,12 +87,12 @@ def parse_seeds(text: str) -> tuple[int, ...]:
         try:
             first, last = int(lo), int(hi if sep else lo)
         except ValueError:
-            raise ValueError(f"--seeds {text!r}: expected e.g. 0-4 or 0,3,7") from None
+            raise UsageError(f"--seeds {text!r}: expected e.g. 0-4 or 0,3,7") from None
         if first < 0 or last < first:
-            raise ValueError(f"--seeds {text!r}: {part!r} is not a range of seeds >= 0")
+            raise UsageError(f"--seeds {text!r}: {part!r} is not a range of seeds >= 0")
         seeds.extend(range(first, last + 1))
     if len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds {text!r} names a seed twice")
+        raise UsageError(f"--seeds {text!r} names a seed twice")
     return tuple(seeds)
 
 
@@ -111,7 +112,7 @@ def plan(study: StudyConfig, out: Path) -> list[Job]:
             jobs.append(Job(teacher, seed, config, Path(out) / "runs" / teacher / f"seed-{seed}"))
     unknown = set(study.teacher_options) - set(study.teachers)
     if unknown:
-        raise ValueError(f"options given for teacher(s) not in the study: {sorted(unknown)}")
+        raise UsageError(f"options given for teacher(s) not in the study: {sorted(unknown)}")
     family = get_family(jobs[0].config.env)
     for job in {j.teacher: j for j in jobs}.values():
         check_teacher(family, job.teacher, job.config.teacher_options)
@@ -137,7 +138,8 @@ def is_done(job: Job, *, force: bool = False) -> bool:
 
 def check_out(out: Path, marker: str, kind: str, *, force: bool = False) -> None:
     """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it)."""
-    if out.is_dir() and any(out.iterdir()) and not (out / marker).exists() and not force:
+    busy = out.is_dir() and any(p.name != lock.LOCKFILE for p in out.iterdir())
+    if busy and not (out / marker).exists() and not force:
         raise rundir.RunDirError(f"--out {out} is not empty and holds no {kind} "
                                  f"(use --force to write into it)")
 
@@ -151,6 +153,7 @@ def run_job(job: Job, quiet: bool = True, threads: int = 1) -> None:
     """Run one comparison from scratch into ``job.out`` and time it (``timing.json``)."""
     torch.set_num_threads(threads)
     if job.out.exists():
+        lock.check_free(job.out)  # not a cell another process is resuming
         shutil.rmtree(job.out)
     started = time.perf_counter()
     compare(job.config, rundir.create(job.out), quiet=quiet)
@@ -201,7 +204,7 @@ def run_study(study: StudyConfig, out: Path, *, backend: Backend = run_sequentia
     pending = unfinished(jobs, force=force)
     log.info("study: %d runs planned, %d reused, %d to run", len(jobs),
              len(jobs) - len(pending), len(pending))
-    rundir.create(out)
+    lock.acquire(out)  # validated: held from the first write to the process's end
     rundir.write_json(out / STUDY_CONFIG, study.model_dump(mode="json"))
     if pending:
         backend(pending, quiet)

@@ -36,7 +36,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from . import aggregate, rundir, study
+from . import aggregate, lock, rundir, study
+from .errors import UsageError
 from .progress import CellBar
 from .study import Job, StudyConfig
 
@@ -51,7 +52,7 @@ AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_
                   "seed"})
 
 
-class MissingExtraError(ValueError):
+class MissingExtraError(UsageError):
     """The command needs an optional dependency that is not installed."""
 
 
@@ -148,11 +149,14 @@ def nest(flat: dict[str, Any]) -> dict[str, Any]:
 
 def load_spec(path: Path) -> tuple[SweepGrid, dict[str, Any]]:
     """The grid and the ``[executor]`` table of a TOML sweep file."""
-    with Path(path).open("rb") as fh:
-        data = tomllib.load(fh)
+    try:
+        with Path(path).open("rb") as fh:
+            data = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"--spec {path}: {getattr(exc, 'strerror', None) or exc}") from None
     executor = data.pop("executor", {})
     if not isinstance(executor, dict):
-        raise ValueError(f"{path}: executor must be a table")
+        raise UsageError(f"{path}: executor must be a table")
     return SweepGrid.model_validate(data), executor
 
 
@@ -191,7 +195,7 @@ def plan(grid: SweepGrid, out: Path) -> list[Job]:
                 jobs.append(replace(job, out=Path(out) / "runs" / name))
     names = [job.out for job in jobs]
     if len(set(names)) != len(names):
-        raise ValueError("two cells of the sweep get the same directory name: make the "
+        raise UsageError("two cells of the sweep get the same directory name: make the "
                          "vary values differ in letters, digits or . _ + -")
     return jobs
 
@@ -329,7 +333,7 @@ def run_sweep(grid: SweepGrid, executor: ExecutorSpec, out: Path, *, force: bool
     log.info("sweep: %d cells, %d finished before, %d to run on %s", len(jobs),
              len(jobs) - len(pending), len(pending), executor.kind)
     execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now
-    rundir.create(out)
+    lock.acquire(out)  # validated: held from the first write to the process's end
     rundir.write_json(out / SWEEP_CONFIG, {"grid": grid.model_dump(mode="json", by_alias=True),
                                            "executor": executor.model_dump(mode="json")})
     progress = Progress(out, len(jobs), len(jobs) - len(pending), quiet=quiet)

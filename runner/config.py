@@ -10,6 +10,7 @@ from pydantic import (
     ConfigDict,
     Field,
     SerializerFunctionWrapHandler,
+    ValidationError,
     model_serializer,
     model_validator,
 )
@@ -135,6 +136,10 @@ class UnknownPresetError(ValueError):
     pass
 
 
+class LearnerOptionError(ValueError):
+    """An unknown learner or a ``--learner-option`` it refuses (input, exit code 2)."""
+
+
 def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
     """The preset's values with ``overrides`` on top (``dqn`` merged key by key)."""
     if preset not in PRESETS:
@@ -150,5 +155,10 @@ def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
     config = RunConfig.model_validate(values)
     from .registry import learner_config  # the registry imports this module
 
-    learner_config(config)  # an unknown learner or a bad learner option fails here
+    try:
+        learner_config(config)  # an unknown learner or a bad learner option fails here
+    except ValidationError:
+        raise
+    except ValueError as exc:
+        raise LearnerOptionError(str(exc)) from None
     return config

@@ -30,7 +30,7 @@ from acl_llm.teachers import TeacherError
 from acl_llm.teachers.llm.transcript import redact
 
 from . import lock
-from .config import UnknownPresetError
+from .config import LearnerOptionError, UnknownPresetError
 from .local_llm import LocalModelError
 from .loop import RunInterrupted
 from .rundir import RunDirError
@@ -45,6 +45,7 @@ USAGE_ERRORS = (
     ValidationError,
     UnknownNameError,
     UnknownPresetError,
+    LearnerOptionError,
     TeacherError,
     RunDirError,
     UsageError,

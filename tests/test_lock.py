@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from wall_time import contents
 
 from acl_llm.runner import lock
 from acl_llm.runner.cli import main
@@ -117,7 +118,7 @@ def test_two_compares_at_once_one_wins_and_the_run_is_whole(finished, tmp_path):
     assert codes == [0, 1], errors
     assert any("is in use by another runner process (pid" in e for e in errors), errors
     for name in ("summary.json", "config.json", "model1/metrics.jsonl", "model2/metrics.jsonl"):
-        assert (out / name).read_text() == (finished / name).read_text(), name
+        assert contents(out / name) == contents(finished / name), name
 
 
 def test_a_killed_holder_blocks_no_one(tmp_path, held):

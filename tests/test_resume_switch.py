@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from wall_time import contents
 
 from acl_llm.runner import checkpoint, rundir
 from acl_llm.runner.cli import main
@@ -77,10 +78,13 @@ def without_latency(data):
 
 
 def assert_same(run: Path, whole: Path) -> None:
-    """Byte for byte (the LLM's latencies aside)."""
+    """Byte for byte (the LLM's latencies and the teacher's wall-clock wait aside)."""
     for name in SAME:
         text, expected = (run / name).read_text(), (whole / name).read_text()
-        if "latency" in expected:
+        if name.endswith("summary.json"):
+            assert without_latency(contents(run / name)) == without_latency(
+                contents(whole / name)), name
+        elif "latency" in expected:
             assert without_latency(json.loads(text)) == without_latency(json.loads(expected))
         else:
             assert text == expected, name

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from wall_time import contents
 
 from acl_llm.learners import serial
 from acl_llm.runner import cli
@@ -166,6 +167,7 @@ def test_a_full_disk_at_a_checkpoint_says_so_and_keeps_the_last_good_one(
     ]
     whole = tmp_path / "whole"
     assert main([*args, "--out", str(whole)]) == 0
+    capsys.readouterr()  # the whole run's own output (its teacher warnings)
     calls = {"n": 0}
     save = serial.save
 
@@ -190,4 +192,4 @@ def test_a_full_disk_at_a_checkpoint_says_so_and_keeps_the_last_good_one(
     monkeypatch.undo()
     assert main(["resume", str(out), "--quiet"]) == 0
     for name in ("summary.json", "model1/metrics.jsonl", "model2/metrics.jsonl"):
-        assert (out / name).read_text() == (whole / name).read_text(), name
+        assert contents(out / name) == contents(whole / name), name

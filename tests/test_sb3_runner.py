@@ -6,6 +6,7 @@ import json
 import sys
 
 import pytest
+from wall_time import contents
 
 from acl_llm.runner.cli import main
 from acl_llm.runner.config import resolve
@@ -174,7 +175,7 @@ def test_a_stopped_sb3_run_resumes_to_the_same_results(dqn_run, tmp_path, monkey
     monkeypatch.setattr(cli, "GracefulStop", original)
     assert main(["resume", str(out), "--quiet"]) == 0
     for name in SAME:
-        assert (out / name).read_text() == (dqn_run / name).read_text(), name
+        assert contents(out / name) == contents(dqn_run / name), name
 
 
 @pytest.mark.parametrize(

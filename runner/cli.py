@@ -23,7 +23,7 @@ from pydantic import ValidationError
 from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.teachers import TeacherError
 
-from . import report, rundir
+from . import probe, report, rundir
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
 from .local_llm import LocalModelError
@@ -38,7 +38,7 @@ USAGE_ERRORS = (ValidationError, UnknownNameError, TeacherError, rundir.RunDirEr
 
 #: compare flags passed on as teacher options when given.
 LLM_FLAGS = ("model", "api_base", "temperature", "max_tokens", "timeout", "response_format",
-             "prompts", "transcript", "strict")
+             "prompts", "transcript", "strict", "answer")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -87,6 +87,7 @@ def parser() -> argparse.ArgumentParser:
     llm.add_argument("--response-format",
                      choices=["auto", "json_schema", "json_object_schema", "json_object", "none"])
     llm.add_argument("--prompts", type=Path, help="directory of the five prompt templates")
+    llm.add_argument("--answer", choices=["params", "moves"], help="answer mode (see probe)")
     llm.add_argument("--transcript", type=Path,
                      help="transcript.jsonl of an LLM run, for --teacher replay")
     llm.add_argument("--strict", action="store_true",
@@ -133,6 +134,7 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--test-envs", type=int)
     e.add_argument("--test-episodes", type=int)
     e.add_argument("--quiet", action="store_true")
+    probe.add_parser(sub)
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
@@ -469,7 +471,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench}
+            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
+            "probe": probe.cmd_probe}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

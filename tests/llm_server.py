@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
-from acl_llm.teachers.llm.mock import rules_answer
+from acl_llm.teachers.llm.mock import mock_answer
 
 Messages = list[dict[str, Any]]
 
@@ -37,8 +37,9 @@ class Reply:
 
 
 def rules_text(messages: Messages) -> str:
-    """The answer of the offline mock's rules to the conversation, as bare JSON."""
-    params, _ = rules_answer(messages)
+    """The answer of the offline mock's rules to the conversation (parameters, or a move
+    when the tips ask for one), as bare JSON."""
+    params, _ = mock_answer(messages)
     return json.dumps(params) if params is not None else "I see no parameters."
 
 

@@ -18,6 +18,8 @@ from acl_llm.teachers.llm.feedback import (
     history_text,
     metrics_text,
 )
+from acl_llm.teachers.llm.moves import parse_move
+from acl_llm.teachers.llm.parse import AnswerError, parse_params
 from acl_llm.teachers.llm.prompts import (
     TEMPLATE_NAMES,
     PromptBuilder,
@@ -84,7 +86,8 @@ def test_prompts_carry_every_bound_name_unit_and_meaning_of_the_space(family):
         line = next(x for x in system["content"].splitlines() if x.startswith(f"- {spec.name}:"))
         assert spec.interval() in line and spec.unit in line and spec.description in line
         assert ("harder when higher" if spec.harder == "up" else "harder when lower") in line
-    assert ", ".join(family.space.names) in user["content"]
+    for spec in family.space.specs:  # the answer's shape: every key with its range
+        assert f'"{spec.name}": <number in {spec.interval()}>' in user["content"]
     rules = builder(family).next_messages(feedback_for(family, 4))[1]["content"]
     assert f"{family.solved_return:g} or more" in rules
     for spec in family.space.specs:
@@ -92,6 +95,19 @@ def test_prompts_carry_every_bound_name_unit_and_meaning_of_the_space(family):
         assert f"- {spec.name}: {hard}" in rules
     other = {"lunar-lander": "friction", "toy-cart": "gravity"}[family.name]
     assert other not in system["content"] + user["content"]
+
+
+@pytest.mark.parametrize("answer", ["params", "moves"])
+def test_output_tips_hand_no_answer_to_copy(lunar, answer):
+    b = PromptBuilder(lunar, PromptSet.load(), FeedbackOptions(), 10_000, chars, answer=answer)
+    for messages in (b.initial_messages(), b.next_messages(feedback_for(lunar, 4))):
+        tips = messages[1]["content"].split("How to answer:")[1]
+        with pytest.raises(AnswerError):
+            parse_params(tips, lunar)
+        with pytest.raises(AnswerError):
+            parse_move(tips)
+    moves = '"move": one of "much easier", "easier", "keep", "harder", "much harder".'
+    assert (moves in tips) == (answer == "moves")
 
 
 def test_gravity_is_harder_when_more_negative():

@@ -4,12 +4,17 @@ A mock goes through ``litellm.completion`` like any model (litellm routes the ``
 provider to `MockLLM` through ``litellm.custom_provider_map``), so the teacher's whole
 call path, retries included, is exercised without a network.
 
+``mock/constant`` gives the same valid answer to every request (the easiest environment;
+in the ``moves`` answer mode ``easier``): the probe's example of a model that
+does not read the report.
+
 ``mock/rules`` reads the prompt as a model would: the parameter lines of the system
 message (name, range, direction of difficulty, as `prompts.parameter_line` writes them),
 the ``Current parameters: {...}`` JSON and the ``eval return`` column of the metrics table
 in the first user message. It applies the paper's rules (`rules.judge_returns`): keep
 (answering the current parameters exactly), harder or easier (moving the difficulty of
-every parameter), and a gentle first environment. Its answers are JSON, sometimes in a
+every parameter), and a gentle first environment; asked for a move (the ``moves``
+answer mode's tips), it answers the verdict as a move. Its answers are JSON, sometimes in a
 code fence or wrapped in prose, drawn from a generator seeded by the ``seed`` argument
 (or ``seed=`` in the model string), the messages and the retry number.
 
@@ -47,7 +52,7 @@ from acl_llm.envs import EnvParams, ParamSpace
 from ..rules import RuleConfig, judge_returns
 
 PROVIDER = "mock"
-BEHAVIOURS = ("rules",)
+BEHAVIOURS = ("rules", "constant")
 FAILURES = ("invalid_json", "out_of_bounds", "empty", "timeout", "rate_limit", "server_error",
             "connection", "auth")
 #: Difficulty of the first environment and the steps of harder / easier moves.
@@ -161,6 +166,37 @@ def rules_answer(messages: list[dict[str, Any]]) -> tuple[dict[str, float] | Non
     return _rounded(space, level), verdict
 
 
+_MOVES_ASKED = re.compile(r'"move": one of')
+
+
+def asks_moves(messages: list[dict[str, Any]]) -> bool:
+    """True when the request's output tips ask for a move (the ``moves`` answer mode)."""
+    user = next((m["content"] for m in messages if m["role"] == "user"), "")
+    return bool(_MOVES_ASKED.search(user))
+
+
+def mock_answer(messages: list[dict[str, Any]], behaviour: str = "rules"
+                ) -> tuple[dict[str, Any] | None, str]:
+    """(answer object, verdict) of a mock for the conversation, in the mode it asks for:
+    parameters, or a move. ``constant`` always gives the same answer (the easiest
+    environment, or a small move easier), whatever the report says."""
+    moves = asks_moves(messages)
+    if behaviour == "constant":
+        system = next((m["content"] for m in messages if m["role"] == "system"), "")
+        space = read_space(system)
+        if space is None:
+            return None, "lost"
+        if moves:
+            return {"move": "easier"}, "easier"
+        return _rounded(space, np.zeros(len(space.specs))), "easier"
+    params, verdict = rules_answer(messages)
+    if params is None or not moves:
+        return params, verdict
+    if verdict == "initial":  # moves start from the middle: a beginner wants it easier
+        return {"move": "much easier"}, verdict
+    return {"move": verdict}, verdict
+
+
 def _rounded(space: ParamSpace, level: np.ndarray) -> dict[str, float]:
     values = space.from_difficulty(level).model_dump()
     return {k: round(v, 3) for k, v in values.items()}
@@ -174,7 +210,7 @@ _PROSE = {
 }
 
 
-def styled(obj: dict[str, float], verdict: str, rng: np.random.Generator) -> str:
+def styled(obj: dict[str, Any], verdict: str, rng: np.random.Generator) -> str:
     """JSON as a chatty model writes it: bare, in a fence, or between sentences."""
     text = json.dumps(obj)
     style = rng.choice(["bare", "fence", "prose"], p=[0.5, 0.25, 0.25])
@@ -185,7 +221,7 @@ def styled(obj: dict[str, float], verdict: str, rng: np.random.Generator) -> str
     return text
 
 
-def _failure(mode: str, model: str, answer: dict[str, float] | None, spec: MockSpec
+def _failure(mode: str, model: str, answer: dict[str, Any] | None, spec: MockSpec
              ) -> str:
     """The broken answer of an answer failure; raises for a transport failure."""
     request = httpx.Request("POST", "http://127.0.0.1/mock")
@@ -235,7 +271,7 @@ class MockLLM(CustomLLM):
         seed = spec.seed if spec.seed is not None else int(optional_params.get("seed") or 0)
         retry = int(((litellm_params or {}).get("metadata") or {}).get("retry", 0))
         rng = np.random.default_rng([seed, _digest(messages), retry])
-        answer, verdict = rules_answer(messages)
+        answer, verdict = mock_answer(messages, spec.behaviour)
         repairs = sum(m["role"] == "assistant" for m in messages)
         failing = bool(spec.fail) and rng.random() < spec.rate and (
             spec.times is None or repairs + retry < spec.times)

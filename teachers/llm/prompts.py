@@ -3,8 +3,9 @@
 Templates are ``string.Template`` files (``$name`` or ``${name}``; ``$$`` for a dollar
 sign) named after the parts of the prompt: ``initial_system``, ``initial_user``,
 ``code_output_tips``, ``code_feedback`` and ``policy_feedback``, each with the ``.md``
-suffix. The package's own set lives in ``acl_llm.prompts``; a user set is a directory
-holding the same five files.
+suffix, and ``code_output_moves`` (the output tips of the ``moves`` answer mode; a user
+set may leave it out). The package's own set lives in ``acl_llm.prompts``; a user set is
+a directory holding the same files.
 
 Every number, name, unit and meaning a template shows comes from the env family (its
 `ParamSpace` and description) or from the feedback: nothing about an environment is
@@ -38,6 +39,7 @@ from .feedback import (
     metrics_text,
     params_text,
 )
+from .moves import MOVES, start_params
 
 TEMPLATE_NAMES = (
     "initial_system",
@@ -46,11 +48,17 @@ TEMPLATE_NAMES = (
     "code_feedback",
     "policy_feedback",
 )
+#: Templates a user set may leave out (the package's are used): the output tips of the
+#: ``moves`` answer mode, used instead of ``code_output_tips`` in that mode.
+OPTIONAL_NAMES = ("code_output_moves",)
+#: The output tips of each answer mode.
+TIPS = {"params": "code_output_tips", "moves": "code_output_moves"}
 SUFFIX = ".md"
 
 #: Filled from the env family; every template may use them.
 STATIC = ("env_name", "env_description", "n_params", "parameters", "parameter_names",
-          "example", "schema", "solved_return", "difficulty_rules")
+          "example", "answer_shape", "schema", "solved_return", "difficulty_rules", "moves",
+          "small_step", "large_step", "start_params")
 #: Filled from the feedback at a decision; only the feedback templates may use them.
 DYNAMIC = ("current_params", "step", "steps_in_env", "env_number", "metrics", "history")
 #: template -> (allowed placeholders, required placeholders)
@@ -58,6 +66,7 @@ PLACEHOLDERS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "initial_system": (frozenset(STATIC), frozenset({"parameters"})),
     "initial_user": (frozenset(STATIC), frozenset()),
     "code_output_tips": (frozenset(STATIC), frozenset()),
+    "code_output_moves": (frozenset(STATIC), frozenset({"moves"})),
     "code_feedback": (frozenset(STATIC + DYNAMIC), frozenset({"difficulty_rules"})),
     "policy_feedback": (frozenset(STATIC + DYNAMIC), frozenset({"metrics", "current_params"})),
 }
@@ -91,8 +100,10 @@ class PromptSet:
             if not root.is_dir():
                 raise PromptError(f"prompts directory {directory} does not exist")
         texts = {}
-        for name in TEMPLATE_NAMES:
+        for name in TEMPLATE_NAMES + OPTIONAL_NAMES:
             path = root / f"{name}{SUFFIX}"
+            if not path.is_file() and name in OPTIONAL_NAMES:
+                continue
             if not path.is_file():
                 raise PromptError(f"prompt file {name}{SUFFIX} is missing from {source}")
             texts[name] = path.read_text(encoding="utf-8")
@@ -100,13 +111,19 @@ class PromptSet:
 
     @classmethod
     def from_texts(cls, texts: dict[str, str], source: str = "recorded") -> PromptSet:
-        """A set from template texts (e.g. those recorded in a transcript), checked."""
+        """A set from template texts (e.g. those recorded in a transcript), checked; an
+        optional template it lacks is the package's."""
         missing = [n for n in TEMPLATE_NAMES if n not in texts]
         if missing:
             raise PromptError(f"prompt set {source} lacks {', '.join(missing)}")
-        for name in TEMPLATE_NAMES:
+        texts = dict(texts)
+        for name in OPTIONAL_NAMES:
+            if name not in texts:
+                texts[name] = (package_dir() / f"{name}{SUFFIX}").read_text(encoding="utf-8")
+        names = TEMPLATE_NAMES + OPTIONAL_NAMES
+        for name in names:
             check_template(name, texts[name], source)
-        return cls({n: texts[n] for n in TEMPLATE_NAMES}, source)
+        return cls({n: texts[n] for n in names}, source)
 
     def render(self, name: str, values: dict[str, str]) -> str:
         return Template(self.texts[name]).substitute(values).strip()
@@ -186,14 +203,32 @@ def response_schema(space: ParamSpace) -> dict[str, Any]:
 
 
 def example_answer(space: ParamSpace) -> str:
-    """A valid answer for the output tips: the middle of every range, rounded."""
+    """A valid answer: the middle of every range, rounded (the ``example`` placeholder,
+    kept for user templates; the package's tips do not show it, as a small model copies
+    it instead of deciding)."""
     middle = space.from_difficulty(np.full(len(space.specs), 0.5)).model_dump()
     return json.dumps({k: round(v, 2) for k, v in middle.items()})
 
 
-def static_values(family: EnvFamily) -> dict[str, str]:
+def answer_shape(space: ParamSpace) -> str:
+    """The shape of an answer, not an answer: ``{"name": <number in (lo, hi)>, ...}``."""
+    inner = ", ".join(f'"{s.name}": <number in {s.interval()}>' for s in space.specs)
+    return "{" + inner + "}"
+
+
+#: Shares of each range a small and a large move take (the LLM teacher's defaults).
+MOVE_STEPS = (0.1, 0.25)
+
+
+def static_values(family: EnvFamily, move_steps: tuple[float, float] = MOVE_STEPS
+                  ) -> dict[str, str]:
     space = family.space
     return {
+        "answer_shape": answer_shape(space),
+        "moves": ", ".join(f'"{m}"' for m in MOVES),
+        "small_step": f"{move_steps[0]:.0%}",
+        "large_step": f"{move_steps[1]:.0%}",
+        "start_params": params_text(start_params(family)),
         "env_name": family.name,
         "env_description": family.description.strip(),
         "n_params": str(len(space.specs)),
@@ -228,21 +263,26 @@ class PromptBuilder:
     token_budget: int
     count_tokens: TokenCounter
     over_budget: int = 0
+    #: The answer mode (`TIPS`): its output tips end every request.
+    answer: str = "params"
+    move_steps: tuple[float, float] = MOVE_STEPS
 
     def __post_init__(self) -> None:
-        self._static = static_values(self.family)
+        if self.answer not in TIPS:
+            raise PromptError(f"unknown answer mode {self.answer!r} (known: {', '.join(TIPS)})")
+        self._tips = TIPS[self.answer]
+        self._static = static_values(self.family, self.move_steps)
         self._system = self.prompts.render("initial_system", self._static)
 
     def initial_messages(self) -> list[Message]:
-        user = self._join("initial_user", "code_output_tips", values=self._static)
+        user = self._join("initial_user", self._tips, values=self._static)
         return [{"role": "system", "content": self._system}, {"role": "user", "content": user}]
 
     def next_messages(self, feedback: Feedback) -> list[Message]:
         messages: list[Message] = []
         for options in self._shrinking(feedback):
             values = {**self._static, **self._dynamic(feedback, options)}
-            user = self._join("policy_feedback", "code_feedback", "code_output_tips",
-                              values=values)
+            user = self._join("policy_feedback", "code_feedback", self._tips, values=values)
             messages = [{"role": "system", "content": self._system},
                         {"role": "user", "content": user}]
             if self.count_tokens(messages) <= self.token_budget:
@@ -253,7 +293,7 @@ class PromptBuilder:
     def repair_messages(self, messages: list[Message], answer: str, error: str
                         ) -> list[Message]:
         """``messages`` plus the rejected answer and a request to answer again."""
-        tips = self.prompts.render("code_output_tips", self._static)
+        tips = self.prompts.render(self._tips, self._static)
         if len(answer) > REPAIR_ECHO_CHARS:  # a runaway answer is not sent back whole
             answer = (f"{answer[:REPAIR_ECHO_CHARS]}\n[... answer cut here: "
                       f"{len(answer)} characters in all]")

@@ -15,7 +15,7 @@ from typing import Any
 from acl_llm.envs import EnvFamily, EnvParams
 
 from ..base import Feedback, TeacherError
-from .prompts import Message, PromptBuilder, PromptSet
+from .prompts import MOVE_STEPS, Message, PromptBuilder, PromptSet
 from .transcript import read_transcript, summarize
 
 
@@ -46,10 +46,14 @@ class TranscriptPlayer:
         model = self.header["model"]
         fb = self.header["feedback"]
         prompts = PromptSet.from_texts(self.header["templates"], f"transcript {self.path}")
+        settings = self.header.get("settings", {})
+        steps = (settings.get("move_small", MOVE_STEPS[0]), settings.get("move_large",
+                                                                          MOVE_STEPS[1]))
         return make_builder(self.family, prompts, fb["downsample"], fb["min_points"],
                             fb["token_budget"],
                             lambda messages: int(litellm.token_counter(model=model,
-                                                                       messages=messages)))
+                                                                       messages=messages)),
+                            settings.get("answer", "params"), steps)
 
     def initial(self) -> EnvParams:
         self.pos = 0

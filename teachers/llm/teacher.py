@@ -29,8 +29,9 @@ from acl_llm.envs import EnvParams
 from ..base import Feedback, Teacher, TeacherConfig, TeacherError
 from .client import ClientSettings, LLMCallError, LLMClient, is_mock, redact_url
 from .feedback import FeedbackOptions
+from .moves import apply_move, move_schema, parse_move, start_params
 from .parse import AnswerError, parse_params
-from .prompts import PromptBuilder, PromptSet, response_schema
+from .prompts import MOVE_STEPS, PromptBuilder, PromptSet, response_schema
 from .transcript import FILENAME, Transcript, redacted, summarize
 
 log = logging.getLogger(__name__)
@@ -73,6 +74,14 @@ class LLMConfig(TeacherConfig):
         1e-3, ge=0, lt=0.5, description="an answer this close to the current parameters "
         "(share of each range) counts as keeping them")
     seed: int | None = Field(None, description="seed sent to the model (mocks: drawn if unset)")
+    answer: Literal["params", "moves"] = Field(
+        "params", description="params: the model writes every parameter (the paper's); "
+        "moves: it picks easier|keep|harder and small|large from an enum, the teacher "
+        "moves along the difficulty axis")
+    move_small: float = Field(MOVE_STEPS[0], gt=0, le=1,
+                              description="moves: share of each range of a small step")
+    move_large: float = Field(MOVE_STEPS[1], gt=0, le=1,
+                              description="moves: share of each range of a large step")
 
     @field_validator("api_base")
     @classmethod
@@ -106,11 +115,13 @@ class LLMTeacher(Teacher):
                            backoff_max=cfg.backoff_max, retry_after_max=cfg.retry_after_max,
                            seed=seed),
             rng=np.random.default_rng(client_seed),
-            schema=response_schema(self.family.space),
+            schema=move_schema() if cfg.answer == "moves" else response_schema(
+                self.family.space),
         )
         self.client.check_key()
         self.builder = make_builder(self.family, self.prompts, cfg.downsample, cfg.min_points,
-                                    cfg.token_budget, self.client.count_tokens)
+                                    cfg.token_budget, self.client.count_tokens, cfg.answer,
+                                    (cfg.move_small, cfg.move_large))
         self.transcript: Transcript | None = None
         self._decision = 0  # decisions made so far
         self._call = 0  # calls made so far (exchanges in the transcript)
@@ -164,7 +175,8 @@ class LLMTeacher(Teacher):
             exchange = {"type": "exchange", "call": call, **where, "attempt": attempt,
                         "model": cfg.model, "response_format": self.client.format_kind,
                         "messages": messages}
-            record = self._recorded(exchange) or self._records().append(self._ask(exchange))
+            record = self._recorded(exchange) or self._records().append(
+                self._ask(exchange, feedback))
             if record["outcome"] == "call_error":
                 reason = f"call failed: {record['error']}"
                 break
@@ -184,8 +196,9 @@ class LLMTeacher(Teacher):
                     "source": "fallback", "calls": calls, "reason": reason})
         return fallback
 
-    def _ask(self, exchange: dict[str, Any]) -> dict[str, Any]:
-        """The record of one call: the model asked and its answer validated."""
+    def _ask(self, exchange: dict[str, Any], feedback: Feedback | None) -> dict[str, Any]:
+        """The record of one call: the model asked and its answer validated (in the
+        moves mode, turned into parameters from the current ones)."""
         try:
             done = self.client.complete(exchange["messages"])
         except LLMCallError as exc:
@@ -198,13 +211,21 @@ class LLMTeacher(Teacher):
                    "priced": done.priced, "latency_s": round(done.latency_s, 6),
                    "retries": done.retries, "failures": list(done.failures),
                    "response_model": done.response_model}
+        moved: dict[str, Any] = {}
         try:
-            params = parse_params(done.text, self.family)
+            if self._cfg.answer == "moves":
+                move = parse_move(done.text)
+                here = feedback.params if feedback else start_params(self.family)
+                params = apply_move(self.family, here, move, self._cfg.move_small,
+                                    self._cfg.move_large)
+                moved = {"move": move.as_dict()}
+            else:
+                params = parse_params(done.text, self.family)
         except AnswerError as exc:
             return {**exchange, "outcome": "invalid", "raw": done.text, "params": None,
                     "error": str(exc), **figures}
         return {**exchange, "outcome": "ok", "raw": done.text, "params": params.as_dict(),
-                "error": None, **figures}
+                **moved, "error": None, **figures}
 
     # -- a resumed run: the transcript's calls answered from it --------------------------
     def _recorded(self, exchange: dict[str, Any]) -> dict[str, Any] | None:
@@ -291,8 +312,9 @@ class LLMTeacher(Teacher):
 
 
 def make_builder(family: Any, prompts: PromptSet, downsample: float, min_points: int,
-                 token_budget: int, count_tokens: Any) -> PromptBuilder:
+                 token_budget: int, count_tokens: Any, answer: str = "params",
+                 move_steps: tuple[float, float] = MOVE_STEPS) -> PromptBuilder:
     """The prompt builder of a teacher's settings (shared with the transcript replay)."""
     return PromptBuilder(family, prompts, FeedbackOptions(share=downsample,
                                                           min_points=min_points),
-                         token_budget, count_tokens)
+                         token_budget, count_tokens, answer=answer, move_steps=move_steps)

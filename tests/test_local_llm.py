@@ -92,13 +92,16 @@ def test_server_dying_mid_run_falls_back_and_finishes(tmp_path):
 
     watcher = threading.Thread(target=kill_after_first_answer, daemon=True)
     watcher.start()
-    assert main([*TINY, "--out", str(out)]) == 0
+    # moves: the server's grammar holds the answer to the enum, so the first is valid (in
+    # the params mode the model may well answer out of bounds, e.g. gravity 0)
+    assert main([*TINY, "--answer", "moves", "--out", str(out)]) == 0
     watcher.join(timeout=5)
     assert killed, "the server was never killed"
     check_run_dir(out)
     recs = records(transcript)
     decisions = [r for r in recs if r["type"] == "decision"]
     assert decisions[0]["source"] == "llm"
+    assert recs[0]["settings"]["answer"] == "moves"
     assert decisions[-1]["source"] == "fallback"  # connection refused after the kill
     failed = [r for r in recs if r["type"] == "exchange" and r["outcome"] == "call_error"]
     assert failed and all(r["error"] for r in failed)

@@ -132,3 +132,24 @@ def test_bad_input_is_exit_2_before_anything_is_written(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["probe", "--answer", "sideways", "--out", str(out)])
     assert exc.value.code == 2
+
+
+def test_an_interrupted_probe_scores_the_cases_answered_so_far(tmp_path, monkeypatch):
+    import acl_llm.runner.probe as probe_module
+
+    real, asked = probe_module.ask, []
+
+    def ask_then_stop(teacher, case, index, total):
+        if index == 11:
+            raise KeyboardInterrupt
+        asked.append(case.kind)
+        return real(teacher, case, index, total)
+
+    monkeypatch.setattr(probe_module, "ask", ask_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        probe(LUNAR, {"model": "mock/rules"}, tmp_path / "p")
+    written = json.loads((tmp_path / "p" / "probe.json").read_text())
+    assert written["complete"] is False and written["n"] == 11
+    assert written["n_suite"] == len(build_suite(LUNAR))
+    assert set(asked) == {"first-decision", *KINDS}  # the kinds come interleaved
+    assert "Interrupted: 11 of" in (tmp_path / "p" / "probe.md").read_text()

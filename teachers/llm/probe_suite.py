@@ -116,7 +116,7 @@ KINDS: dict[str, tuple[str, int, tuple[int, int], Series]] = {
 
 
 def build_suite(family: EnvFamily, seed: int = 0) -> list[ProbeCase]:
-    """The fixed suite for ``family``: the first decision, then every kind in turn."""
+    """The fixed suite for ``family``: the first decision, then the kinds interleaved."""
     rng = np.random.default_rng(seed)
     cases = [ProbeCase("first-decision", "first-decision", "easier", None, start_params(family))]
     rules = RuleConfig()
@@ -134,7 +134,19 @@ def build_suite(family: EnvFamily, seed: int = 0) -> list[ProbeCase]:
                 collapse=kind == "collapse-after-switch",
             )
             cases.append(ProbeCase(f"{kind}-{i + 1}", kind, expected, feedback, feedback.params))
-    return cases
+    return [cases[0], *interleaved(cases[1:])]
+
+
+def interleaved(cases: list[ProbeCase]) -> list[ProbeCase]:
+    """The cases with the kinds spread evenly, so that a probe stopped early has asked
+    about every kind in proportion (the cases themselves are drawn kind by kind)."""
+    counts = Counter(c.kind for c in cases)
+    seen: Counter[str] = Counter()
+    keyed = []
+    for order, case in enumerate(cases):
+        keyed.append(((seen[case.kind] + 0.5) / counts[case.kind], order, case))
+        seen[case.kind] += 1
+    return [case for *_, case in sorted(keyed, key=lambda k: (k[0], k[1]))]
 
 
 def _agrees(returns: np.ndarray, expected: str, rules: RuleConfig) -> bool:

@@ -208,11 +208,9 @@ def markdown(r: dict[str, Any]) -> str:
     ]
     for e in DECISIONS:
         row = r["confusion"][e]
-        recall = r["per_class"][e]
+        recall = "n/a" if r["per_class"][e] is None else f"{r['per_class'][e]:.2f}"
         lines.append(
-            f"| {e} | {recall:.2f} | "
-            + " | ".join(str(row[g]) for g in (*DECISIONS, INVALID))
-            + " |"
+            f"| {e} | {recall} | " + " | ".join(str(row[g]) for g in (*DECISIONS, INVALID)) + " |"
         )
     lines += ["", "| kind of report | accuracy |", "|---|---:|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in r["per_kind"].items()]

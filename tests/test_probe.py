@@ -138,9 +138,10 @@ def test_an_interrupted_probe_scores_the_cases_answered_so_far(tmp_path, monkeyp
     import acl_llm.runner.probe as probe_module
 
     real, asked = probe_module.ask, []
+    stop_at = None
 
     def ask_then_stop(teacher, case, index, total):
-        if index == 11:
+        if index == (11 if stop_at is None else stop_at):
             raise KeyboardInterrupt
         asked.append(case.kind)
         return real(teacher, case, index, total)
@@ -153,3 +154,9 @@ def test_an_interrupted_probe_scores_the_cases_answered_so_far(tmp_path, monkeyp
     assert written["n_suite"] == len(build_suite(LUNAR))
     assert set(asked) == {"first-decision", *KINDS}  # the kinds come interleaved
     assert "Interrupted: 11 of" in (tmp_path / "p" / "probe.md").read_text()
+    stop_at = 2  # two cases: some right decisions not asked at all
+    with pytest.raises(KeyboardInterrupt):
+        probe(LUNAR, {"model": "mock/rules"}, tmp_path / "q")
+    written = json.loads((tmp_path / "q" / "probe.json").read_text())
+    assert written["per_class"]["harder"] is None
+    assert "| harder | n/a |" in (tmp_path / "q" / "probe.md").read_text()

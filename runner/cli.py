@@ -22,7 +22,7 @@ import torch
 from acl_llm.envs import get_family
 from acl_llm.teachers import TEACHERS
 
-from . import lock, report, rundir, teacher_warnings, tensorboard
+from . import lock, probe, report, rundir, teacher_warnings, tensorboard
 from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params, names
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, load_run_config, resolve
@@ -117,6 +117,7 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--test-envs", type=int)
     e.add_argument("--test-episodes", type=int)
     e.add_argument("--quiet", action="store_true")
+    probe.add_parser(sub)
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     _add_process(r)
@@ -318,9 +319,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise rundir.RunDirError(f"{run_dir} holds no model.pt")
     from .registry import make_learner
 
-    probe = family.make(family.params(family.default_params), 0)
+    sample = family.make(family.params(family.default_params), 0)
     for name in models:
-        learner = make_learner(config, probe)
+        learner = make_learner(config, sample)
         learner.load(run_dir / name / "model.pt")
         evaluate_model(config, family, learner, Path(out) / name, os.cpu_count() or 1)
     if models != ["."]:
@@ -454,7 +455,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
             "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
-            "list": cmd_list}
+            "list": cmd_list, "probe": probe.cmd_probe}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

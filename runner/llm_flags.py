@@ -23,6 +23,7 @@ LLM_FLAGS: dict[str, type] = {
     "timeout": float,
     "response_format": str,
     "prompts": Path,
+    "answer": str,
     "gguf": Path,
     "ctx": int,
     "gpu_layers": int,
@@ -79,7 +80,7 @@ def add_llm_flags(parser: argparse.ArgumentParser) -> None:
             type=kind,
             help=_help(LLMConfig, name),
             metavar=_METAVARS.get(name),
-            choices=choices if name == "response_format" else None,
+            choices=choices if name in ("response_format", "answer") else None,
         )
     group.add_argument(
         "--transcript",

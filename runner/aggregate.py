@@ -4,8 +4,14 @@ Input is any set of finished run directories (each with ``config.json`` and a co
 ``summary.json``). Runs whose configs differ only in ``seed`` form one group; for each
 group and each measure the result holds the per-seed values, their mean with a 95 %
 Student t interval, and the Model 1 - Model 2 difference with its Welch interval and
-Welch's t-test p-value. `write_study` turns the result into ``study.json``,
-``study.md`` and ``study_returns.png``.
+Welch's t-test p-value; ``robust`` holds the statistics of `stats.compare_arms` on the
+mean test return (IQM, P(improvement), power; per test env from each ``summary.json``).
+`write_study` turns the result into ``study.json``, ``study.md``, ``study_returns.png``
+and ``study_profile.png``.
+
+Only the small files of a run are read (``config.json``, ``summary.json``, the models'
+``curriculum.json``, ``timing.json``), never its models: a study's small files alone
+(`studyfiles`) give the same aggregate.
 """
 
 from __future__ import annotations
@@ -28,9 +34,11 @@ from scipy import stats
 
 from acl_llm.envs import get_family
 
+from . import stats_report
 from .config import RunConfig
 from .report import MODELS
 from .rundir import read_json, write_json
+from .stats import PAPER_EFFECTS, compare_arms
 
 #: The measures compared, per model of a run: key -> heading.
 MEASURES = {
@@ -40,7 +48,9 @@ MEASURES = {
 }
 
 #: The paper's single-seed result (LLM teacher minus random order, mean test return).
-PAPER_DELTAS = {"paper-50k": 42.97, "paper-100k": 78.44, "paper-300k": -32.14}
+PAPER_DELTAS = PAPER_EFFECTS
+#: The performance profiles of a study, beside its study.md.
+PROFILE_PNG = "study_profile.png"
 
 
 def is_complete(run_dir: Path) -> bool:
@@ -105,8 +115,9 @@ def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[s
     return out
 
 
-def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, float]]:
-    """Per model: mean and max test return and the share of test envs mastered."""
+def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, Any]]:
+    """Per model: mean and max test return, the share of test envs mastered, and the mean
+    return on each test env (``per_env``)."""
     summary = read_json(run_dir / "summary.json")
     out = {}
     for model in MODELS:
@@ -116,6 +127,7 @@ def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, flo
             "mean_return": float(s["mean_return"]),
             "max_return": float(s["max_return"]),
             "mastered_share": float(np.mean([r >= solved_return for r in per_env])),
+            "per_env": [float(r) for r in per_env],
         }
     return out
 
@@ -155,9 +167,35 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
             k: welch([m["model1"][k] for m in measures], [m["model2"][k] for m in measures])
             for k in MEASURES
         }
+        group["robust"] = robust(measures)
         result.append(group)
     _label(result)
     return {"groups": result}
+
+
+def robust(measures: list[dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """`stats.compare_arms` on the runs' mean test return (and per test env, when every
+    run has the same number of test envs)."""
+    arms = [[m[model]["mean_return"] for m in measures] for model in MODELS]
+    envs = [[m[model]["per_env"] for m in measures] for model in MODELS]
+    same = len({len(row) for arm in envs for row in arm}) == 1
+    return compare_arms(*arms, *(envs if same else (None, None)))
+
+
+def rows(groups: list[dict[str, Any]]) -> list[stats_report.Row]:
+    """What `stats_report` takes: label, baseline and robust statistics of each group."""
+    return [(g["label"], g["baseline"], g["robust"]) for g in groups if "robust" in g]
+
+
+def group_line(group: dict[str, Any]) -> str:
+    """One line of a group for the command line: means, difference, robust statistics."""
+    d = group["difference"]["mean_return"]
+    p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
+    line = (f"{group['label']} ({len(group['seeds'])} seeds): "
+            f"{group['model1']['mean_return']['mean']:.2f}  {group['baseline']}: "
+            f"{group['model2']['mean_return']['mean']:.2f}  difference {d['mean']:+.2f} "
+            f"(p={p})")
+    return line + (f"; {stats_report.short(group['robust'])}" if "robust" in group else "")
 
 
 def _label(groups: list[dict[str, Any]]) -> None:
@@ -187,10 +225,12 @@ def machine() -> dict[str, Any]:
 
 
 def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
-    """Write ``study.json``, ``study.md`` and ``study_returns.png`` into ``out``."""
+    """Write ``study.json``, ``study.md``, ``study_returns.png`` and the profiles."""
     write_json(out / "study.json", result)
     if result["groups"]:
         plot_study(out / "study_returns.png", result["groups"])
+        stats_report.plot_profiles(out / PROFILE_PNG, rows(result["groups"]),
+                                   result["groups"][0]["mastered_at"])
     (out / "study.md").write_text(study_markdown(result))
     return result
 
@@ -252,6 +292,7 @@ def study_markdown(result: dict[str, Any]) -> str:
                          f"{_cell(g['model1'][key], fmt)} | {_cell(g['model2'][key], fmt)} | "
                          f"{_cell(d, fmt)} | {p} | {p_paired} |")
         lines.append("")
+    lines += stats_report.markdown(rows(groups), PROFILE_PNG)
     presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
     for preset in sorted(presets):
         lines += [f"The paper's single-seed result at `{preset}` (LLM teacher minus random "

@@ -23,7 +23,7 @@ from pydantic import ValidationError
 from acl_llm.envs import UnknownNameError, get_family
 from acl_llm.teachers import TeacherError
 
-from . import report, rundir
+from . import aggregate, report, rundir, stats_report, studyfiles
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, resolve
 from .local_llm import LocalModelError
@@ -116,6 +116,7 @@ def parser() -> argparse.ArgumentParser:
                    help="processes; the seeds of a teacher train together (default 1: in "
                    "this process)")
     _add_sweep(sub)
+    studyfiles.add_parser(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
     b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
     b.add_argument("--steps", type=int, help="measured steps of each single-run row")
@@ -278,6 +279,7 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
     ci = summary["delta"]["ci95"]
     interval = f"  95% CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
     print(f"delta: {summary['delta_mean_return']:+.2f}{interval}  ({len(seeds)} seeds)")
+    print(stats_report.short(summary["robust"]))
     print(f"report: {out / 'report.md'}")
     return 0
 
@@ -362,10 +364,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        d = g["difference"]["mean_return"]
-        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
-        print(f"{g['label']}: {g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
-              f"{g['model2']['mean_return']['mean']:.2f}  difference {d['mean']:+.2f} (p={p})")
+        print(aggregate.group_line(g))
     print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
     return 0
 
@@ -431,11 +430,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(grid, spec, args.out, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        d = g["difference"]["mean_return"]
-        p = "n/a" if d["p_value"] is None else f"{d['p_value']:.3f}"
-        print(f"{g['label']} ({len(g['seeds'])} seeds): {g['model1']['mean_return']['mean']:.2f}"
-              f"  {g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
-              f"difference {d['mean']:+.2f} (p={p})")
+        print(aggregate.group_line(g))
     print(f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
           f"failed {len(result['failed'])}; report: {args.out / 'study.md'}")
     for failure in result["failed"]:
@@ -469,7 +464,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench}
+            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
+            "study-files": studyfiles.cmd_study_files}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,7 +4,9 @@
 runs `compare_many` on its group (all Model 1 runs of the group side by side, then
 all Model 2 runs) and writes ``OUT/seed-S/`` as `compare` would. The parent then
 writes ``OUT/summary.json`` and ``OUT/report.md``: per-seed results and the mean with
-a 95 % t-interval of each model and of the paired difference.
+a 95 % t-interval of each model and of the paired difference, and beside them the robust
+statistics of `stats.compare_arms` (``robust``: IQM, P(improvement), power) with the
+performance profiles in ``OUT/profile.png``.
 
 `batched_backend` is the same idea as a `runner study` backend: the study's jobs that
 differ only in their seed train together, spread over the worker processes.
@@ -22,14 +24,19 @@ from typing import Any
 
 import numpy as np
 
-from . import rundir
+from . import rundir, stats_report
 from .aggregate import mean_interval
 from .compare import compare_many
 from .config import RunConfig
 from .report import MODELS
+from .stats import compare_arms
 from .study import Backend, Job, parse_seeds
 
 __all__ = ["batched_backend", "compare_seeds", "parse_seeds", "summarize_seeds"]
+
+
+#: The performance profiles of both models, beside report.md.
+PROFILE_PNG = "profile.png"
 
 
 def seed_dir(out: Path, seed: int) -> Path:
@@ -133,12 +140,13 @@ def _run_jobs(jobs: list[Job], quiet: bool) -> None:
 
 def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
     """``OUT/summary.json`` from every ``OUT/seed-S/summary.json``; returns it."""
-    per_seed = []
+    per_seed, per_env = [], []
     for seed in seeds:
         s = rundir.read_json(seed_dir(out, seed) / "summary.json")
         per_seed.append({"seed": seed,
                          **{m: s[m]["mean_return"] for m in MODELS},
                          "delta": s["delta_mean_return"]})
+        per_env.append([[e["mean_return"] for e in s[m]["per_env"]] for m in MODELS])
     summary: dict[str, Any] = {
         "seeds": list(seeds),
         "per_seed": per_seed,
@@ -149,6 +157,9 @@ def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
     delta = mean_interval([p["delta"] for p in per_seed])  # paired: same seed, same test set
     summary["delta_mean_return"] = delta.pop("mean")
     summary["delta"] = delta
+    summary["robust"] = compare_arms([p["model1"] for p in per_seed],
+                                     [p["model2"] for p in per_seed],
+                                     [e[0] for e in per_env], [e[1] for e in per_env])
     rundir.write_json(out / "summary.json", summary)
     return summary
 
@@ -185,7 +196,11 @@ def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], wo
         stat = summary[key]
         std = "" if stat["std"] is None else f"{stat['std']:.2f}"
         lines.append(f"| {label} | {_fmt(mean, stat)} | {std} |")
-    lines += ["", "| seed | model1 | model2 | model1 - model2 | report |",
+    rows = [(f"model1 ({config.teacher})", f"model2 ({config.baseline})", summary["robust"])]
+    if stats_report.plot_profiles(out / PROFILE_PNG, rows) is None:
+        (out / PROFILE_PNG).unlink(missing_ok=True)
+    lines += ["", *stats_report.markdown(rows, PROFILE_PNG)]
+    lines += ["| seed | model1 | model2 | model1 - model2 | report |",
               "|---:|---:|---:|---:|---|"]
     for p in summary["per_seed"]:
         lines.append(f"| {p['seed']} | {p['model1']:.2f} | {p['model2']:.2f} | "

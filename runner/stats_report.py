@@ -1,0 +1,174 @@
+"""The robust statistics of `stats.compare_arms` as Markdown, one line, and a plot.
+
+`runner study` (via `aggregate.write_study`) and `runner compare --seeds` (via `seeds`)
+both hand rows of (label, baseline, statistics) to these functions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from .stats import MAX_SEEDS
+
+#: (teacher label, baseline label, `stats.compare_arms` result)
+Row = tuple[str, str, dict[str, Any]]
+
+
+def _ci(stat: dict[str, Any], key: str, fmt: str = "{:.1f}") -> str:
+    text = fmt.format(stat[key])
+    if stat.get("ci95"):
+        lo, hi = stat["ci95"]
+        text += f" [{fmt.format(lo)}, {fmt.format(hi)}]"
+    return text
+
+
+def _seeds(n: int | None) -> str:
+    return "n/a" if n is None else str(n)
+
+
+def short(robust: dict[str, Any]) -> str:
+    """One line: IQM difference, P(improvement), minimum detectable difference."""
+    iqm, p, power = robust["iqm"]["difference"], robust["p_improvement"], robust["power"]
+    mdd = "n/a" if power["mdd"] is None else f"{power['mdd']:.1f}"
+    return (
+        f"IQM difference {_ci(iqm, 'iqm', '{:+.2f}')}, P(improvement) "
+        f"{_ci(p, 'p', '{:.2f}')}, detectable at 80% power: {mdd}"
+    )
+
+
+def _span(values: Sequence[float | int | None], fmt: str = "{:.0f}") -> str:
+    """``a`` or ``a to b`` over the values; None stands for more than `stats.MAX_SEEDS`."""
+    known = [v for v in values if v is not None]
+    if not known:
+        return f"more than {MAX_SEEDS}"
+    lo, hi = fmt.format(min(known)), fmt.format(max(known))
+    if len(known) < len(values):
+        return f"{lo} to more than {MAX_SEEDS}"
+    return lo if lo == hi else f"{lo} to {hi}"
+
+
+def detectable_sentence(rows: Sequence[Row]) -> str:
+    """One sentence: the differences the study could have detected, and the seeds the
+    paper's effects would need."""
+    powers = [r["power"] for _, _, r in rows if r["power"]["mdd"] is not None]
+    if not powers:
+        return "The paired differences show no spread, so they support no power statement."
+    ns = "/".join(str(n) for n in sorted({p["n"] for p in powers}))
+    effects = powers[0]["effects"]
+    need = "; ".join(
+        f"{v:+.2f} ({k}) {_span([p['seeds_needed'][k] for p in powers])}"
+        for k, v in effects.items()
+    )
+    return (
+        f"With {ns} paired seeds and the spread observed, this study could detect "
+        f"(80 % power, two-sided paired t-test at alpha 0.05) only differences in mean "
+        f"test return of about {_span([p['mdd'] for p in powers], '{:.1f}')} or more"
+        + (f"; the paper's effects would need, in seeds: {need}." if effects else ".")
+    )
+
+
+def markdown(rows: Sequence[Row], profile_png: str | None = None) -> list[str]:
+    """The section of the robust statistics, with the one-sentence power statement."""
+    if not rows:
+        return []
+    r0 = rows[0][2]
+    lines = [
+        "## Robust statistics of the mean test return",
+        "",
+        f"IQM is the interquartile mean (mean of the middle half) of the per-seed mean test "
+        f"return; P(improvement) is the share of seeds whose teacher run beats the same seed's "
+        f"baseline (ties count half). Brackets: 95 % percentile bootstrap intervals "
+        f"({r0['resamples']} resamples, generator seed {r0['seed']}; the difference "
+        f"resamples seeds as pairs). With few seeds these intervals are narrower than they "
+        f"should be: read them with the t intervals above.",
+        "",
+        "| teacher | baseline | seeds | IQM teacher | IQM baseline | IQM difference "
+        "| P(improvement) |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for label, baseline, r in rows:
+        i = r["iqm"]
+        lines.append(
+            f"| {label} | {baseline} | {r['power']['n']} | {_ci(i['teacher'], 'iqm')} "
+            f"| {_ci(i['baseline'], 'iqm')} | {_ci(i['difference'], 'iqm', '{:+.1f}')}"
+            f" | {_ci(r['p_improvement'], 'p', '{:.2f}')} |"
+        )
+    per_env = [(label, baseline, r["per_env"]) for label, baseline, r in rows if r["per_env"]]
+    if per_env:
+        lines += [
+            "",
+            "Over runs x test envs (each seed's mean return on each test env; the "
+            "bootstrap resamples seeds within each test env):",
+            "",
+            "| teacher | baseline | runs x envs | IQM teacher | IQM baseline | P(improvement) |",
+            "|---|---|---:|---:|---:|---:|",
+        ]
+        for label, baseline, e in per_env:
+            lines.append(
+                f"| {label} | {baseline} | {e['p_improvement']['pairs']} | "
+                f"{_ci(e['iqm']['teacher'], 'iqm')} | {_ci(e['iqm']['baseline'], 'iqm')}"
+                f" | {_ci(e['p_improvement'], 'p', '{:.2f}')} |"
+            )
+    effects = r0["power"]["effects"]
+    lines += [
+        "",
+        "Power of the paired t-test over seeds (80 % power, alpha 0.05, two-sided), "
+        "from the standard deviation of the per-seed differences: the minimum detectable "
+        "difference (MDD) with this many seeds, and the seeds each of the paper's "
+        "single-seed effects would need at this spread.",
+        "",
+        "| teacher | seeds | sd of differences | MDD | "
+        + " | ".join(f"seeds for {v:+.2f} ({k})" for k, v in effects.items())
+        + " |",
+        "|---|---:|---:|---:|" + "---:|" * len(effects),
+    ]
+    for label, _, r in rows:
+        p = r["power"]
+        sd = "n/a" if p["sd"] is None else f"{p['sd']:.1f}"
+        mdd = "n/a" if p["mdd"] is None else f"{p['mdd']:.1f}"
+        lines.append(
+            f"| {label} | {p['n']} | {sd} | {mdd} | "
+            + " | ".join(_seeds(p["seeds_needed"][k]) for k in effects)
+            + " |"
+        )
+    lines += ["", detectable_sentence(rows), ""]
+    if profile_png and per_env:
+        lines += [f"![performance profiles]({profile_png})", ""]
+    return lines
+
+
+def plot_profiles(path: Path, rows: Sequence[Row], solved: float | None = None) -> Path | None:
+    """One panel per teacher: share of runs x test envs above tau, teacher and baseline."""
+    panels = [(label, baseline, r["per_env"]) for label, baseline, r in rows if r["per_env"]]
+    if not panels:
+        return None
+    cols = min(3, len(panels))
+    nrows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(
+        nrows, cols, figsize=(4.2 * cols, 3.4 * nrows), squeeze=False, sharey=True
+    )
+    for ax, (label, baseline, e) in zip(axes.ravel(), panels, strict=False):
+        prof = e["profile"]
+        ax.step(prof["tau"], prof["teacher"], where="post", color="tab:blue", label=label)
+        ax.step(prof["tau"], prof["baseline"], where="post", color="tab:orange", label=baseline)
+        if solved is not None:
+            ax.axvline(solved, color="gray", linestyle=":", linewidth=1)
+        ax.set_title(f"{label} vs {baseline}", fontsize=9)
+        ax.set_xlabel("test return tau")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize=7)
+    for ax in axes.ravel()[len(panels) :]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("share of runs x test envs > tau")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

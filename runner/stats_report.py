@@ -59,7 +59,7 @@ def detectable_sentence(rows: Sequence[Row]) -> str:
     paper's effects would need."""
     powers = [r["power"] for _, _, r in rows if r["power"]["mdd"] is not None]
     if not powers:
-        return "The paired differences show no spread, so they support no power statement."
+        return "The per-seed differences are all equal (no spread): no power statement."
     ns = "/".join(str(n) for n in sorted({p["n"] for p in powers}))
     effects = powers[0]["effects"]
     need = "; ".join(

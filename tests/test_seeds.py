@@ -19,7 +19,8 @@ TINY = ["--preset", "smoke", "--learner", "fast-dqn", "--total-steps", "600",
 def test_compare_seeds_batched_over_workers(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["compare", *TINY, "--out", str(out), "--seeds", "0-2", "--workers", "2"]) == 0
-    assert "95% CI" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "95% CI" in printed and "P(improvement)" in printed
     for seed in range(3):
         run = out / f"seed-{seed}"
         for name in ("config.json", "summary.json", "report.md", "training_curves.png"):
@@ -47,6 +48,10 @@ def test_compare_seeds_batched_over_workers(tmp_path, capsys):
     assert len(summary["delta"]["ci95"]) == 2
     report = (out / "report.md").read_text()
     assert "95 %" in report and "seed-1/report.md" in report
+    robust = summary["robust"]  # the robust statistics of runner/stats.py, over the seeds
+    assert robust["p_improvement"]["pairs"] == 3 and robust["per_env"]["envs"] == 2
+    assert robust["power"]["n"] == 3
+    assert "IQM" in report and "MDD" in report and (out / "profile.png").exists()
 
 
 def test_bad_seeds_exit_2(tmp_path, capsys):

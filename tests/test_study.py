@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from scipy import stats
 from acl_llm.runner import cli
 from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, welch
 from acl_llm.runner.study import parse_seeds
+from acl_llm.runner.studyfiles import RUN_FILES, copy_small_files
 
 #: The smoke preset made smaller still: 4 comparisons in well under a minute on 2 cores.
 TINY = ["--preset", "smoke", "--total-steps", "1000", "--steps-per-env", "500",
@@ -157,3 +159,52 @@ def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setattr(local_llm, "local_model_installed", lambda: False)
     with pytest.raises(local_llm.LocalModelError, match=r"\[local\]"):
         plan(study, tmp_path)
+
+
+def small(root: Path) -> set[str]:
+    return {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+
+
+def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "study"
+    assert study(out) == 0
+    first = read(out)
+    assert all("robust" in g for g in first["groups"])
+
+    # the study's small files, copied by the command, hold no model and no checkpoint
+    kept = tmp_path / "kept"
+    assert cli.main(["study-files", str(out), str(kept), "--quiet"]) == 0
+    assert "4 finished runs" in capsys.readouterr().out
+    files = small(kept)
+    assert not any(name.endswith((".pt", "metrics.jsonl")) for name in files)
+    for run in ("runs/alp-gmm/seed-0", "runs/dr/seed-1"):
+        assert {f"{run}/{name}" for name in RUN_FILES} <= files
+    assert {"study_config.json", "study.json", "study.md", "study_profile.png"} <= files
+
+    # rerun on the copy: every run reused, the same statistics
+    assert study(kept) == 0
+    again = read(kept)
+    assert (again["ran"], again["reused"]) == (0, 4)
+    assert again["groups"] == first["groups"]
+    assert not list(kept.rglob("*.pt"))  # nothing was retrained
+
+    # the original with its models deleted: the same
+    for model in out.rglob("model.pt"):
+        model.unlink()
+    assert study(out) == 0
+    assert (read(out)["ran"], read(out)["reused"]) == (0, 4)
+    assert read(out)["groups"] == first["groups"]
+
+    # a copy missing one run's summary runs that one again and reuses the rest
+    partial = tmp_path / "partial"
+    shutil.copytree(kept, partial)
+    (partial / "runs/dr/seed-1/summary.json").unlink()
+    copy = copy_small_files(partial, tmp_path / "partial-small")
+    assert copy["runs"] == 3  # unfinished runs are not copied
+    assert study(partial) == 0
+    result = read(partial)
+    assert (result["ran"], result["reused"]) == (1, 3)
+    assert json.loads((partial / "runs/dr/seed-1/config.json").read_text())["seed"] == 1
+
+    with pytest.raises(ValueError, match="inside"):
+        copy_small_files(out, out / "copy")

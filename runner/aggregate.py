@@ -167,19 +167,30 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
             k: welch([m["model1"][k] for m in measures], [m["model2"][k] for m in measures])
             for k in MEASURES
         }
-        group["robust"] = robust(measures)
+        group["per_env_mean_return"] = {m: [x[m]["per_env"] for x in measures] for m in MODELS}
+        group["robust"] = robust(group)
         result.append(group)
     _label(result)
     return {"groups": result}
 
 
-def robust(measures: list[dict[str, dict[str, Any]]]) -> dict[str, Any]:
-    """`stats.compare_arms` on the runs' mean test return (and per test env, when every
-    run has the same number of test envs)."""
-    arms = [[m[model]["mean_return"] for m in measures] for model in MODELS]
-    envs = [[m[model]["per_env"] for m in measures] for model in MODELS]
-    same = len({len(row) for arm in envs for row in arm}) == 1
-    return compare_arms(*arms, *(envs if same else (None, None)))
+def robust(group: dict[str, Any]) -> dict[str, Any]:
+    """`stats.compare_arms` on a group's per-seed mean test return, and on its per-seed
+    per-test-env returns when it holds them (``per_env_mean_return``, every run with the
+    same number of test envs): works on a group read back from a study.json too."""
+    arms = [group[m]["mean_return"]["per_seed"] for m in MODELS]
+    per_env = group.get("per_env_mean_return")
+    envs = [per_env[m] for m in MODELS] if per_env else None
+    if envs is None or len({len(row) for arm in envs for row in arm}) != 1:
+        return compare_arms(*arms)
+    return compare_arms(*arms, *envs)
+
+
+def restat(result: dict[str, Any]) -> dict[str, Any]:
+    """``result`` (a study.json's content) with every group's ``robust`` computed anew."""
+    for group in result["groups"]:
+        group["robust"] = robust(group)
+    return result
 
 
 def rows(groups: list[dict[str, Any]]) -> list[stats_report.Row]:

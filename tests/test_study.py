@@ -11,7 +11,7 @@ import pytest
 from scipy import stats
 
 from acl_llm.runner import cli
-from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, welch
+from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, restat, welch
 from acl_llm.runner.study import parse_seeds
 from acl_llm.runner.studyfiles import RUN_FILES, copy_small_files
 
@@ -86,6 +86,9 @@ def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
 
     # the aggregate works on any directory of finished runs (what a sweep would call)
     assert aggregate(find_runs(out / "runs"), root=out)["groups"] == read(out)["groups"]
+    # and the robust statistics come back from study.json alone
+    assert restat(read(out))["groups"] == read(out)["groups"]
+    assert len(read(out)["groups"][0]["per_env_mean_return"]["model1"]) == 2  # seeds x envs
 
     # other settings in the same directory are refused rather than mixed in
     assert study(out, "--test-seed", "7") == 2
@@ -208,3 +211,20 @@ def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixt
 
     with pytest.raises(ValueError, match="inside"):
         copy_small_files(out, out / "copy")
+
+
+def test_restat_of_a_study_json_without_its_runs(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """docs/results_paper-50k.json predates per-env values: statistics over seeds only."""
+    from acl_llm.runner import restat as restat_module
+
+    stored = Path(__file__).parents[1] / "docs" / "results_paper-50k.json"
+    assert restat_module.main([str(stored), "--json", str(tmp_path / "r.json")]) == 0
+    assert "### `paper-50k`" in capsys.readouterr().out
+    rules = json.loads((tmp_path / "r.json").read_text())["paper-50k"]["rules"]["robust"]
+    # per-seed differences +244.1, -82.6, +89.3, +86.9, -190.3: three of five improve
+    assert rules["p_improvement"]["p"] == pytest.approx(0.6)
+    assert rules["power"]["sd"] == pytest.approx(np.std([244.13957473745853, -82.56800408850246,
+                                                         89.2644238034642, 86.93858111954013,
+                                                         -190.2621740755454], ddof=1))
+    assert rules["per_env"] is None

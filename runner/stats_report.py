@@ -152,7 +152,7 @@ def plot_profiles(path: Path, rows: Sequence[Row], solved: float | None = None) 
     cols = min(3, len(panels))
     nrows = -(-len(panels) // cols)
     fig, axes = plt.subplots(
-        nrows, cols, figsize=(4.2 * cols, 3.4 * nrows), squeeze=False, sharey=True
+        nrows, cols, figsize=(4.2 * cols, 3.4 * nrows), squeeze=False, sharex=True, sharey=True
     )
     for ax, (label, baseline, e) in zip(axes.ravel(), panels, strict=False):
         prof = e["profile"]

@@ -8,11 +8,16 @@ and ``eval.json`` (no models, checkpoints, metrics or plots), plus the directory
 ``study.md`` and plots). Unfinished runs are left out: a later ``runner study --out DST``
 (or ``runner sweep --out DST``) with the same settings counts every copied run as
 finished, runs only the missing ones, and writes the same aggregate as ``SRC`` had.
+
+JSON files are written compactly (no indentation; the same content): an episode teacher's
+``curriculum.json`` holds one entry per training episode, and its indentation was about
+half of its bytes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 from pathlib import Path
 from typing import Any
@@ -59,8 +64,12 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     for path in files:
         target = dst / path.relative_to(src)
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(path, target)
-        size += path.stat().st_size
+        if path.suffix == ".json":
+            text = json.dumps(json.loads(path.read_text()), separators=(",", ":"))
+            target.write_text(text + "\n")
+        else:
+            shutil.copy2(path, target)
+        size += target.stat().st_size
     return {"runs": len(runs), "files": len(files), "bytes": size}
 
 

@@ -204,6 +204,14 @@ def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixt
     (partial / "runs/dr/seed-1/summary.json").unlink()
     copy = copy_small_files(partial, tmp_path / "partial-small")
     assert copy["runs"] == 3  # unfinished runs are not copied
+    # the state of the unfinished study: its finished runs aggregated, nothing run
+    from acl_llm.runner import restat as restat_module
+
+    assert restat_module.main([str(tmp_path / "partial-small")]) == 0
+    state = read(tmp_path / "partial-small")
+    assert state["finished_runs"] == 3 and state["groups"][0] == first["groups"][0]
+    dr = state["groups"][1]
+    assert dr["seeds"] == [0] and dr["robust"]["power"]["mdd"] is None  # one seed: no power
     assert study(partial) == 0
     result = read(partial)
     assert (result["ran"], result["reused"]) == (1, 3)

@@ -196,10 +196,9 @@ def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], wo
         stat = summary[key]
         std = "" if stat["std"] is None else f"{stat['std']:.2f}"
         lines.append(f"| {label} | {_fmt(mean, stat)} | {std} |")
-    rows = [(f"model1 ({config.teacher})", f"model2 ({config.baseline})", summary["robust"])]
-    if stats_report.plot_profiles(out / PROFILE_PNG, rows) is None:
-        (out / PROFILE_PNG).unlink(missing_ok=True)
-    lines += ["", *stats_report.markdown(rows, PROFILE_PNG)]
+    arms = [(f"model1 ({config.teacher})", f"model2 ({config.baseline})", summary["robust"])]
+    stats_report.plot_profiles(out / PROFILE_PNG, arms)
+    lines += ["", *stats_report.markdown(arms, PROFILE_PNG)]
     lines += ["| seed | model1 | model2 | model1 - model2 | report |",
               "|---:|---:|---:|---:|---|"]
     for p in summary["per_seed"]:

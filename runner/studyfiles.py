@@ -84,8 +84,14 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true")
 
 
+#: What a study's small files may take in the repository (docs/studies/NAME).
+COMMIT_LIMIT_MB = 20
+
+
 def cmd_study_files(args: argparse.Namespace) -> int:
     copied = copy_small_files(args.src, args.dst)
+    if copied["bytes"] > COMMIT_LIMIT_MB * 1e6:
+        print(f"warning: more than {COMMIT_LIMIT_MB} MB: too much to commit as it is")
     print(
         f"{copied['runs']} finished runs, {copied['files']} files, "
         f"{copied['bytes'] / 1e6:.2f} MB copied to {args.dst}"

@@ -22,7 +22,17 @@ import torch
 from acl_llm.envs import get_family
 from acl_llm.teachers import TEACHERS
 
-from . import lock, probe, report, rundir, teacher_warnings, tensorboard
+from . import (
+    aggregate,
+    lock,
+    probe,
+    report,
+    rundir,
+    stats_report,
+    studyfiles,
+    teacher_warnings,
+    tensorboard,
+)
 from .cli_extra import add_list, add_train_params, cmd_list, family_names, fixed_params, names
 from .compare import ModelSpec, build_teacher, compare, evaluate_model, train_model
 from .config import PRESETS, RunConfig, load_run_config, resolve
@@ -99,6 +109,7 @@ def parser() -> argparse.ArgumentParser:
                    help="processes; the seeds of a teacher train together (default 1: in "
                    "this process)")
     _add_sweep(sub)
+    studyfiles.add_parser(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
     b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
     b.add_argument("--env", help=f"env family: {family_names()} (default lunar-lander)")
@@ -273,6 +284,7 @@ def _compare_seeds(args: argparse.Namespace, config: RunConfig) -> int:
     ci = summary["delta"]["ci95"]
     interval = f"  95% CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
     print(f"delta: {summary['delta_mean_return']:+.2f}{interval}  ({len(seeds)} seeds)")
+    print(stats_report.short(summary["robust"]))
     print(f"report: {out / 'report.md'}")
     teacher_warnings.print_warnings(summary)
     return 0
@@ -350,9 +362,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        print(f"{teacher_warnings.marked(g)}: {g['model1']['mean_return']['mean']:.2f}  "
-              f"{g['baseline']}: {g['model2']['mean_return']['mean']:.2f}  "
-              f"{teacher_warnings.group_difference(g)}")
+        print(aggregate.group_line(g))
     print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
     return 0
 
@@ -418,9 +428,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(grid, spec, args.out, force=args.force, quiet=args.quiet,
                        command="runner " + shlex.join(args.argv))
     for g in result["groups"]:
-        print(f"{teacher_warnings.marked(g)} ({len(g['seeds'])} seeds): "
-              f"{g['model1']['mean_return']['mean']:.2f}  {g['baseline']}: "
-              f"{g['model2']['mean_return']['mean']:.2f}  {teacher_warnings.group_difference(g)}")
+        print(aggregate.group_line(g))
     print(f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
           f"failed {len(result['failed'])}; report: {args.out / 'study.md'}")
     for failure in result["failed"]:
@@ -455,7 +463,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
             "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
-            "list": cmd_list, "probe": probe.cmd_probe}
+            "list": cmd_list, "probe": probe.cmd_probe, "study-files": studyfiles.cmd_study_files}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +11,9 @@ import pytest
 from scipy import stats
 
 from acl_llm.runner import cli
-from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, welch
+from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, restat, welch
 from acl_llm.runner.study import parse_seeds
+from acl_llm.runner.studyfiles import RUN_FILES, copy_small_files
 
 #: The smoke preset made smaller still: 4 comparisons in well under a minute on 2 cores.
 TINY = ["--preset", "smoke", "--total-steps", "1000", "--steps-per-env", "500",
@@ -84,6 +86,9 @@ def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
 
     # the aggregate works on any directory of finished runs (what a sweep would call)
     assert aggregate(find_runs(out / "runs"), root=out)["groups"] == read(out)["groups"]
+    # and the robust statistics come back from study.json alone
+    assert restat(read(out))["groups"] == read(out)["groups"]
+    assert len(read(out)["groups"][0]["per_env_mean_return"]["model1"]) == 2  # seeds x envs
 
     # other settings in the same directory are refused rather than mixed in
     assert study(out, "--test-seed", "7") == 2
@@ -157,3 +162,77 @@ def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setattr(local_llm, "local_model_installed", lambda: False)
     with pytest.raises(local_llm.LocalModelError, match=r"\[local\]"):
         plan(study, tmp_path)
+
+
+def small(root: Path) -> set[str]:
+    return {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+
+
+def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "study"
+    assert study(out) == 0
+    first = read(out)
+    assert all("robust" in g for g in first["groups"])
+
+    # the study's small files, copied by the command, hold no model and no checkpoint
+    kept = tmp_path / "kept"
+    assert cli.main(["study-files", str(out), str(kept), "--quiet"]) == 0
+    assert "4 finished runs" in capsys.readouterr().out
+    files = small(kept)
+    assert not any(name.endswith((".pt", "metrics.jsonl")) for name in files)
+    for run in ("runs/alp-gmm/seed-0", "runs/dr/seed-1"):
+        assert {f"{run}/{name}" for name in RUN_FILES} <= files
+    assert {"study_config.json", "study.json", "study.md", "study_profile.png"} <= files
+
+    # rerun on the copy: every run reused, the same statistics
+    assert study(kept) == 0
+    again = read(kept)
+    assert (again["ran"], again["reused"]) == (0, 4)
+    assert again["groups"] == first["groups"]
+    assert not list(kept.rglob("*.pt"))  # nothing was retrained
+
+    # the original with its models deleted: the same
+    for model in out.rglob("model.pt"):
+        model.unlink()
+    assert study(out) == 0
+    assert (read(out)["ran"], read(out)["reused"]) == (0, 4)
+    assert read(out)["groups"] == first["groups"]
+
+    # a copy missing one run's summary runs that one again and reuses the rest
+    partial = tmp_path / "partial"
+    shutil.copytree(kept, partial)
+    (partial / "runs/dr/seed-1/summary.json").unlink()
+    copy = copy_small_files(partial, tmp_path / "partial-small")
+    assert copy["runs"] == 3  # unfinished runs are not copied
+    # the state of the unfinished study: its finished runs aggregated, nothing run
+    from acl_llm.runner import restat as restat_module
+
+    assert restat_module.main([str(tmp_path / "partial-small")]) == 0
+    state = read(tmp_path / "partial-small")
+    assert state["finished_runs"] == 3 and state["groups"][0] == first["groups"][0]
+    dr = state["groups"][1]
+    assert dr["seeds"] == [0] and dr["robust"]["power"]["mdd"] is None  # one seed: no power
+    assert study(partial) == 0
+    result = read(partial)
+    assert (result["ran"], result["reused"]) == (1, 3)
+    assert json.loads((partial / "runs/dr/seed-1/config.json").read_text())["seed"] == 1
+
+    with pytest.raises(ValueError, match="inside"):
+        copy_small_files(out, out / "copy")
+
+
+def test_restat_of_a_study_json_without_its_runs(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """docs/results_paper-50k.json predates per-env values: statistics over seeds only."""
+    from acl_llm.runner import restat as restat_module
+
+    stored = Path(__file__).parents[1] / "docs" / "results_paper-50k.json"
+    assert restat_module.main([str(stored), "--json", str(tmp_path / "r.json")]) == 0
+    assert "### `paper-50k`" in capsys.readouterr().out
+    rules = json.loads((tmp_path / "r.json").read_text())["paper-50k"]["rules"]["robust"]
+    # per-seed differences +244.1, -82.6, +89.3, +86.9, -190.3: three of five improve
+    assert rules["p_improvement"]["p"] == pytest.approx(0.6)
+    assert rules["power"]["sd"] == pytest.approx(np.std([244.13957473745853, -82.56800408850246,
+                                                         89.2644238034642, 86.93858111954013,
+                                                         -190.2621740755454], ddof=1))
+    assert rules["per_env"] is None

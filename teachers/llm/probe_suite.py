@@ -119,7 +119,8 @@ def build_suite(family: EnvFamily, seed: int = 0) -> list[ProbeCase]:
     """The fixed suite for ``family``: the first decision, then the kinds interleaved."""
     rng = np.random.default_rng(seed)
     cases = [ProbeCase("first-decision", "first-decision", "easier", None, start_params(family))]
-    rules = RuleConfig()
+    # the series below are on LunarLander's scale (solved at 200), as mock/rules reads them
+    rules = RuleConfig(high_return=200.0, low_return=0.0)
     for kind, (expected, count, hist, series) in KINDS.items():
         for i in range(count):
             n = int(rng.integers(8, 15))

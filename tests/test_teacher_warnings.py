@@ -161,8 +161,8 @@ def test_study_marks_the_rows_of_a_constant_teacher(
     ]
     assert cli.main(argv) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("llm ⚠:") and lines[0].endswith(SAME_RUN)
-    assert lines[1].startswith("dr:") and "difference" in lines[1]
+    assert lines[0].startswith("llm ⚠ (2 seeds):") and f"  {SAME_RUN};" in lines[0]
+    assert lines[1].startswith("dr (2 seeds):") and "difference" in lines[1]
     result = json.loads((out / "study.json").read_text())
     llm, dr = result["groups"]
     assert llm["model2_is_model1"] == [True, True]

@@ -192,7 +192,8 @@ def restat(result: dict[str, Any]) -> dict[str, Any]:
 
 def rows(groups: list[dict[str, Any]]) -> list[stats_report.Row]:
     """What `stats_report` takes: label, baseline and robust statistics of each group."""
-    return [(g["label"], g["baseline"], g["robust"]) for g in groups if "robust" in g]
+    return [(teacher_warnings.marked(g), g["baseline"], g["robust"]) for g in groups
+            if "robust" in g]
 
 
 def group_line(group: dict[str, Any]) -> str:

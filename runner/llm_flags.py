@@ -28,6 +28,7 @@ LLM_FLAGS: dict[str, type] = {
     "ctx": int,
     "gpu_layers": int,
     "chat_format": str,
+    "server_threads": int,
 }
 #: ReplayConfig fields with a flag of their own.
 REPLAY_FLAGS = ("transcript", "strict")
@@ -37,6 +38,7 @@ _METAVARS = {
     "ctx": "N",
     "gpu_layers": "N",
     "chat_format": "NAME",
+    "server_threads": "N",
     "transcript": "FILE",
 }
 _EXAMPLES = {
@@ -67,10 +69,11 @@ def _help(config: type[Any], name: str) -> str:
     return text.replace("%", "%%")
 
 
-def add_llm_flags(parser: argparse.ArgumentParser) -> None:
-    """The group of LLM teacher and transcript replay flags."""
+def add_llm_flags(parser: argparse.ArgumentParser, *, replay: bool = True) -> None:
+    """The group of LLM teacher flags, and of transcript replay ones unless not ``replay``."""
     group = parser.add_argument_group(
-        "LLM teacher (--teacher llm; every --teacher-option of it too) and transcript replay"
+        "LLM teacher (--teacher llm; every --teacher-option of it too)"
+        + (" and transcript replay" if replay else "")
     )
     for name, kind in LLM_FLAGS.items():
         flag = "--" + name.replace("_", "-")
@@ -82,6 +85,8 @@ def add_llm_flags(parser: argparse.ArgumentParser) -> None:
             metavar=_METAVARS.get(name),
             choices=choices if name in ("response_format", "answer") else None,
         )
+    if not replay:
+        return
     group.add_argument(
         "--transcript",
         type=Path,
@@ -95,7 +100,7 @@ def llm_options(args: argparse.Namespace) -> dict[str, Any]:
     """The teacher options the LLM and replay flags given on the command line set."""
     options: dict[str, Any] = {}
     for key in (*LLM_FLAGS, *REPLAY_FLAGS):
-        value = getattr(args, key)
+        value = getattr(args, key, None)  # no replay flags: a parser without them
         if value is not None and value is not False:
             options[key] = str(value) if isinstance(value, Path) else value
     return options

@@ -76,6 +76,7 @@ class ServerSettings:
     ctx: int = LLMConfig.model_fields["ctx"].default
     gpu_layers: int | None = None
     chat_format: str | None = None
+    server_threads: int | None = None
 
     @classmethod
     def common(cls, configs: Iterable[Any]) -> ServerSettings:
@@ -85,6 +86,20 @@ class ServerSettings:
             raise ValueError("teachers sharing the local server must ask for the same "
                              f"{', '.join(LOCAL_SETTINGS)} (got {len(found)} different ones)")
         return found.pop() if found else cls()
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+#: Repairs asked of the shipped Gemma 3 270M unless ``repair_attempts`` is given: in its
+#: params probe (docs/probe) no repair turned an invalid answer into a valid one, and
+#: each one doubled the wait. Other GGUF files keep the teacher's default.
+SHIPPED_REPAIRS = 0
 
 
 def file_facts(path: Path) -> dict[str, Any]:
@@ -127,7 +142,7 @@ class LocalLLMServer:
         model_path: the GGUF file (default: the embedded Gemma 3 270M).
         log_path: where the server's output goes.
         n_ctx: context length in tokens.
-        threads: CPU threads of the server.
+        threads: CPU threads of the server (None: every usable core).
         gpu_layers: layers offloaded to a GPU (None: the server's default).
         chat_format: llama-cpp-python's chat format (None: the server picks one).
         startup_timeout: seconds to wait for the server to answer.
@@ -140,7 +155,7 @@ class LocalLLMServer:
         *,
         host: str = "127.0.0.1",
         n_ctx: int = ServerSettings.ctx,
-        threads: int = 1,
+        threads: int | None = None,
         seed: int = 0,
         startup_timeout: float = 180.0,
         gpu_layers: int | None = None,
@@ -150,7 +165,9 @@ class LocalLLMServer:
         self.model_path = model_path
         self.host = host
         self.n_ctx = n_ctx
-        self.threads = threads
+        self.threads = threads or usable_cores()
+        #: True when it serves the shipped Gemma file (no ``model_path`` given).
+        self.shipped = model_path is None
         self.seed = seed
         self.startup_timeout = startup_timeout
         self.gpu_layers = gpu_layers
@@ -276,6 +293,8 @@ class Serving:
         fmt = options.get("response_format", "auto")
         timeout = options.get("timeout", LLMConfig.model_fields["timeout"].default * sharers)
         kept = {k: v for k, v in options.items() if k not in LOCAL_SETTINGS}
+        if self.server.shipped:
+            kept.setdefault("repair_attempts", SHIPPED_REPAIRS)
         return {**kept, "model": self.server.model, "api_base": self.server.api_base,
                 "response_format": "json_object_schema" if fmt == "auto" else fmt,
                 "timeout": timeout}
@@ -295,7 +314,7 @@ class Serving:
             self._facts = file_facts(self.server.model_path)
         return {"model": LOCAL_MODEL, "served_as": self.server.model, "gguf": self._facts,
                 "chat_format": self.server.chat_format_used, "ctx": self.server.n_ctx,
-                "gpu_layers": self.server.gpu_layers}
+                "gpu_layers": self.server.gpu_layers, "server_threads": self.server.threads}
 
     def settle(self, out: Path) -> None:
         """Move the log into the run directory ``out`` (once it exists); note the pid."""
@@ -331,8 +350,8 @@ def serving(needed: bool, out: Path, settings: ServerSettings | None = None
     log_path.parent.mkdir(parents=True, exist_ok=True)
     settings = settings or ServerSettings()
     with LocalLLMServer(log_path, settings.gguf, n_ctx=settings.ctx,
-                        gpu_layers=settings.gpu_layers,
-                        chat_format=settings.chat_format) as server:
+                        gpu_layers=settings.gpu_layers, chat_format=settings.chat_format,
+                        threads=settings.server_threads) as server:
         try:
             yield Serving(server)
         finally:

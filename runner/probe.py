@@ -32,6 +32,7 @@ from acl_llm.teachers.llm.probe_suite import (
 
 from . import local_llm, rundir
 from .compare import build_teacher, check_teacher, uses_local_model
+from .llm_flags import add_llm_flags, llm_options
 
 log = logging.getLogger(__name__)
 
@@ -41,18 +42,6 @@ def add_parser(sub: Any) -> None:
         "probe",
         help="can a model teach? its decisions on a fixed suite of "
         "training reports with a known right answer (minutes, no training)",
-    )
-    p.add_argument(
-        "--model",
-        help="litellm model string, mock/rules, mock/constant, or "
-        f"local (the embedded model; default {LLMConfig.model_fields['model'].default})",
-    )
-    p.add_argument("--api-base", help="URL of an OpenAI-compatible server")
-    p.add_argument(
-        "--answer",
-        choices=["params", "moves"],
-        help="params: the model writes the parameters; moves: it picks a move "
-        f"easier|keep|harder (default {LLMConfig.model_fields['answer'].default})",
     )
     p.add_argument(
         "--teacher-option",
@@ -66,15 +55,13 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", type=Path, help="directory to write (default probe-MODEL-ANSWER)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--quiet", action="store_true", help="warnings only")
+    add_llm_flags(p, replay=False)  # --model, --answer, --gguf, ...: as compare's
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
     from .cli import _options
 
-    options = _options(args.teacher_option)
-    for key in ("model", "answer", "api_base"):
-        if getattr(args, key) is not None:
-            options[key] = getattr(args, key)
+    options = {**_options(args.teacher_option), **llm_options(args)}
     family = get_family(args.env)
     check_teacher(family, "llm", options)  # bad options: exit 2 before anything is written
     cfg = LLMConfig.model_validate(options)

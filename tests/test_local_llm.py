@@ -82,6 +82,8 @@ def test_compare_with_the_local_model(tmp_path):
     assert resolved["gguf"]["name"] == shipped.name and len(resolved["gguf"]["sha256"]) == 64
     assert resolved["chat_format"] == "llama-2"  # the file holds no chat template
     assert resolved["served_as"] == info["model"] and resolved["ctx"] == 4096
+    # the server runs on every core this process may use (training waits for it anyway)
+    assert resolved["server_threads"] == local_llm.usable_cores()
 
 
 @needs_local
@@ -89,12 +91,13 @@ def test_compare_serves_a_gguf_file_given_with_its_settings(tmp_path):
     out = tmp_path / "run"
     shipped = local_llm.embedded_model_path()
     assert main([*TINY, "--gguf", str(shipped), "--ctx", "2048", "--chat-format", "gemma",
-                 "--out", str(out)]) == 0
+                 "--server-threads", "1", "--out", str(out)]) == 0
     check_run_dir(out)
     resolved = json.loads((out / "config.json").read_text())["resolved"]["model1"]
     assert resolved["gguf"] == {"name": shipped.name, "size": shipped.stat().st_size,
                                 "sha256": hashlib.sha256(shipped.read_bytes()).hexdigest()}
     assert (resolved["chat_format"], resolved["ctx"]) == ("gemma", 2048)
+    assert resolved["server_threads"] == 1
     assert re.search(r"n_ctx\s+= 2048", (out / "local_llm.log").read_text())
     assert json.loads((out / "local_llm.json").read_text())["chat_format"] == "gemma"
     header = records(out / "model1" / "transcript.jsonl")[0]
@@ -191,7 +194,8 @@ def test_shared_server_stretches_the_default_timeout():
 
     from acl_llm.teachers.llm import LLMConfig
 
-    fake = SimpleNamespace(model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1")
+    fake = SimpleNamespace(model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1",
+                           shipped=False)
     serving = local_llm.Serving(fake)  # type: ignore[arg-type]
     default = LLMConfig.model_fields["timeout"].default
     one = serving.options({"model": "local"})
@@ -200,3 +204,17 @@ def test_shared_server_stretches_the_default_timeout():
     assert serving.options({"model": "local"}, sharers=5)["timeout"] == 5 * default
     assert serving.options({"model": "local", "timeout": 7}, sharers=5)["timeout"] == 7
     LLMConfig.model_validate(serving.options({"model": "local"}, sharers=5))
+
+
+def test_the_shipped_model_is_asked_no_repairs_unless_told():
+    """Repairs never made the shipped 270M answer validly (docs/probe): none by default."""
+    from types import SimpleNamespace
+
+    shipped = SimpleNamespace(model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1",
+                              shipped=True)
+    serving = local_llm.Serving(shipped)  # type: ignore[arg-type]
+    assert serving.options({"model": "local"})["repair_attempts"] == local_llm.SHIPPED_REPAIRS
+    assert serving.options({"model": "local", "repair_attempts": 2})["repair_attempts"] == 2
+    own = local_llm.Serving(SimpleNamespace(**{**vars(shipped), "shipped": False}))  # type: ignore[arg-type]
+    assert "repair_attempts" not in own.options({"model": "local"})  # the teacher's default
+    assert LLMConfig.model_validate(own.options({"model": "local"})).repair_attempts == 2

@@ -116,12 +116,19 @@ def test_probe_through_a_real_http_server(tmp_path, capsys):
 
 def test_bad_input_is_exit_2_before_anything_is_written(tmp_path, capsys):
     out = tmp_path / "p"
+    not_gguf = tmp_path / "model.gguf"
+    not_gguf.write_bytes(b"not a model")
     for argv in (
         ["--model", "mock/nonsense"],
         ["--teacher-option", "answer=sideways"],
         ["--teacher-option", "timeout=-1"],
         ["--env", "no-such-env"],
         ["--model", "no-provider-model"],
+        # the embedded server's flags, as compare's: checked before anything is written
+        ["--model", "local", "--gguf", str(tmp_path / "missing.gguf")],
+        ["--model", "local", "--gguf", str(not_gguf)],
+        ["--model", "mock/rules", "--server-threads", "2"],
+        ["--model", "local", "--server-threads", "0"],
     ):
         assert main(["probe", *argv, "--out", str(out), "--quiet"]) == 2, argv
         assert "runner probe: error:" in capsys.readouterr().err

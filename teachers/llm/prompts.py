@@ -283,7 +283,10 @@ class PromptBuilder:
         messages: list[Message] = []
         for options in self._shrinking(feedback):
             values = {**self._static, **self._dynamic(feedback, options)}
-            user = self._join("policy_feedback", "code_feedback", self._tips, values=values)
+            # The rules first: the system prompt and the rules are the same in every
+            # request, so a server's prompt cache (llama.cpp's) reuses them; the report
+            # after them, then the answer's shape last.
+            user = self._join("code_feedback", "policy_feedback", self._tips, values=values)
             messages = [{"role": "system", "content": self._system},
                         {"role": "user", "content": user}]
             if self.count_tokens(messages) <= self.token_budget:

@@ -44,7 +44,7 @@ TOKEN_BUDGET = 3000
 #: The model name the runner replaces by its own local server (see acl_llm.runner.local_llm).
 LOCAL_MODEL = "local"
 #: The settings of that server (`LLMConfig` fields that only model 'local' takes).
-LOCAL_SETTINGS = ("gguf", "ctx", "gpu_layers", "chat_format")
+LOCAL_SETTINGS = ("gguf", "ctx", "gpu_layers", "chat_format", "server_threads")
 #: The first four bytes of every GGUF file.
 GGUF_MAGIC = b"GGUF"
 
@@ -99,6 +99,9 @@ class LLMConfig(TeacherConfig):
     chat_format: str | None = Field(
         None, description="model 'local': llama-cpp-python chat format, e.g. gemma (default: "
         "the file's own chat template, else llama-cpp-python's guess, else llama-2)")
+    server_threads: int | None = Field(
+        None, ge=1, description="model 'local': CPU threads of the server (default: every "
+        "core this process may use; training waits for each decision anyway)")
 
     @field_validator("gguf")
     @classmethod

@@ -17,16 +17,14 @@ Only the small files of a run are read (``config.json``, ``summary.json``, the m
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from scipy import stats
 
 from acl_llm.envs import get_family
 
@@ -34,7 +32,7 @@ from . import plots, stats_report, teacher_warnings
 from .config import RunConfig, load_run_config
 from .report import MODELS
 from .rundir import read_json, write_json
-from .stats import PAPER_EFFECTS, compare_arms
+from .stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
 
 #: The measures compared, per model of a run: key -> heading.
 MEASURES = {
@@ -66,49 +64,6 @@ def is_complete(run_dir: Path) -> bool:
 def find_runs(root: Path) -> list[Path]:
     """Every finished run directory below ``root``, sorted."""
     return sorted(p.parent for p in Path(root).rglob("summary.json") if is_complete(p.parent))
-
-
-def mean_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
-    """Mean, sample std and Student t interval of ``values`` (no interval for one value)."""
-    x = np.asarray(values, dtype=np.float64)
-    n = len(x)
-    mean = float(x.mean())
-    std = float(x.std(ddof=1)) if n > 1 else None
-    ci = None
-    if std is not None:
-        half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * std / math.sqrt(n)
-        ci = [mean - half, mean + half]
-    return {"mean": mean, "std": std, "n": n, "ci95": ci, "per_seed": [float(v) for v in x]}
-
-
-def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[str, Any]:
-    """``mean(a) - mean(b)`` with its Welch interval, t, degrees of freedom and p-value.
-
-    Interval and test need two values per side and some spread; otherwise they are None.
-    When both sides have as many values, value i of each coming from the same seed, the
-    per-seed differences are listed and ``p_paired`` is the paired t-test's p-value (the
-    baseline of a seed replays that seed's curriculum, so the pairs are not independent).
-    """
-    xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    diff = float(xa.mean() - xb.mean())
-    paired = len(xa) == len(xb)
-    out: dict[str, Any] = {"mean": diff, "ci95": None, "t": None, "df": None, "p_value": None,
-                           "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]
-                           if paired else None, "p_paired": None}
-    if len(xa) < 2 or len(xb) < 2:
-        return out
-    if paired and np.ptp(xa - xb) > 0:
-        out["p_paired"] = float(stats.ttest_rel(xa, xb).pvalue)
-    va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)
-    se = math.sqrt(va + vb)
-    if se == 0:
-        return out
-    df = (va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1))
-    half = float(stats.t.ppf(0.5 + level / 2, df)) * se
-    test = stats.ttest_ind(xa, xb, equal_var=False)
-    out.update(ci95=[diff - half, diff + half], t=float(test.statistic), df=float(df),
-               p_value=float(test.pvalue))
-    return out
 
 
 def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, Any]]:

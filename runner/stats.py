@@ -4,6 +4,8 @@ Everything here takes per-seed values (1-D, one per seed) or per-seed per-test-e
 (2-D, seeds x test envs) and returns plain numbers and lists, so `aggregate` (``runner
 study``, sweeps) and `seeds` (``runner compare --seeds``) report the same figures:
 
+- the mean with its Student t interval, and the difference of two arms with Welch's
+  interval and test and, for paired seeds, the paired t-test;
 - the interquartile mean (IQM: the mean of the middle half, `scipy.stats.trim_mean` at
   0.25) with a percentile bootstrap interval (`scipy.stats.bootstrap`); on 2-D values the
   seeds are resampled within each test env (a stratified bootstrap);
@@ -35,6 +37,49 @@ RESAMPLES = 10_000
 MAX_SEEDS = 100_000
 
 Array = NDArray[np.float64]
+
+
+def mean_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
+    """Mean, sample std and Student t interval of ``values`` (no interval for one value)."""
+    x = np.asarray(values, dtype=np.float64)
+    n = len(x)
+    mean = float(x.mean())
+    std = float(x.std(ddof=1)) if n > 1 else None
+    ci = None
+    if std is not None:
+        half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * std / math.sqrt(n)
+        ci = [mean - half, mean + half]
+    return {"mean": mean, "std": std, "n": n, "ci95": ci, "per_seed": [float(v) for v in x]}
+
+
+def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[str, Any]:
+    """``mean(a) - mean(b)`` with its Welch interval, t, degrees of freedom and p-value.
+
+    Interval and test need two values per side and some spread; otherwise they are None.
+    When both sides have as many values, value i of each coming from the same seed, the
+    per-seed differences are listed and ``p_paired`` is the paired t-test's p-value (the
+    baseline of a seed replays that seed's curriculum, so the pairs are not independent).
+    """
+    xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    diff = float(xa.mean() - xb.mean())
+    paired = len(xa) == len(xb)
+    out: dict[str, Any] = {"mean": diff, "ci95": None, "t": None, "df": None, "p_value": None,
+                           "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]
+                           if paired else None, "p_paired": None}
+    if len(xa) < 2 or len(xb) < 2:
+        return out
+    if paired and np.ptp(xa - xb) > 0:
+        out["p_paired"] = float(stats.ttest_rel(xa, xb).pvalue)
+    va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)
+    se = math.sqrt(va + vb)
+    if se == 0:
+        return out
+    df = (va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1))
+    half = float(stats.t.ppf(0.5 + level / 2, df)) * se
+    test = stats.ttest_ind(xa, xb, equal_var=False)
+    out.update(ci95=[diff - half, diff + half], t=float(test.statistic), df=float(df),
+               p_value=float(test.pvalue))
+    return out
 
 
 def iqm(values: ArrayLike, axis: int | None = None) -> Any:

@@ -41,7 +41,8 @@ class EnvFamily:
         solved_return: the return at which the task counts as solved.
         low_return: a return below which a flat learning curve counts as "not
             learning" (the rules teacher's default threshold for going easier).
-        default_params: a typical parameter set (sizes the learner, CLI defaults).
+        default_params: a typical parameter set (sizes the learner, CLI defaults); the
+            family's default environment (`default`), which runs can be evaluated on.
         reparametrize: optional fast path, ``(env, params) -> None``: give an env built
             by ``build`` new parameters in place, so that its next ``reset()`` plays them.
             Teachers that switch every episode use it through `switch` instead of
@@ -68,6 +69,10 @@ class EnvFamily:
         if isinstance(values, BaseModel):
             values = values.model_dump()
         return self.params_model.model_validate(values)
+
+    def default(self) -> EnvParams:
+        """The family's default environment: `default_params`, validated."""
+        return self.params(self.default_params)
 
     def make(self, params: EnvParams, seed: int) -> gym.Env:
         """A new environment with ``params``, reset once with ``seed`` (env and action space)."""

@@ -75,7 +75,7 @@ class TrainedModel:
 
 
 def _new_learner(config: RunConfig, family: EnvFamily) -> Learner:
-    probe = family.make(family.params(family.default_params), 0)
+    probe = family.make(family.default(), 0)
     learner = make_learner(config, probe)
     probe.close()
     return learner
@@ -127,7 +127,7 @@ def train_models(
         else:
             todo.append(i)
     if todo:
-        probe = family.make(family.params(family.default_params), 0)
+        probe = family.make(family.default(), 0)
         learners = make_learners([configs[i] for i in todo], probe)
         probe.close()
         runs = [_new_run(configs[i], family, specs[i], outs[i], learner, resume,

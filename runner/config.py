@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal
 
 import numpy as np
@@ -81,6 +82,23 @@ RESOLVED = "resolved"
 def load_run_config(data: dict[str, Any]) -> RunConfig:
     """The settings of a run's config.json (without its `RESOLVED` record)."""
     return RunConfig.model_validate(settings_of(data))
+
+
+def same_settings(data: dict[str, Any], config: RunConfig) -> bool:
+    """True when a run's config.json holds ``config``'s settings.
+
+    Compared after validation, so a field added later with its default matches a
+    config.json written before it existed; one that does not validate matches nothing.
+    """
+    try:
+        saved = load_run_config(data)
+    except ValidationError:
+        return False
+    return _text(saved) == _text(config)
+
+
+def _text(config: RunConfig) -> str:
+    return json.dumps(config.model_dump(mode="json"), sort_keys=True)
 
 
 def settings_of(data: dict[str, Any]) -> dict[str, Any]:

@@ -5,8 +5,9 @@ directory under ``OUT/runs/<teacher>/seed-<n>/``, runs the ones not finished yet
 hands every planned run to `aggregate.aggregate` for ``study.json`` / ``study.md``.
 
 Restarting: the same command again reuses every run whose ``config.json`` equals the
-planned config and whose ``summary.json`` is complete; an unfinished run is wiped and
-redone; a run made with other settings stops the study unless ``force`` (then redone).
+planned config (once validated: a field added since takes its default) and whose
+``summary.json`` is complete; an unfinished run is wiped and redone; a run made with
+other settings stops the study unless ``force`` (then redone).
 
 Where batching plugs in: a `Backend` receives all pending jobs at once. The default runs
 them one after the other; `process_pool` spreads them over processes. A backend that
@@ -34,7 +35,7 @@ from acl_llm.envs import get_family
 
 from . import aggregate, lock, rundir
 from .compare import check_teacher, compare
-from .config import RunConfig, resolve, settings_of
+from .config import RunConfig, resolve, same_settings
 from .errors import UsageError
 from .progress import CellBar
 
@@ -126,8 +127,7 @@ def is_done(job: Job, *, force: bool = False) -> bool:
     config_path = job.out / "config.json"
     if not config_path.exists():
         return False
-    saved = json.dumps(settings_of(rundir.read_json(config_path)), sort_keys=True)
-    if saved != json.dumps(job.config.model_dump(mode="json"), sort_keys=True):
+    if not same_settings(rundir.read_json(config_path), job.config):
         if not force:
             raise rundir.RunDirError(
                 f"{job.out} was run with other settings than this study plans; use another "

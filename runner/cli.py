@@ -59,6 +59,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-envs", type=int)
     p.add_argument("--test-episodes", type=int)
     p.add_argument("--test-seed", type=int)
+    p.add_argument("--default-env-episodes", type=int,
+                   help="also evaluate on the family's default environment (0: not)")
     p.add_argument("--checkpoint-every", type=int,
                    help="checkpoint every N steps too (always at environment switches)")
     p.add_argument("--learner", help=f"{names(LEARNERS)} (default fast-dqn)")
@@ -182,7 +184,8 @@ def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     keys = ["seed", "env", "steps_per_env", "n_envs", "total_steps", "eval_episodes",
-            "test_envs", "test_episodes", "test_seed", "checkpoint_every", "learner"]
+            "test_envs", "test_episodes", "test_seed", "checkpoint_every", "learner",
+            "default_env_episodes"]
     values = {k: getattr(args, k) for k in keys}
     if args.eval_every is not None:
         values["dqn"] = {"eval_every": args.eval_every}

@@ -20,7 +20,7 @@ from acl_llm.teachers.llm import LOCAL_MODEL
 from . import checkpoint, local_llm, lock, progress, report, rundir, teacher_warnings, tensorboard
 from .config import RESOLVED, RunConfig
 from .errors import UsageError
-from .evaluation import evaluate_test_set, validation_set
+from .evaluation import default_env_seed, evaluate_test_set, validation_set
 from .loop import CurriculumRun
 from .registry import make_learner, make_learners
 
@@ -208,12 +208,25 @@ def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path,
 
 
 def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: Path,
-                   workers: int = 1) -> None:
-    """Evaluate on the test set (over ``workers`` processes) and write eval.json."""
-    test_set = family.test_set(config.test_envs, config.test_seed)
-    results = evaluate_test_set(family, learner.act, test_set, config.test_episodes,
-                                config.test_seed, workers)
-    rundir.write_json(out / "eval.json", results)
+                   workers: int = 1, *, resume: bool = False) -> bool:
+    """Evaluate on the test set (over ``workers`` processes) and write eval.json.
+
+    With ``config.default_env_episodes``, also on the family's default environment:
+    ``report.EVAL_DEFAULT``, one record like those of eval.json. With ``resume``, a file
+    already there is kept. True when eval.json was written.
+    """
+    wrote = not (resume and (out / "eval.json").exists())
+    if wrote:
+        test_set = family.test_set(config.test_envs, config.test_seed)
+        results = evaluate_test_set(family, learner.act, test_set, config.test_episodes,
+                                    config.test_seed, workers)
+        rundir.write_json(out / "eval.json", results)
+    if config.default_env_episodes and not (resume and (out / report.EVAL_DEFAULT).exists()):
+        (record,) = evaluate_test_set(family, learner.act, [family.default()],
+                                      config.default_env_episodes,
+                                      default_env_seed(config.test_seed), workers)
+        rundir.write_json(out / report.EVAL_DEFAULT, record)
+    return wrote
 
 
 def uses_local_model(name: str, options: dict[str, Any]) -> bool:
@@ -308,11 +321,9 @@ def compare_many(
     for config, out, spec1, spec2, model1, model2 in zip(
         configs, outs, specs1, specs2, models1, models2, strict=True
     ):
-        evaluated = []
-        for model, name in ((model1, "model1"), (model2, "model2")):
-            if not (resume and (out / name / "eval.json").exists()):
-                evaluate_model(config, family, model.learner, out / name, eval_workers)
-                evaluated.append(name)
+        evaluated = [name for model, name in ((model1, "model1"), (model2, "model2"))
+                     if evaluate_model(config, family, model.learner, out / name,
+                                       eval_workers, resume=resume)]
         extra = {
             "model1": {"teacher": config.teacher, "decisions": model1.decisions,
                        **model1.teacher_summary},

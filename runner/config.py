@@ -40,6 +40,10 @@ class RunConfig(BaseModel):
     test_envs: int = Field(10, ge=1, description="test environments (uniform in the space)")
     test_episodes: int = Field(100, ge=1, description="episodes per test environment")
     test_seed: int = Field(2024, ge=0, description="seed of the test set and its episodes")
+    default_env_episodes: int = Field(
+        0, ge=0, description="also evaluate each model on the family's default environment "
+        "for this many episodes (eval_default.json; 0: not)"
+    )
     seed: int = Field(0, ge=0, description="seed of learners, teachers and training envs")
     checkpoint_every: int | None = Field(
         None, ge=1, description="also checkpoint every this many steps (always at env switches)"
@@ -144,6 +148,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "eval_episodes": 5,
         "test_envs": 10,
         "test_episodes": 20,
+        "default_env_episodes": 100,
         "dqn": {"learning_starts": 1_000, "eval_every": 2_500, "eps_decay": 0.99995,
                 "buffer_size": 100_000, "target_update_every": 500},
     },

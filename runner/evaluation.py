@@ -68,3 +68,10 @@ def validation_set(family: EnvFamily, n: int, test_seed: int) -> tuple[list[EnvP
     """
     draw, episodes = np.random.SeedSequence([test_seed, 1]).generate_state(2)
     return family.test_set(n, int(draw)), int(episodes)
+
+
+def default_env_seed(test_seed: int) -> int:
+    """The seed of the episodes on the family's default environment: derived from
+    ``test_seed`` (like the validation set's, and unlike the test envs', whose episodes
+    are seeded with ``test_seed`` itself), so every model of those runs meets the same."""
+    return int(np.random.SeedSequence([test_seed, 2]).generate_state(1)[0])

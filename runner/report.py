@@ -13,6 +13,10 @@ from . import plots, teacher_warnings
 from .rundir import read_json, read_jsonl, write_json
 
 MODELS = ("model1", "model2")
+#: A model's record on its family's default environment (`RunConfig.default_env_episodes`).
+EVAL_DEFAULT = "eval_default.json"
+#: What summary.json keeps of each record of eval.json (and of `EVAL_DEFAULT`).
+RECORD_KEYS = ("params", "mean_return", "max_return", "min_return", "std_return", "episodes")
 #: Curricula longer than this (episode teachers: one entry per episode) are summarised
 #: rather than drawn or listed entry by entry.
 LONG_CURRICULUM = 40
@@ -31,20 +35,43 @@ def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None,
         summary[name] = {
             "mean_return": float(np.mean([e["mean_return"] for e in per_env])),
             "max_return": float(np.max([e["max_return"] for e in per_env])),
-            "per_env": [
-                {k: e[k] for k in ("params", "mean_return", "max_return", "min_return",
-                                   "std_return", "episodes")}
-                for e in per_env
-            ],
+            "per_env": [{k: e[k] for k in RECORD_KEYS} for e in per_env],
             **(extra or {}).get(name, {}),
         }
     if all(m in summary for m in MODELS):
         summary["delta_mean_return"] = summary["model1"]["mean_return"] - summary["model2"][
             "mean_return"
         ]
+    default = default_env_summary(out)
+    if default:
+        summary["default_env"] = default
     summary.update(notes or {})
     write_json(out / "summary.json", summary)
     return summary
+
+
+def default_env_summary(out: Path) -> dict[str, Any]:
+    """Each model's record on the default environment (`EVAL_DEFAULT`) and, with both,
+    ``delta_mean_return``: Model 1 - Model 2; empty when no model has one."""
+    found = {m: read_json(out / m / EVAL_DEFAULT) for m in MODELS
+             if (out / m / EVAL_DEFAULT).exists()}
+    default: dict[str, Any] = {m: {k: r[k] for k in RECORD_KEYS} for m, r in found.items()}
+    if len(found) == len(MODELS):
+        default["delta_mean_return"] = found["model1"]["mean_return"] - found["model2"][
+            "mean_return"]
+    return default
+
+
+def default_env_line(summary: dict[str, Any]) -> list[str]:
+    """report.md's sentence on the default environment, when the summary has it."""
+    default = summary.get("default_env")
+    if not default or "delta_mean_return" not in default:
+        return []
+    first = default[MODELS[0]]
+    params = ", ".join(f"{k}={v:g}" for k, v in first["params"].items())
+    return ["", f"Default environment ({params}; {first['episodes']} episodes): "
+            + ", ".join(f"{m} {default[m]['mean_return']:.2f}" for m in MODELS)
+            + f", difference {default['delta_mean_return']:+.2f}."]
 
 
 def plot_training(out: Path, labels: dict[str, str],
@@ -97,6 +124,7 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
             f"| {name} | {labels.get(name, '')} | {s['mean_return']:.2f} | "
             f"{s['max_return']:.2f} | {len(cur)} | {sum(c['steps'] for c in cur)} |"
         )
+    lines += default_env_line(summary)
     lines += teacher_warnings.report_lines(summary)
     lines += [f"\n{name}: {line}" for name in MODELS if (line := llm_line(summary.get(name)))]
     if wall_seconds is not None:

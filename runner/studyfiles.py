@@ -2,12 +2,13 @@
 
 ``runner study-files SRC DST`` copies, from every finished run below ``SRC`` (a study's or
 a sweep's ``--out``), only the files the aggregate reads and the reuse rule checks:
-``config.json``, ``summary.json``, ``timing.json`` and each model's ``curriculum.json``
-and ``eval.json`` (no models, checkpoints, metrics or plots), plus the directory's own
-``study_config.json`` / ``sweep_config.json`` and its aggregate (``study.json``,
-``study.md`` and plots). Unfinished runs are left out: a later ``runner study --out DST``
-(or ``runner sweep --out DST``) with the same settings counts every copied run as
-finished, runs only the missing ones, and writes the same aggregate as ``SRC`` had.
+``config.json``, ``summary.json``, ``timing.json`` and each model's ``curriculum.json``,
+``eval.json`` and ``eval_default.json`` (when it has one; no models, checkpoints, metrics
+or plots), plus the directory's own ``study_config.json`` / ``sweep_config.json`` and
+its aggregate (``study.json``, ``study.md`` and plots). Unfinished runs are left out: a
+later ``runner study --out DST`` (or ``runner sweep --out DST``) with the same settings
+counts every copied run as finished, runs only the missing ones, and writes the same
+aggregate as ``SRC`` had.
 
 JSON files are written compactly (no indentation; the same content): an episode teacher's
 ``curriculum.json`` holds one entry per training episode, and its indentation was about
@@ -34,6 +35,8 @@ RUN_FILES = (
     "model1/eval.json",
     "model2/eval.json",
 )
+#: Kept too when a run has them (`RunConfig.default_env_episodes`).
+OPTIONAL_RUN_FILES = ("model1/eval_default.json", "model2/eval_default.json")
 #: At the top of a study or sweep directory.
 TOP_FILES = (
     "study_config.json",
@@ -59,7 +62,8 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     files = [src / name for name in TOP_FILES if (src / name).is_file()]
     runs = find_runs(src)
     for run in runs:
-        files += [run / name for name in RUN_FILES if (run / name).is_file()]
+        files += [run / name for name in (*RUN_FILES, *OPTIONAL_RUN_FILES)
+                  if (run / name).is_file()]
     size = 0
     for path in files:
         target = dst / path.relative_to(src)

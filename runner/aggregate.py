@@ -5,9 +5,11 @@ Input is any set of finished run directories (each with ``config.json`` and a co
 group and each measure the result holds the per-seed values, their mean with a 95 %
 Student t interval, and the Model 1 - Model 2 difference with its Welch interval and
 Welch's t-test p-value; ``robust`` holds the statistics of `stats.compare_arms` on the
-mean test return (IQM, P(improvement), power; per test env from each ``summary.json``).
-`write_study` turns the result into ``study.json``, ``study.md``, ``study_returns.png``
-and ``study_profile.png``.
+mean test return (IQM, P(improvement), power; per test env from each ``summary.json``);
+``default_env`` the per-seed mean returns on the family's default environment, when the
+runs have them (`default_env`: compared over the study's teachers). `write_study` turns
+the result into ``study.json``, ``study.md``, ``study_returns.png`` and
+``study_profile.png``.
 
 Only the small files of a run are read (``config.json``, ``summary.json``, the models'
 ``curriculum.json``, ``timing.json``), never its models: a study's small files alone
@@ -28,7 +30,7 @@ import torch
 
 from acl_llm.envs import get_family
 
-from . import plots, stats_report, teacher_warnings
+from . import default_env, plots, stats_report, teacher_warnings
 from .config import RunConfig, load_run_config
 from .report import MODELS
 from .rundir import read_json, write_json
@@ -48,17 +50,18 @@ PROFILE_PNG = "study_profile.png"
 
 
 def is_complete(run_dir: Path) -> bool:
-    """True when ``run_dir`` holds a config.json and a summary.json with both models."""
+    """True when ``run_dir`` holds a valid config.json and a summary.json with both
+    models (and their default-environment results when the config asks for them)."""
     try:
         summary = read_json(run_dir / "summary.json")
-        read_json(run_dir / "config.json")
-    except (OSError, ValueError):
+        config = load_run_config(read_json(run_dir / "config.json"))
+    except (OSError, ValueError, AttributeError):
         return False
     return isinstance(summary, dict) and "delta_mean_return" in summary and all(
         isinstance(summary.get(m), dict)
         and {"mean_return", "max_return", "per_env"} <= summary[m].keys()
         for m in MODELS
-    )
+    ) and (not config.default_env_episodes or default_env.complete(summary))
 
 
 def find_runs(root: Path) -> list[Path]:
@@ -120,6 +123,7 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
             for k in MEASURES
         }
         group["per_env_mean_return"] = {m: [x[m]["per_env"] for x in measures] for m in MODELS}
+        group.update(default_env.group_values([d for _, d in members]))
         group["robust"] = robust(group)
         result.append(group)
     _label(result)
@@ -139,10 +143,11 @@ def robust(group: dict[str, Any]) -> dict[str, Any]:
 
 
 def restat(result: dict[str, Any]) -> dict[str, Any]:
-    """``result`` (a study.json's content) with every group's ``robust`` computed anew."""
+    """``result`` (a study.json's content) with every group's ``robust`` computed anew,
+    and the default-environment comparison (`default_env.study_block`)."""
     for group in result["groups"]:
         group["robust"] = robust(group)
-    return result
+    return default_env.with_study_block(result)
 
 
 def rows(groups: list[dict[str, Any]]) -> list[stats_report.Row]:
@@ -187,8 +192,9 @@ def machine() -> dict[str, Any]:
 
 
 def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
-    """Write ``study.json``, ``study.md``, ``study_returns.png`` and the profiles."""
-    write_json(out / "study.json", result)
+    """Write ``study.json``, ``study.md``, ``study_returns.png`` and the profiles (the
+    default-environment comparison, `default_env`, computed from the groups first)."""
+    write_json(out / "study.json", default_env.with_study_block(result))
     if result["groups"]:
         plot_study(out / "study_returns.png", result["groups"])
         stats_report.plot_profiles(out / PROFILE_PNG, rows(result["groups"]),
@@ -257,6 +263,7 @@ def study_markdown(result: dict[str, Any]) -> str:
                          f"{p_paired} |")
         lines.append("")
     lines += stats_report.markdown(rows(groups), PROFILE_PNG)
+    lines += stats_report.default_env_markdown(result.get("default_env"))
     presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
     for preset in sorted(presets):
         lines += [f"The paper's single-seed result at `{preset}` (LLM teacher minus random "

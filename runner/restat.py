@@ -5,7 +5,9 @@ group's ``robust`` statistics (`aggregate.robust`) from what the study.json stor
 prints, per preset, the Markdown section `runner study` writes today. A study.json
 written before the per-test-env values were stored (``per_env_mean_return``) gives the
 statistics over seeds only: no IQM over runs x test envs, no performance profile.
-The study.json files are not changed; ``--json`` writes the recomputed statistics.
+The comparison on the family's default environment (`default_env`) is recomputed too,
+when the groups hold its per-seed values. The study.json files are not changed;
+``--json`` writes the recomputed statistics.
 
 A directory instead of a file (a study's ``--out``, or a copy of its small files) is
 aggregated from its finished runs, whatever is still missing, and gets a fresh
@@ -22,42 +24,55 @@ from typing import Any
 
 from . import stats_report
 from .aggregate import aggregate, find_runs, is_complete, machine, restat, write_study
+from .default_env import ADJUSTMENT, ALPHA
 from .rundir import read_json, write_json
 from .study import STUDY_CONFIG, StudyConfig, plan
 
 
 def recompute(paths: Sequence[Path]) -> dict[str, dict[str, Any]]:
-    """Preset -> teacher label -> (study file, recomputed statistics), in input order."""
+    """Preset -> teacher label -> (study file, recomputed statistics), in input order;
+    with ``default_env`` (a `default_env.study_block` row) when the study has one."""
     out: dict[str, dict[str, Any]] = {}
     for path in paths:
-        for group in _groups(Path(path)):
+        result = _result(Path(path))
+        defaults = {r["label"]: r for r in result.get("default_env", {}).get("rows", [])}
+        for group in result["groups"]:
             preset = group["config"]["preset"]
             out.setdefault(preset, {})[group["label"]] = {
                 "study": Path(path).name,
                 "baseline": group["baseline"],
                 "robust": group["robust"],
+                **({"default_env": defaults[group["label"]]}
+                   if group["label"] in defaults else {}),
             }
     return out
 
 
-def _groups(path: Path) -> list[dict[str, Any]]:
+def _result(path: Path) -> dict[str, Any]:
     if not path.is_dir():
-        return list(restat(read_json(path))["groups"])
+        return restat(read_json(path))
     runs = find_runs(path / "runs")
     if (path / STUDY_CONFIG).exists():  # in the order `runner study` aggregates them
         jobs = plan(StudyConfig.model_validate(read_json(path / STUDY_CONFIG)), path)
         runs = [job.out for job in jobs if is_complete(job.out)]
     result = {"finished_runs": len(runs), "machine": machine(), **aggregate(runs, root=path)}
-    return list(write_study(path, result)["groups"])
+    return write_study(path, result)
 
 
 def markdown(results: dict[str, dict[str, Any]]) -> str:
-    """One robust-statistics section per preset."""
+    """One robust-statistics section per preset, and its default-environment section
+    when its studies have one (each row's p-value adjusted within its own study)."""
     lines = []
     for preset, groups in results.items():
         rows = [(label, g["baseline"], g["robust"]) for label, g in groups.items()]
         section = stats_report.markdown(rows)
         lines += [f"### `{preset}`", "", *section[2:]]  # the section without its heading
+        defaults = [g["default_env"] for g in groups.values() if "default_env" in g]
+        if defaults:
+            tests = sum(r["p_adjusted"] is not None for r in defaults)
+            block = {"alpha": ALPHA, "adjustment": ADJUSTMENT, "tests": tests, "rows": defaults}
+            lines += ["#" + line if line.startswith("## ") else line
+                      for line in stats_report.default_env_markdown(block)]
     return "\n".join(lines)
 
 

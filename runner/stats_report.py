@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from .stats import MAX_SEEDS
+from .teacher_warnings import SAME_RUN
 
 #: (teacher label, baseline label, `stats.compare_arms` result)
 Row = tuple[str, str, dict[str, Any]]
@@ -142,6 +143,71 @@ def markdown(rows: Sequence[Row], profile_png: str | None = None) -> list[str]:
     if profile_png and per_env:
         lines += [f"![performance profiles]({profile_png})", ""]
     return lines
+
+
+def default_env_markdown(block: dict[str, Any] | None) -> list[str]:
+    """study.md's section "Default environment" (a `default_env.study_block`), if any."""
+    if not block:
+        return []
+    rows = block["rows"]
+    settings = "; ".join(sorted({
+        ", ".join(f"{k}={v:g}" for k, v in r["params"].items()) + f", {r['episodes']} episodes"
+        for r in rows}))
+    lines = [
+        "## Default environment",
+        "",
+        f"Each model also played the family's default environment ({settings}; episode "
+        f"seeds from the test seed), reported apart from the test set. Mean return over "
+        f"seeds with its 95 % t interval; the difference is teacher minus baseline paired by "
+        f"seed with its paired t interval and p-value, the p-value adjusted over the "
+        f"{block['tests']} teacher(s) with a paired test by {block['adjustment']}; IQM "
+        f"difference and P(improvement) with 95 % percentile bootstrap intervals (seeds "
+        f"resampled as pairs); MDD: the minimum detectable difference (80 % power, paired "
+        f"t-test at alpha {block['alpha']:g}).",
+        "",
+        "| teacher | baseline | seeds | teacher | baseline | difference | p (paired) "
+        "| p (BH) | IQM difference | P(improvement) | MDD |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        robust = r["robust"]
+        p, p_bh = ("n/a" if r[k] is None else f"{r[k]:.3f}" for k in ("p_paired", "p_adjusted"))
+        difference = SAME_RUN if r["same_run"] else _ci(r["difference"], "mean", "{:+.1f}")
+        mdd = robust["power"]["mdd"]
+        lines.append(
+            f"| {r['label']} | {r['baseline']} | {len(r['seeds'])} | "
+            f"{_ci(r['model1'], 'mean')} | {_ci(r['model2'], 'mean')} | {difference} | {p} | "
+            f"{p_bh} | {_ci(robust['iqm']['difference'], 'iqm', '{:+.1f}')} | "
+            f"{_ci(robust['p_improvement'], 'p', '{:.2f}')} | "
+            f"{'n/a' if mdd is None else f'{mdd:.1f}'} |"
+        )
+    return [*lines, "", resolved_sentence(block), ""]
+
+
+def resolved_sentence(block: dict[str, Any]) -> str:
+    """Which default-environment differences the adjusted p-values resolve."""
+    rows = block["rows"]
+
+    def named(chosen: list[dict[str, Any]], sign: bool = False) -> str:
+        names = [f"{r['label']} ({r['difference']['mean']:+.1f})" if sign else r["label"]
+                 for r in chosen]
+        return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+    resolved = [r for r in rows if r["resolved"]]
+    open_ = [r for r in rows if not r["resolved"] and r["p_adjusted"] is not None]
+    untested = [r for r in rows if r["p_adjusted"] is None]
+    head = f"At alpha {block['alpha']:g}, after the Benjamini-Hochberg adjustment, "
+    if resolved:
+        text = head + f"the default-environment difference is resolved for {named(resolved, True)}"
+        text += f", not for {named(open_)}." if open_ else "."
+    elif open_:
+        text = head + f"no default-environment difference is resolved ({named(open_)})."
+    else:
+        text = "No default-environment difference could be tested."
+    if untested:
+        text += (f" No paired test for {named(untested)} (one seed, or the same difference "
+                 "on every seed).")
+    return text
 
 
 def plot_profiles(path: Path, rows: Sequence[Row], solved: float | None = None) -> Path | None:

@@ -97,8 +97,9 @@ def usable_cores() -> int:
 
 
 #: Repairs asked of the shipped Gemma 3 270M unless ``repair_attempts`` is given: in its
-#: params probe (docs/probe) no repair turned an invalid answer into a valid one, and
-#: each one doubled the wait. Other GGUF files keep the teacher's default.
+#: params probe with two repairs (docs/probe/local-params-2-repairs) none of 46 repairs
+#: gave a valid answer, and each one cost a whole prompt more. A ``--gguf`` file keeps
+#: the teacher's default.
 SHIPPED_REPAIRS = 0
 
 

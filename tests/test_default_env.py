@@ -207,26 +207,27 @@ def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) 
         is_done(jobs["dr", 1])  # default_env_episodes 3
 
 
-def test_committed_studies_without_the_field(tmp_path: Path) -> None:
-    """docs/studies predate default_env_episodes: their runs are reused and aggregate."""
-    for name in ("paper-300k", "mountain-car"):
+def test_committed_studies_are_reused_and_aggregate_again(tmp_path: Path) -> None:
+    """docs/studies: paper-300k's runs predate default_env_episodes and are still reused;
+    mountain-car's play the default env, and restat gives the stored default_env block."""
+    for name, n_runs, has_field in (("paper-300k", 15, False), ("mountain-car", 80, True)):
         copy = tmp_path / name
         shutil.copytree(DOCS / name, copy)
         data = read(copy / "study_config.json")
         runs = {p.parent for p in copy.rglob("config.json")}
-        assert all("default_env_episodes" not in read(r / "config.json") for r in runs)
-        if name == "mountain-car":  # the preset now plays the default env: not these runs
-            with pytest.raises(RunDirError, match="other settings"):
-                is_done(plan(StudyConfig.model_validate(data), copy)[0])
-            data["overrides"] = {"default_env_episodes": 0}
+        assert len(runs) == n_runs
+        assert all(("default_env_episodes" in read(r / "config.json")) == has_field
+                   for r in runs)
         jobs = plan(StudyConfig.model_validate(data), copy)
-        assert {j.out for j in jobs if is_done(j)} == runs and len(runs) in (5, 80)
-    copy = tmp_path / "paper-300k"
-    stored = read(copy / "study.json")
-    assert restat.main([str(copy)]) == 0
-    fresh = read(copy / "study.json")
-    assert "default_env" not in fresh and "## Default environment" not in \
-        (copy / "study.md").read_text()
-    for old, new in zip(stored["groups"], fresh["groups"], strict=True):
-        assert new["model1"] == old["model1"] and new["robust"] == old["robust"]
-        assert new["config"] == {**old["config"], "default_env_episodes": 0}
+        assert {j.out for j in jobs if is_done(j)} == runs
+        stored = read(copy / "study.json")
+        assert restat.main([str(copy)]) == 0
+        fresh = read(copy / "study.json")
+        for old, new in zip(stored["groups"], fresh["groups"], strict=True):
+            assert new["model1"] == old["model1"] and new["robust"] == old["robust"]
+            assert new["config"] == {"default_env_episodes": 0, **old["config"]}
+        section = "## Default environment" in (copy / "study.md").read_text()
+        assert section == has_field and ("default_env" in fresh) == has_field
+        if has_field:
+            assert fresh["default_env"] == stored["default_env"]
+            assert [r["resolved"] for r in fresh["default_env"]["rows"]] == [False] * 4

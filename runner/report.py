@@ -68,7 +68,7 @@ def default_env_line(summary: dict[str, Any]) -> list[str]:
     if not default or "delta_mean_return" not in default:
         return []
     first = default[MODELS[0]]
-    params = ", ".join(f"{k}={v:g}" for k, v in first["params"].items())
+    params = teacher_warnings.params_text(first["params"])
     return ["", f"Default environment ({params}; {first['episodes']} episodes): "
             + ", ".join(f"{m} {default[m]['mean_return']:.2f}" for m in MODELS)
             + f", difference {default['delta_mean_return']:+.2f}."]

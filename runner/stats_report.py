@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from .stats import MAX_SEEDS
-from .teacher_warnings import SAME_RUN
+from .teacher_warnings import SAME_RUN, params_text
 
 #: (teacher label, baseline label, `stats.compare_arms` result)
 Row = tuple[str, str, dict[str, Any]]
@@ -151,7 +151,7 @@ def default_env_markdown(block: dict[str, Any] | None) -> list[str]:
         return []
     rows = block["rows"]
     settings = "; ".join(sorted({
-        ", ".join(f"{k}={v:g}" for k, v in r["params"].items()) + f", {r['episodes']} episodes"
+        params_text(r["params"]) + f", {r['episodes']} episodes"
         for r in rows}))
     lines = [
         "## Default environment",

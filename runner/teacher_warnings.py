@@ -39,7 +39,8 @@ SAME_RUN = "none: Model 2 is Model 1"
 MARK = "⚠"
 
 
-def _params(params: Mapping[str, float]) -> str:
+def params_text(params: Mapping[str, float]) -> str:
+    """``k=v, ...`` of an environment's parameters, as warnings and reports write them."""
     return ", ".join(f"{k}={v:g}" for k, v in params.items())
 
 
@@ -57,7 +58,7 @@ def warnings(
     if points:
         key, top = points.most_common(1)[0]
         total = sum(points.values())
-        env = _params(json.loads(key))
+        env = params_text(json.loads(key))
         if len(points) == 1:
             found.append(
                 {

@@ -71,8 +71,9 @@ class TrainJob:
 
     def run(self) -> TrainLog:
         """``learner.train(env, steps, ...)``: this job alone."""
-        return self.learner.train(self.env, self.steps, eval_envs=self.eval_envs,
-                                  on_episode_end=self.on_episode_end)
+        return self.learner.train(
+            self.env, self.steps, eval_envs=self.eval_envs, on_episode_end=self.on_episode_end
+        )
 
 
 class Learner(ABC):

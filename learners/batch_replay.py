@@ -44,8 +44,15 @@ class BatchReplay:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self._pair, self.action, self.reward, self.terminated))
 
-    def add(self, rows: np.ndarray, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
-            next_obs: np.ndarray, term: np.ndarray) -> None:
+    def add(
+        self,
+        rows: np.ndarray,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        term: np.ndarray,
+    ) -> None:
         """One transition for each run in ``rows`` (arrays indexed like ``rows``).
 
         Observations may come with their bias column already (``obs_dim + 1`` wide).
@@ -69,10 +76,15 @@ class BatchReplay:
         with the B observations followed by the B next observations.
         """
         flat = rows[:, None] * self.capacity + idx
-        pair = np.take(self._pair_flat,
-                       np.concatenate([flat, flat + self.k * self.capacity], axis=1), axis=0)
-        return (pair, np.take(self.action, flat), np.take(self.reward, flat),
-                np.take(self.terminated, flat))
+        pair = np.take(
+            self._pair_flat, np.concatenate([flat, flat + self.k * self.capacity], axis=1), axis=0
+        )
+        return (
+            pair,
+            np.take(self.action, flat),
+            np.take(self.reward, flat),
+            np.take(self.terminated, flat),
+        )
 
     def state_dict(self, row: int) -> dict[str, Any]:
         """Run ``row``'s memory, in the format of `ReplayMemory.state_dict`."""
@@ -84,9 +96,7 @@ class BatchReplay:
 
     def load_state_dict(self, row: int, state: dict[str, Any]) -> None:
         if state["capacity"] != self.capacity:
-            raise ValueError(
-                f"memory capacity {state['capacity']} does not match {self.capacity}"
-            )
+            raise ValueError(f"memory capacity {state['capacity']} does not match {self.capacity}")
         n = int(state["size"])
         for name in _FIELDS:
             getattr(self, name)[row, :n] = state[name]

@@ -238,8 +238,12 @@ class DoubleDQN(Learner):
             "torch_gen": self.torch_gen.get_state(),
         }
         if include_memory and self._obs is not None:
-            state["episode"] = {"obs": self._obs.copy(), "return": self._ep_return,
-                                "length": self._ep_length, "stats": list(self._stats)}
+            state["episode"] = {
+                "obs": self._obs.copy(),
+                "return": self._ep_return,
+                "length": self._ep_length,
+                "stats": list(self._stats),
+            }
         if include_memory:
             state["memory"] = self.memory.state_dict()
         return state

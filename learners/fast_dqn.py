@@ -106,8 +106,9 @@ class DQNBatch:
             return slice(None)
         return rows
 
-    def _net(self, sel: np.ndarray | slice, target: bool = False
-             ) -> tuple[np.ndarray, list[np.ndarray]]:
+    def _net(
+        self, sel: np.ndarray | slice, target: bool = False
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
         """Parameters of the rows ``sel`` (online or target) and their layer views."""
         flat = self.target if target else self.params
         if isinstance(sel, slice):
@@ -120,8 +121,7 @@ class DQNBatch:
         if n not in self._index:
             b, a = self.config.batch_size, self.n_actions
             rows = np.arange(n)[:, None]
-            self._index[n] = ((rows * b + np.arange(b)) * a,
-                              (rows * 2 * b + np.arange(b)) * a)
+            self._index[n] = ((rows * b + np.arange(b)) * a, (rows * 2 * b + np.arange(b)) * a)
         return self._index[n]
 
     def act(self, row: int, obs: np.ndarray) -> np.ndarray:
@@ -165,25 +165,44 @@ class DQNBatch:
         self.envs[row] = env
         self.obs[row] = saved["obs"]
         self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
-        (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
-         self.q_min[row]) = saved["stats"]
+        (
+            self.n_updates[row],
+            self.loss_sum[row],
+            self.q_sum[row],
+            self.q_max[row],
+            self.q_min[row],
+        ) = saved["stats"]
 
     def end_episode(self, row: int) -> None:
         """Run ``row``'s next train starts a fresh episode; its statistics carry on."""
         saved = self.saved_episodes.pop(row, None)
         if saved is not None:
-            (self.n_updates[row], self.loss_sum[row], self.q_sum[row], self.q_max[row],
-             self.q_min[row]) = saved["stats"]
+            (
+                self.n_updates[row],
+                self.loss_sum[row],
+                self.q_sum[row],
+                self.q_max[row],
+                self.q_min[row],
+            ) = saved["stats"]
         self.envs[row] = None
 
     def episode_state(self, row: int) -> dict[str, Any] | None:
         """Run ``row``'s running episode and training statistics, or None before any."""
         if self.envs[row] is None:
             return self.saved_episodes.get(row)
-        stats = (int(self.n_updates[row]), float(self.loss_sum[row]), float(self.q_sum[row]),
-                 float(self.q_max[row]), float(self.q_min[row]))
-        return {"obs": self.obs[row].copy(), "return": float(self.ep_return[row]),
-                "length": int(self.ep_length[row]), "stats": stats}
+        stats = (
+            int(self.n_updates[row]),
+            float(self.loss_sum[row]),
+            float(self.q_sum[row]),
+            float(self.q_max[row]),
+            float(self.q_min[row]),
+        )
+        return {
+            "obs": self.obs[row].copy(),
+            "return": float(self.ep_return[row]),
+            "length": int(self.ep_length[row]),
+            "stats": stats,
+        }
 
     def _step(self, jobs: list[_Job], rows: np.ndarray, sel: np.ndarray | slice) -> None:
         """One environment step (and update) of the runs ``rows`` (``sel`` indexes them)."""
@@ -196,8 +215,10 @@ class DQNBatch:
             rng = self.rngs[k]
             if rng.random() < epsilon[i]:
                 actions[i] = rng.integers(self.n_actions)
-        results = [self.envs[k].step(a)  # type: ignore[union-attr]
-                   for k, a in zip(rows.tolist(), actions.tolist(), strict=True)]
+        results = [
+            self.envs[k].step(a)  # type: ignore[union-attr]
+            for k, a in zip(rows.tolist(), actions.tolist(), strict=True)
+        ]
         next_obs = np.array([r[0] for r in results], dtype=F32)
         reward = np.array([r[1] for r in results], dtype=np.float64)
         term = np.array([r[2] for r in results], dtype=bool)
@@ -241,8 +262,15 @@ class DQNBatch:
         idx = (u * self.memory.size[rows, None]).astype(np.int64)
         self._learn(rows, sel, *self.memory.sample(rows, idx))
 
-    def _learn(self, rows: np.ndarray, sel: np.ndarray | slice, pair: np.ndarray,
-               a: np.ndarray, r: np.ndarray, d: np.ndarray) -> None:
+    def _learn(
+        self,
+        rows: np.ndarray,
+        sel: np.ndarray | slice,
+        pair: np.ndarray,
+        a: np.ndarray,
+        r: np.ndarray,
+        d: np.ndarray,
+    ) -> None:
         """The gradient step on given batches: ``pair`` ``(n, 2B, obs_dim + 1)`` holds the
         B observations (with their bias column) and then the B next observations."""
         cfg, b = self.config, self.config.batch_size
@@ -279,8 +307,11 @@ class DQNBatch:
     def _evaluate(self, row: int, eval_envs: Sequence[gym.Env]) -> dict[str, float]:
         returns, lengths = run_episodes(lambda x: self.act(row, x), eval_envs, episodes=1)
         n = self.n_updates[row]
-        stats = ((self.loss_sum[row] / n, self.q_sum[row] / n, self.q_max[row],
-                  self.q_min[row]) if n else (np.nan,) * 4)
+        stats = (
+            (self.loss_sum[row] / n, self.q_sum[row] / n, self.q_max[row], self.q_min[row])
+            if n
+            else (np.nan,) * 4
+        )
         self.n_updates[row], self.loss_sum[row], self.q_sum[row] = 0, 0.0, 0.0
         self.q_max[row], self.q_min[row] = -np.inf, np.inf
         return {
@@ -318,8 +349,9 @@ class FastDQN(Learner):
             act_space, gym.spaces.Discrete
         ):
             raise TypeError("FastDQN needs a Box observation and a Discrete action space")
-        batch = DQNBatch(int(np.prod(obs_space.shape)), int(act_space.n),
-                         [c or DQNConfig() for c in configs])
+        batch = DQNBatch(
+            int(np.prod(obs_space.shape)), int(act_space.n), [c or DQNConfig() for c in configs]
+        )
         return [cls(batch, k) for k in range(batch.k)]
 
     @staticmethod
@@ -398,11 +430,16 @@ class FastDQN(Learner):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         b, k = self.batch, self.row
         if state["params"].shape != b.params[k].shape:
-            raise ValueError(f"saved network has {state['params'].shape[0]} parameters, "
-                             f"this one {b.params.shape[1]}")
+            raise ValueError(
+                f"saved network has {state['params'].shape[0]} parameters, "
+                f"this one {b.params.shape[1]}"
+            )
         b.params[k], b.target[k] = state["params"], state["target"]
-        b.adam.m[k], b.adam.v[k], b.adam.t[k] = (state["adam"]["m"], state["adam"]["v"],
-                                                 state["adam"]["t"])
+        b.adam.m[k], b.adam.v[k], b.adam.t[k] = (
+            state["adam"]["m"],
+            state["adam"]["v"],
+            state["adam"]["t"],
+        )
         b.epsilon[k], b.steps[k] = state["epsilon"], state["step"]
         b.rngs[k].bit_generator.state = state["rng"]
         if "memory" in state:

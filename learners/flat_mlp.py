@@ -58,8 +58,9 @@ class StackedMLP:
         out[..., :-1] = x
         return out
 
-    def forward(self, views: list[np.ndarray], x: np.ndarray
-                ) -> tuple[np.ndarray, list[np.ndarray]]:
+    def forward(
+        self, views: list[np.ndarray], x: np.ndarray
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
         """Outputs for the augmented batch ``x`` and each layer's input (for `backward`)."""
         z = np.matmul(x, views[0])
         inputs = [x]
@@ -70,8 +71,9 @@ class StackedMLP:
             z += w[..., -1:, :]
         return z, inputs
 
-    def backward(self, views: list[np.ndarray], inputs: list[np.ndarray],
-                 grad_out: np.ndarray) -> np.ndarray:
+    def backward(
+        self, views: list[np.ndarray], inputs: list[np.ndarray], grad_out: np.ndarray
+    ) -> np.ndarray:
         """Gradient ``(K, P)`` of a loss with gradient ``grad_out`` ``(K, B, out)`` w.r.t.
         the outputs; ``inputs`` are the layers' inputs from `forward` (their first B rows)."""
         k, b = grad_out.shape[:2]
@@ -133,8 +135,9 @@ class Adam:
 
     @classmethod
     def zeros(cls, k: int, n_params: int, lr: float) -> Adam:
-        return cls(np.zeros((k, n_params), F32), np.zeros((k, n_params), F32),
-                   np.zeros(k, np.int64), lr)
+        return cls(
+            np.zeros((k, n_params), F32), np.zeros((k, n_params), F32), np.zeros(k, np.int64), lr
+        )
 
     def step(self, rows: np.ndarray | slice, params: np.ndarray, grad: np.ndarray) -> None:
         """One step of ``params`` (rows ``rows`` of the full array), in place."""

@@ -52,8 +52,9 @@ class ReplayMemory:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward,
-                                      self.terminated))
+        return sum(
+            a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward, self.terminated)
+        )
 
     def state_dict(self) -> dict[str, Any]:
         n = self.size
@@ -70,9 +71,7 @@ class ReplayMemory:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state["capacity"] != self.capacity:
-            raise ValueError(
-                f"memory capacity {state['capacity']} does not match {self.capacity}"
-            )
+            raise ValueError(f"memory capacity {state['capacity']} does not match {self.capacity}")
         n = state["size"]
         for name in ("obs", "next_obs", "action", "reward", "terminated"):
             getattr(self, name)[:n] = state[name]

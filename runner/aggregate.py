@@ -57,11 +57,16 @@ def is_complete(run_dir: Path) -> bool:
         config = load_run_config(read_json(run_dir / "config.json"))
     except (OSError, ValueError, AttributeError):
         return False
-    return isinstance(summary, dict) and "delta_mean_return" in summary and all(
-        isinstance(summary.get(m), dict)
-        and {"mean_return", "max_return", "per_env"} <= summary[m].keys()
-        for m in MODELS
-    ) and (not config.default_env_episodes or default_env.complete(summary))
+    return (
+        isinstance(summary, dict)
+        and "delta_mean_return" in summary
+        and all(
+            isinstance(summary.get(m), dict)
+            and {"mean_return", "max_return", "per_env"} <= summary[m].keys()
+            for m in MODELS
+        )
+        and (not config.default_env_episodes or default_env.complete(summary))
+    )
 
 
 def find_runs(root: Path) -> list[Path]:
@@ -152,16 +157,19 @@ def restat(result: dict[str, Any]) -> dict[str, Any]:
 
 def rows(groups: list[dict[str, Any]]) -> list[stats_report.Row]:
     """What `stats_report` takes: label, baseline and robust statistics of each group."""
-    return [(teacher_warnings.marked(g), g["baseline"], g["robust"]) for g in groups
-            if "robust" in g]
+    return [
+        (teacher_warnings.marked(g), g["baseline"], g["robust"]) for g in groups if "robust" in g
+    ]
 
 
 def group_line(group: dict[str, Any]) -> str:
     """One line of a group for the command line: means, difference, robust statistics."""
-    line = (f"{teacher_warnings.marked(group)} ({len(group['seeds'])} seeds): "
-            f"{group['model1']['mean_return']['mean']:.2f}  {group['baseline']}: "
-            f"{group['model2']['mean_return']['mean']:.2f}  "
-            f"{teacher_warnings.group_difference(group)}")
+    line = (
+        f"{teacher_warnings.marked(group)} ({len(group['seeds'])} seeds): "
+        f"{group['model1']['mean_return']['mean']:.2f}  {group['baseline']}: "
+        f"{group['model2']['mean_return']['mean']:.2f}  "
+        f"{teacher_warnings.group_difference(group)}"
+    )
     return line + (f"; {stats_report.short(group['robust'])}" if "robust" in group else "")
 
 
@@ -186,9 +194,14 @@ def _wall_seconds(run_dir: Path) -> float | None:
 
 def machine() -> dict[str, Any]:
     """What the runs ran on, for the record."""
-    return {"platform": platform.platform(), "processor": platform.processor() or None,
-            "cpus": os.cpu_count(), "python": platform.python_version(),
-            "torch": torch.__version__, "torch_threads": torch.get_num_threads()}
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or None,
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+    }
 
 
 def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
@@ -197,8 +210,9 @@ def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
     write_json(out / "study.json", default_env.with_study_block(result))
     if result["groups"]:
         plot_study(out / "study_returns.png", result["groups"])
-        stats_report.plot_profiles(out / PROFILE_PNG, rows(result["groups"]),
-                                   result["groups"][0]["mastered_at"])
+        stats_report.plot_profiles(
+            out / PROFILE_PNG, rows(result["groups"]), result["groups"][0]["mastered_at"]
+        )
     (out / "study.md").write_text(study_markdown(result))
     return result
 
@@ -219,65 +233,99 @@ def study_markdown(result: dict[str, Any]) -> str:
         lines += [f"Command: `{result['command']}`", ""]
     if result.get("machine"):
         m = result["machine"]
-        lines += [f"Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
-                  f"torch {m['torch']} ({m['torch_threads']} thread(s))."]
+        lines += [
+            f"Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
+            f"torch {m['torch']} ({m['torch_threads']} thread(s))."
+        ]
     walls = [w for g in groups for w in g["wall_seconds"] if w is not None]
     if walls:
-        lines += [f"Wall time of the runs: {sum(walls):.0f} s in total "
-                  f"({len(walls)} runs, {np.mean(walls):.0f} s each on average)."]
+        lines += [
+            f"Wall time of the runs: {sum(walls):.0f} s in total "
+            f"({len(walls)} runs, {np.mean(walls):.0f} s each on average)."
+        ]
     if result.get("wall_seconds") is not None:
-        lines += [f"Wall time of this invocation: {result['wall_seconds']:.0f} s "
-                  f"({result.get('ran', 0)} runs done, {result.get('reused', 0)} reused)."]
+        lines += [
+            f"Wall time of this invocation: {result['wall_seconds']:.0f} s "
+            f"({result.get('ran', 0)} runs done, {result.get('reused', 0)} reused)."
+        ]
     if result.get("failed"):  # a sweep's cells that failed
-        lines += ["", f"**{len(result['failed'])} run(s) failed** and are missing below (the "
-                  "same command again retries them):", ""]
+        lines += [
+            "",
+            f"**{len(result['failed'])} run(s) failed** and are missing below (the "
+            "same command again retries them):",
+            "",
+        ]
         lines += [f"- `{f['run']}`: {f['error']}" for f in result["failed"]]
     lines += [""]
     for g in groups:
         c = g["config"]
-        lines.append(f"- **{g['label']}** vs {g['baseline']}: preset `{c['preset']}`, "
-                     f"P_feedback={c['steps_per_env']}, N_envs={c['n_envs']}, "
-                     f"T={c['total_steps']}, test set {c['test_envs']} envs x "
-                     f"{c['test_episodes']} episodes (seed {c['test_seed']}), "
-                     f"seeds {', '.join(map(str, g['seeds']))}.")
-    lines += ["", "Mean over seeds with its 95 % t interval in brackets; the difference is "
-              "teacher minus baseline with Welch's interval and t-test p-value, and the p-value of "
-              "the paired t-test over seeds (each seed's baseline replays that seed's "
-              "environments). A test env is "
-              "mastered when its mean return reaches the family's solved return "
-              f"({groups[0]['mastered_at']:g} for this family)." if groups else "", ""]
+        lines.append(
+            f"- **{g['label']}** vs {g['baseline']}: preset `{c['preset']}`, "
+            f"P_feedback={c['steps_per_env']}, N_envs={c['n_envs']}, "
+            f"T={c['total_steps']}, test set {c['test_envs']} envs x "
+            f"{c['test_episodes']} episodes (seed {c['test_seed']}), "
+            f"seeds {', '.join(map(str, g['seeds']))}."
+        )
+    lines += [
+        "",
+        "Mean over seeds with its 95 % t interval in brackets; the difference is "
+        "teacher minus baseline with Welch's interval and t-test p-value, and the p-value of "
+        "the paired t-test over seeds (each seed's baseline replays that seed's "
+        "environments). A test env is "
+        "mastered when its mean return reaches the family's solved return "
+        f"({groups[0]['mastered_at']:g} for this family)."
+        if groups
+        else "",
+        "",
+    ]
     for key, title in MEASURES.items():
         fmt = "{:.2f}" if key == "mastered_share" else "{:.1f}"
-        lines += [f"## {title[0].upper()}{title[1:]}", "",
-                  "| teacher | baseline | seeds | teacher | baseline | difference | p (Welch) "
-                  "| p (paired) |",
-                  "|---|---|---:|---:|---:|---:|---:|---:|"]
+        lines += [
+            f"## {title[0].upper()}{title[1:]}",
+            "",
+            "| teacher | baseline | seeds | teacher | baseline | difference | p (Welch) "
+            "| p (paired) |",
+            "|---|---|---:|---:|---:|---:|---:|---:|",
+        ]
         for g in groups:
             d = g["difference"][key]
             same = teacher_warnings.same_run(g)
-            p, p_paired = ("n/a" if d.get(k) is None or same else f"{d[k]:.3f}"
-                           for k in ("p_value", "p_paired"))
-            lines.append(f"| {teacher_warnings.marked(g)} | {g['baseline']} | {len(g['seeds'])} | "
-                         f"{_cell(g['model1'][key], fmt)} | {_cell(g['model2'][key], fmt)} | "
-                         f"{teacher_warnings.SAME_RUN if same else _cell(d, fmt)} | {p} | "
-                         f"{p_paired} |")
+            p, p_paired = (
+                "n/a" if d.get(k) is None or same else f"{d[k]:.3f}"
+                for k in ("p_value", "p_paired")
+            )
+            lines.append(
+                f"| {teacher_warnings.marked(g)} | {g['baseline']} | {len(g['seeds'])} | "
+                f"{_cell(g['model1'][key], fmt)} | {_cell(g['model2'][key], fmt)} | "
+                f"{teacher_warnings.SAME_RUN if same else _cell(d, fmt)} | {p} | "
+                f"{p_paired} |"
+            )
         lines.append("")
     lines += stats_report.markdown(rows(groups), PROFILE_PNG)
     lines += stats_report.default_env_markdown(result.get("default_env"))
     presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
     for preset in sorted(presets):
-        lines += [f"The paper's single-seed result at `{preset}` (LLM teacher minus random "
-                  f"order, mean test return): {PAPER_DELTAS[preset]:+.2f}.", ""]
+        lines += [
+            f"The paper's single-seed result at `{preset}` (LLM teacher minus random "
+            f"order, mean test return): {PAPER_DELTAS[preset]:+.2f}.",
+            "",
+        ]
     lines += teacher_warnings.study_lines(groups)
-    lines += ["## Per seed", "",
-              "| teacher | seed | teacher mean | baseline mean | difference | teacher mastered "
-              "| baseline mastered | steps (teacher / baseline) | run |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    lines += [
+        "## Per seed",
+        "",
+        "| teacher | seed | teacher mean | baseline mean | difference | teacher mastered "
+        "| baseline mastered | steps (teacher / baseline) | run |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for g in groups:
         for i, seed in enumerate(g["seeds"]):
             m1, m2 = g["model1"], g["model2"]
-            difference = teacher_warnings.SAME_RUN if teacher_warnings.same_run(g, i) else \
-                f"{g['difference']['mean_return']['per_seed'][i]:+.1f}"
+            difference = (
+                teacher_warnings.SAME_RUN
+                if teacher_warnings.same_run(g, i)
+                else f"{g['difference']['mean_return']['per_seed'][i]:+.1f}"
+            )
             lines.append(
                 f"| {teacher_warnings.marked(g, i)} | {seed} | "
                 f"{m1['mean_return']['per_seed'][i]:.1f} | "
@@ -285,7 +333,8 @@ def study_markdown(result: dict[str, Any]) -> str:
                 f"{m1['mastered_share']['per_seed'][i]:.2f} | "
                 f"{m2['mastered_share']['per_seed'][i]:.2f} | "
                 f"{g['train_steps']['model1'][i]} / {g['train_steps']['model2'][i]} | "
-                f"{g['runs'][i]} |")
+                f"{g['runs'][i]} |"
+            )
     lines += ["", "![study returns](study_returns.png)", ""]
     return "\n".join(lines)
 

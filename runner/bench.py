@@ -135,11 +135,21 @@ def _sb3(cfg: BenchConfig) -> Stepper | None:
         return None
     family, params = _params(cfg)
     d = _dqn_config(cfg)
-    model = DQN("MlpPolicy", family.make(params, cfg.seed), learning_rate=d.lr,
-                buffer_size=d.buffer_size, learning_starts=d.learning_starts,
-                batch_size=d.batch_size, gamma=d.gamma, train_freq=1, gradient_steps=1,
-                target_update_interval=d.target_update_every,
-                policy_kwargs={"net_arch": list(d.hidden)}, device="cpu", seed=cfg.seed)
+    model = DQN(
+        "MlpPolicy",
+        family.make(params, cfg.seed),
+        learning_rate=d.lr,
+        buffer_size=d.buffer_size,
+        learning_starts=d.learning_starts,
+        batch_size=d.batch_size,
+        gamma=d.gamma,
+        train_freq=1,
+        gradient_steps=1,
+        target_update_interval=d.target_update_every,
+        policy_kwargs={"net_arch": list(d.hidden)},
+        device="cpu",
+        seed=cfg.seed,
+    )
     model.learn(total_timesteps=cfg.learning_starts)
 
     def step(n: int) -> None:
@@ -153,19 +163,20 @@ def _batched(runs: int, cfg: BenchConfig, seed: int) -> Stepper:
     family, params = _params(cfg)
     d = _dqn_config(cfg)
     envs = [family.make(params, seed + i) for i in range(runs)]
-    learners = FastDQN.for_envs(envs[0], [d.model_copy(update={"seed": seed + i})
-                                          for i in range(runs)])
+    learners = FastDQN.for_envs(
+        envs[0], [d.model_copy(update={"seed": seed + i}) for i in range(runs)]
+    )
 
     def step(n: int) -> None:
-        FastDQN.train_together([TrainJob(ln, e, n) for ln, e in zip(learners, envs,
-                                                                     strict=True)])
+        FastDQN.train_together([TrainJob(ln, e, n) for ln, e in zip(learners, envs, strict=True)])
 
     step(cfg.learning_starts)
     return step
 
 
-def interleaved(steppers: dict[str, Stepper], steps: int, rounds: int
-                ) -> dict[str, tuple[float, float]]:
+def interleaved(
+    steppers: dict[str, Stepper], steps: int, rounds: int
+) -> dict[str, tuple[float, float]]:
     """(wall, CPU) seconds each stepper takes for ``steps`` steps, run in alternating
     rounds, so that load from elsewhere on the machine falls on all of them alike."""
     seconds = {name: [0.0, 0.0] for name in steppers}
@@ -193,8 +204,16 @@ def _worker(runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: An
             barrier.wait()
             start, cpu = time.monotonic(), time.process_time()
             step(n)
-            results.put((name, r, n * (runs if name == "fast" else 1), start, time.monotonic(),
-                         time.process_time() - cpu))
+            results.put(
+                (
+                    name,
+                    r,
+                    n * (runs if name == "fast" else 1),
+                    start,
+                    time.monotonic(),
+                    time.process_time() - cpu,
+                )
+            )
 
 
 def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
@@ -204,9 +223,12 @@ def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
     workers = min(cfg.workers, cfg.runs)
     barrier, results = ctx.Barrier(workers), ctx.Queue()
     shares = [len(s) for s in np.array_split(np.arange(cfg.runs), workers)]
-    procs = [ctx.Process(target=_worker, args=(share, cfg.model_dump(), cfg.seed + 1000 * w,
-                                                barrier, results))
-             for w, share in enumerate(shares)]
+    procs = [
+        ctx.Process(
+            target=_worker, args=(share, cfg.model_dump(), cfg.seed + 1000 * w, barrier, results)
+        )
+        for w, share in enumerate(shares)
+    ]
     for p in procs:
         p.start()
     phases: dict[tuple[str, int], list[tuple[int, float, float, float]]] = {}
@@ -220,10 +242,11 @@ def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
     out: dict[str, tuple[int, float, float]] = {}
     for name in ("env", "fast"):
         done = [phases[(name, r)] for r in range(cfg.rounds)]
-        out[name] = (sum(s for phase in done for s, _, _, _ in phase),
-                     sum(max(e for _, _, e, _ in phase) - min(b for _, b, _, _ in phase)
-                         for phase in done),
-                     sum(c for phase in done for _, _, _, c in phase))
+        out[name] = (
+            sum(s for phase in done for s, _, _, _ in phase),
+            sum(max(e for _, _, e, _ in phase) - min(b for _, b, _, _ in phase) for phase in done),
+            sum(c for phase in done for _, _, _, c in phase),
+        )
     return out
 
 
@@ -263,12 +286,15 @@ def eval_rates(cfg: BenchConfig) -> list[Row]:
             steps[n] += int(lengths.sum())
     note = f"{cfg.eval_envs} envs x {cfg.eval_episodes} episodes"
     # Forked children's CPU time is not this process's: evaluation rows give wall time.
-    return [Row(name, steps[n] / seconds[n], steps[n], seconds[n], note=note)
-            for n, (name, _, _) in enumerate(evaluators)]
+    return [
+        Row(name, steps[n] / seconds[n], steps[n], seconds[n], note=note)
+        for n, (name, _, _) in enumerate(evaluators)
+    ]
 
 
-def _row(name: str, steps: int, seconds: float, cpu: float, processes: int = 1,
-         note: str = "") -> Row:
+def _row(
+    name: str, steps: int, seconds: float, cpu: float, processes: int = 1, note: str = ""
+) -> Row:
     return Row(name, steps / seconds, steps, seconds, processes, note, cpu)
 
 
@@ -277,12 +303,18 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     say = progress or (lambda _msg: None)
     torch.set_num_threads(1)
     say("setting up the single-process rows")
-    names = {"env": "raw env (random actions)", "plain": "plain PyTorch DDQN (learners/dqn.py)",
-             "sb3": "SB3 DQN train_freq=1 gradient_steps=1", "fast": "fast-dqn, 1 run",
-             "sb3-dqn": "sb3-dqn (learners/sb3.py, defaults)",
-             "sb3-ppo": "sb3-ppo (learners/sb3.py, defaults)"}
-    steppers: dict[str, Stepper] = {"env": _random_env(cfg, cfg.seed),
-                                    "plain": _learner(DoubleDQN, cfg)}
+    names = {
+        "env": "raw env (random actions)",
+        "plain": "plain PyTorch DDQN (learners/dqn.py)",
+        "sb3": "SB3 DQN train_freq=1 gradient_steps=1",
+        "fast": "fast-dqn, 1 run",
+        "sb3-dqn": "sb3-dqn (learners/sb3.py, defaults)",
+        "sb3-ppo": "sb3-ppo (learners/sb3.py, defaults)",
+    }
+    steppers: dict[str, Stepper] = {
+        "env": _random_env(cfg, cfg.seed),
+        "plain": _learner(DoubleDQN, cfg),
+    }
     sb3 = _sb3(cfg) if cfg.sb3 else None
     if sb3 is not None:
         from acl_llm.learners.sb3 import SB3DQN, SB3PPO
@@ -297,9 +329,15 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     say(f"{workers} processes: raw env and {cfg.runs} batched runs, interleaved")
     par = parallel_rates(cfg)
     env_par = _row(f"raw env, {workers} processes", *par["env"], processes=workers)
-    rows += [env_par, _row(f"fast-dqn, {cfg.runs} runs batched", *par["fast"],
-                           processes=workers,
-                           note=f"{workers} processes x {cfg.runs // workers} runs, aggregate")]
+    rows += [
+        env_par,
+        _row(
+            f"fast-dqn, {cfg.runs} runs batched",
+            *par["fast"],
+            processes=workers,
+            note=f"{workers} processes x {cfg.runs // workers} runs, aggregate",
+        ),
+    ]
     say("evaluation")
     evals = eval_rates(cfg)
     plain = rows[1].rate
@@ -320,9 +358,11 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
 
 def format_table(rows: list[Row]) -> str:
     """A Markdown table of the rows."""
-    lines = ["| what | steps/s | x SB3 | x plain PyTorch | of raw env (same cores) | "
-             "steps per CPU-s | x SB3 per CPU-s | notes |",
-             "|---|---:|---:|---:|---:|---:|---:|---|"]
+    lines = [
+        "| what | steps/s | x SB3 | x plain PyTorch | of raw env (same cores) | "
+        "steps per CPU-s | x SB3 per CPU-s | notes |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
     evals = [r for r in rows if r.name.startswith("eval")]
     for r in rows:
         if r in evals:
@@ -330,18 +370,28 @@ def format_table(rows: list[Row]) -> str:
         sb3 = f"{r.ratios['x SB3']:.1f}" if "x SB3" in r.ratios else "-"
         cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
         sb3_cpu = f"{r.ratios['x SB3 per CPU-s']:.1f}" if "x SB3 per CPU-s" in r.ratios else "-"
-        lines.append(f"| {r.name} | {r.rate:,.0f} | {sb3} | {r.ratios['x plain']:.1f} | "
-                     f"{100 * r.ratios['of raw env']:.0f} % | {cpu} | {sb3_cpu} | {r.note} |")
-    lines += ["", "| evaluation | env steps/s | x one-at-a-time (same policy) | "
-              "x one-at-a-time (torch policy) | notes |", "|---|---:|---:|---:|---|"]
+        lines.append(
+            f"| {r.name} | {r.rate:,.0f} | {sb3} | {r.ratios['x plain']:.1f} | "
+            f"{100 * r.ratios['of raw env']:.0f} % | {cpu} | {sb3_cpu} | {r.note} |"
+        )
+    lines += [
+        "",
+        "| evaluation | env steps/s | x one-at-a-time (same policy) | "
+        "x one-at-a-time (torch policy) | notes |",
+        "|---|---:|---:|---:|---|",
+    ]
     for r in evals:
-        lines.append(f"| {r.name.removeprefix('eval: ')} | {r.rate:,.0f} | "
-                     f"{r.ratios['x sequential']:.2f} | {r.ratios['x sequential torch']:.2f} | "
-                     f"{r.note} |")
+        lines.append(
+            f"| {r.name.removeprefix('eval: ')} | {r.rate:,.0f} | "
+            f"{r.ratios['x sequential']:.2f} | {r.ratios['x sequential torch']:.2f} | "
+            f"{r.note} |"
+        )
     return "\n".join(lines)
 
 
 def rows_json(rows: list[Row], cfg: BenchConfig) -> dict[str, Any]:
-    return {"config": cfg.model_dump(),
-            "rows": [{**asdict(r), "cpu_rate": r.cpu_rate} for r in rows],
-            "cpu_count": multiprocessing.cpu_count()}
+    return {
+        "config": cfg.model_dump(),
+        "rows": [{**asdict(r), "cpu_rate": r.cpu_rate} for r in rows],
+        "cpu_count": multiprocessing.cpu_count(),
+    }

@@ -51,8 +51,7 @@ class RecordingEnv(gym.Wrapper):
         return self.env.step(action)
 
     def snapshot(self) -> dict[str, Any]:
-        return {"seed": self.seed, "reset_state": self._reset_state,
-                "actions": list(self._actions)}
+        return {"seed": self.seed, "reset_state": self._reset_state, "actions": list(self._actions)}
 
     @classmethod
     def rebuild(cls, make: Callable[[int], gym.Env], snapshot: dict[str, Any]) -> RecordingEnv:
@@ -80,8 +79,9 @@ class CheckpointWriteError(RuntimeError):
     """A checkpoint could not be written; its partial files are gone, the last good
     checkpoint is kept."""
 
-    def __init__(self, folder: Path, tmp: Path, exc: BaseException,
-                 resume_dir: Path | None) -> None:
+    def __init__(
+        self, folder: Path, tmp: Path, exc: BaseException, resume_dir: Path | None
+    ) -> None:
         if getattr(exc, "errno", None) == errno.ENOSPC or _full(folder):
             cause = "no space left on device"
         else:
@@ -90,10 +90,15 @@ class CheckpointWriteError(RuntimeError):
         if latest(folder) is not None:
             step = json.loads((folder / POINTER).read_text())["step"]
             kept = f"the last good checkpoint (step {step}) is kept"
-        then = f"; then continue with: runner resume {shlex.quote(str(resume_dir))}" \
-            if resume_dir is not None else ""
-        super().__init__(f"checkpoint {tmp} could not be written: {cause}; it was removed and "
-                         f"{kept}. Free some space{then}")
+        then = (
+            f"; then continue with: runner resume {shlex.quote(str(resume_dir))}"
+            if resume_dir is not None
+            else ""
+        )
+        super().__init__(
+            f"checkpoint {tmp} could not be written: {cause}; it was removed and "
+            f"{kept}. Free some space{then}"
+        )
 
 
 def _full(folder: Path) -> bool:
@@ -103,8 +108,13 @@ def _full(folder: Path) -> bool:
         return False
 
 
-def save(folder: Path, step: int, run_state: dict[str, Any],
-         write_learner: Callable[[Path], None], resume_dir: Path | None = None) -> Path:
+def save(
+    folder: Path,
+    step: int,
+    run_state: dict[str, Any],
+    write_learner: Callable[[Path], None],
+    resume_dir: Path | None = None,
+) -> Path:
     """Write a complete checkpoint for ``step`` and point ``latest.json`` at it; on
     failure remove what was written and raise `CheckpointWriteError` (``resume_dir``:
     the run directory its message tells to resume)."""

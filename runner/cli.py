@@ -44,7 +44,6 @@ from .registry import LEARNERS
 log = logging.getLogger("acl_llm")
 
 
-
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="paper-50k", help=f"one of {', '.join(PRESETS)}")
     p.add_argument("--out", type=Path, required=True, help="run directory to write")
@@ -59,13 +58,24 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-envs", type=int)
     p.add_argument("--test-episodes", type=int)
     p.add_argument("--test-seed", type=int)
-    p.add_argument("--default-env-episodes", type=int,
-                   help="also evaluate on the family's default environment (0: not)")
-    p.add_argument("--checkpoint-every", type=int,
-                   help="checkpoint every N steps too (always at environment switches)")
+    p.add_argument(
+        "--default-env-episodes",
+        type=int,
+        help="also evaluate on the family's default environment (0: not)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        help="checkpoint every N steps too (always at environment switches)",
+    )
     p.add_argument("--learner", help=f"{names(LEARNERS)} (default fast-dqn)")
-    p.add_argument("--learner-option", action="append", default=[], metavar="KEY=JSON",
-                   help="a learner hyperparameter, e.g. learning_rate=0.0005 (repeatable)")
+    p.add_argument(
+        "--learner-option",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="a learner hyperparameter, e.g. learning_rate=0.0005 (repeatable)",
+    )
     p.epilog = "Run settings left unset (--seed to --learner) take the --preset's values."
     _add_process(p)
 
@@ -82,34 +92,58 @@ def parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
     _add_common(c)
     c.add_argument("--teacher", default="rules", help=f"teacher of Model 1: {names(TEACHERS)}")
-    c.add_argument("--teacher-option", action="append", default=[], metavar="KEY=JSON",
-                   help="a teacher setting, e.g. harder_step=0.2 (repeatable)")
-    c.add_argument("--baseline", default="random", help="Model 2: random (Model 1's "
-                   "environments in random order) or a teacher")
+    c.add_argument(
+        "--teacher-option",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="a teacher setting, e.g. harder_step=0.2 (repeatable)",
+    )
+    c.add_argument(
+        "--baseline",
+        default="random",
+        help="Model 2: random (Model 1's environments in random order) or a teacher",
+    )
     c.add_argument("--baseline-budget", choices=["same", "fixed"])
     c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
     add_llm_flags(c)
-    c.add_argument("--seeds", help="several seeds trained together, e.g. 0-4 or 1,3,7: "
-                   "OUT/seed-S/ per seed, OUT/summary.json with 95 %% intervals")
+    c.add_argument(
+        "--seeds",
+        help="several seeds trained together, e.g. 0-4 or 1,3,7: "
+        "OUT/seed-S/ per seed, OUT/summary.json with 95 %% intervals",
+    )
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
     t = sub.add_parser("train", help="train one model on one fixed environment")
     _add_common(t)
     add_train_params(t)
     t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
-    c.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON",
-                   help="a setting of a teacher used as --baseline (repeatable)")
+    c.add_argument(
+        "--baseline-option",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="a setting of a teacher used as --baseline (repeatable)",
+    )
     s = sub.add_parser("study", help="every teacher against the baseline, over several seeds")
     _add_common(s)
     s.add_argument("--teachers", required=True, help="comma-separated teacher names")
     s.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,7 (default 0-4)")
     s.add_argument("--baseline", default="random")
     s.add_argument("--baseline-budget", choices=["same", "fixed"])
-    s.add_argument("--teacher-option", action="append", default=[], metavar="TEACHER.KEY=JSON",
-                   help="a setting of one teacher, e.g. alp-gmm.fit_every=100 (repeatable)")
+    s.add_argument(
+        "--teacher-option",
+        action="append",
+        default=[],
+        metavar="TEACHER.KEY=JSON",
+        help="a setting of one teacher, e.g. alp-gmm.fit_every=100 (repeatable)",
+    )
     s.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
-    s.add_argument("--workers", type=int, default=1,
-                   help="processes; the seeds of a teacher train together (default 1: in "
-                   "this process)")
+    s.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes; the seeds of a teacher train together (default 1: in this process)",
+    )
     _add_sweep(sub)
     studyfiles.add_parser(sub)
     b = sub.add_parser("bench", help="training and evaluation speed, side by side")
@@ -150,12 +184,21 @@ def _add_sweep(sub: Any) -> None:
     grid.add_argument("--baseline", help="'random' (default) or a teacher")
     grid.add_argument("--presets", help="comma-separated presets (default paper-50k)")
     grid.add_argument("--seeds", help="e.g. 0-9 or 0,3,7 (default 0-4)")
-    grid.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
-                      help="a config value of every cell, e.g. dqn.eval_every=500 (repeatable)")
-    grid.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
-                      help="one more axis: each value a cell, e.g. steps_per_env=500,1000")
-    grid.add_argument("--teacher-option", action="append", default=[],
-                      metavar="TEACHER.KEY=JSON")
+    grid.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="a config value of every cell, e.g. dqn.eval_every=500 (repeatable)",
+    )
+    grid.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="one more axis: each value a cell, e.g. steps_per_env=500,1000",
+    )
+    grid.add_argument("--teacher-option", action="append", default=[], metavar="TEACHER.KEY=JSON")
     grid.add_argument("--baseline-option", action="append", default=[], metavar="KEY=JSON")
     ex = w.add_argument_group("where cells run (overrides the spec's [executor] table)")
     ex.add_argument("--executor", choices=["local", "ray"])
@@ -183,9 +226,20 @@ def _options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, 
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    keys = ["seed", "env", "steps_per_env", "n_envs", "total_steps", "eval_episodes",
-            "test_envs", "test_episodes", "test_seed", "checkpoint_every", "learner",
-            "default_env_episodes"]
+    keys = [
+        "seed",
+        "env",
+        "steps_per_env",
+        "n_envs",
+        "total_steps",
+        "eval_episodes",
+        "test_envs",
+        "test_episodes",
+        "test_seed",
+        "checkpoint_every",
+        "learner",
+        "default_env_episodes",
+    ]
     values = {k: getattr(args, k) for k in keys}
     if args.eval_every is not None:
         values["dqn"] = {"eval_every": args.eval_every}
@@ -200,27 +254,41 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.curriculum is not None:
         options["curriculum"] = str(args.curriculum)
     options.update(llm_options(args))
-    overrides.update(teacher=args.teacher, teacher_options=options, baseline=args.baseline,
-                     baseline_budget=args.baseline_budget,
-                     baseline_options=_options(args.baseline_option))
+    overrides.update(
+        teacher=args.teacher,
+        teacher_options=options,
+        baseline=args.baseline,
+        baseline_budget=args.baseline_budget,
+        baseline_options=_options(args.baseline_option),
+    )
     config = resolve(args.preset, overrides)
     if args.seeds is not None:
         return _compare_seeds(args, config)
     out = rundir.prepare(args.out, force=args.force)
     with GracefulStop() as stop:
-        summary = compare(config, out, quiet=args.quiet, stop_requested=stop.requested,
-                          eval_workers=os.cpu_count() or 1)
+        summary = compare(
+            config,
+            out,
+            quiet=args.quiet,
+            stop_requested=stop.requested,
+            eval_workers=os.cpu_count() or 1,
+        )
     _print_summary(config, summary, out)
     return 0
 
 
 def _print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
-    print(f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
-          f"{teacher_warnings.delta_text(summary)}", *filter(None, map(
-              report.llm_line, (summary["model1"], summary["model2"]))), sep="  ")
-    print("teacher wait: " + ", ".join(f"{m} {summary[m].get('teacher_wait_s', 0):.1f} s"
-                                       for m in report.MODELS))
+    print(
+        f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
+        f"{teacher_warnings.delta_text(summary)}",
+        *filter(None, map(report.llm_line, (summary["model1"], summary["model2"]))),
+        sep="  ",
+    )
+    print(
+        "teacher wait: "
+        + ", ".join(f"{m} {summary[m].get('teacher_wait_s', 0):.1f} s" for m in report.MODELS)
+    )
     print(f"report: {out / 'report.md'}")
     teacher_warnings.print_warnings(summary)
 
@@ -240,9 +308,14 @@ def cmd_resume(args: argparse.Namespace) -> int:
         return 0
     rundir.prepare(run_dir, force=True)  # writable, before any training
     with GracefulStop() as stop:
-        summary = compare(config, run_dir, quiet=args.quiet, resume=True,
-                          stop_requested=stop.requested,
-                          eval_workers=os.cpu_count() or 1)
+        summary = compare(
+            config,
+            run_dir,
+            quiet=args.quiet,
+            resume=True,
+            stop_requested=stop.requested,
+            eval_workers=os.cpu_count() or 1,
+        )
     _print_summary(config, summary, run_dir)
     return 0
 
@@ -299,10 +372,18 @@ def cmd_train(args: argparse.Namespace) -> int:
     params = fixed_params(args, base.env)
     steps = args.steps or base.steps_per_env
     stage = {"params": params, "steps": steps}
-    config = resolve(args.preset, {**overrides, "teacher": "replay", "baseline": "none",
-                                   "teacher_options": {"stages": [stage]},
-                                   "steps_per_env": min(steps, base.steps_per_env),
-                                   "total_steps": steps, "n_envs": 1})
+    config = resolve(
+        args.preset,
+        {
+            **overrides,
+            "teacher": "replay",
+            "baseline": "none",
+            "teacher_options": {"stages": [stage]},
+            "steps_per_env": min(steps, base.steps_per_env),
+            "total_steps": steps,
+            "n_envs": 1,
+        },
+    )
     out = rundir.prepare(args.out, force=args.force)
     family = get_family(config.env)
     teacher = build_teacher(family, "replay", config.teacher_options, config.seeds()["teacher"])
@@ -319,8 +400,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     config = _run_config(run_dir)
-    updates = {k: v for k, v in (("test_envs", args.test_envs),
-                                 ("test_episodes", args.test_episodes)) if v is not None}
+    updates = {
+        k: v
+        for k, v in (("test_envs", args.test_envs), ("test_episodes", args.test_episodes))
+        if v is not None
+    }
     config = config.model_copy(update=updates)
     out = args.out or run_dir
     refuse_unfinished(run_dir)
@@ -341,8 +425,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         evaluate_model(config, family, learner, Path(out) / name, os.cpu_count() or 1)
     if models != ["."]:
         summary = report.summarize(Path(out))
-        print(json.dumps({k: v for k, v in summary.items() if k != "model1" and k != "model2"}
-                         | {m: summary[m]["mean_return"] for m in models}))
+        print(
+            json.dumps(
+                {k: v for k, v in summary.items() if k != "model1" and k != "model2"}
+                | {m: summary[m]["mean_return"] for m in models}
+            )
+        )
     return 0
 
 
@@ -357,13 +445,24 @@ def cmd_study(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in _overrides(args).items() if k != "seed" and v is not None}
     if args.baseline_budget is not None:
         overrides["baseline_budget"] = args.baseline_budget
-    study = StudyConfig(preset=args.preset, teachers=_names(args.teachers),
-                        baseline=args.baseline, seeds=parse_seeds(args.seeds),
-                        overrides=overrides, teacher_options=_teacher_options(args.teacher_option),
-                        baseline_options=_options(args.baseline_option))
+    study = StudyConfig(
+        preset=args.preset,
+        teachers=_names(args.teachers),
+        baseline=args.baseline,
+        seeds=parse_seeds(args.seeds),
+        overrides=overrides,
+        teacher_options=_teacher_options(args.teacher_option),
+        baseline_options=_options(args.baseline_option),
+    )
     backend = batched_backend(args.workers)  # seeds of one teacher train together
-    result = run_study(study, args.out, backend=backend, force=args.force, quiet=args.quiet,
-                       command="runner " + shlex.join(args.argv))
+    result = run_study(
+        study,
+        args.out,
+        backend=backend,
+        force=args.force,
+        quiet=args.quiet,
+        command="runner " + shlex.join(args.argv),
+    )
     for g in result["groups"]:
         print(aggregate.group_line(g))
     print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
@@ -392,18 +491,27 @@ def _vary(pairs: Sequence[str]) -> dict[str, list[Any]]:
         if not sep or not key:
             raise UsageError(f"--vary {pair!r}: expected KEY=V1,V2 or KEY=[JSON, ...]")
         whole = _options([pair], "--vary")[key]
-        out[key] = whole if isinstance(whole, list) else [
-            _options([f"v={item}"], "--vary")["v"] for item in value.split(",")]
+        out[key] = (
+            whole
+            if isinstance(whole, list)
+            else [_options([f"v={item}"], "--vary")["v"] for item in value.split(",")]
+        )
     return out
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import ExecutorSpec, SweepGrid, load_spec, run_sweep
 
-    grid_flags = {"--teachers": args.teachers, "--baseline": args.baseline,
-                  "--presets": args.presets, "--seeds": args.seeds, "--set": args.set,
-                  "--vary": args.vary, "--teacher-option": args.teacher_option,
-                  "--baseline-option": args.baseline_option}
+    grid_flags = {
+        "--teachers": args.teachers,
+        "--baseline": args.baseline,
+        "--presets": args.presets,
+        "--seeds": args.seeds,
+        "--set": args.set,
+        "--vary": args.vary,
+        "--teacher-option": args.teacher_option,
+        "--baseline-option": args.baseline_option,
+    }
     executor: dict[str, Any] = {}
     if args.spec is not None:
         given = [flag for flag, value in grid_flags.items() if value]
@@ -414,26 +522,43 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if not args.teachers:
             raise UsageError("runner sweep needs --teachers (or --spec FILE)")
         values: dict[str, Any] = {
-            "teachers": _names(args.teachers), "set": _options(args.set, "--set"),
-            "vary": _vary(args.vary), "teacher_options": _teacher_options(args.teacher_option),
-            "baseline_options": _options(args.baseline_option, "--baseline-option")}
+            "teachers": _names(args.teachers),
+            "set": _options(args.set, "--set"),
+            "vary": _vary(args.vary),
+            "teacher_options": _teacher_options(args.teacher_option),
+            "baseline_options": _options(args.baseline_option, "--baseline-option"),
+        }
         for key in ("baseline", "seeds"):
             if getattr(args, key) is not None:
                 values[key] = getattr(args, key)
         if args.presets is not None:
             values["presets"] = _names(args.presets)
         grid = SweepGrid.model_validate(values)
-    flags = {"kind": args.executor, "workers": args.workers, "threads": args.threads,
-             "address": args.address, "num_cpus": args.num_cpus,
-             "max_retries": args.max_retries}
-    spec = ExecutorSpec.model_validate({**executor, **{k: v for k, v in flags.items()
-                                                        if v is not None}})
-    result = run_sweep(grid, spec, args.out, force=args.force, quiet=args.quiet,
-                       command="runner " + shlex.join(args.argv))
+    flags = {
+        "kind": args.executor,
+        "workers": args.workers,
+        "threads": args.threads,
+        "address": args.address,
+        "num_cpus": args.num_cpus,
+        "max_retries": args.max_retries,
+    }
+    spec = ExecutorSpec.model_validate(
+        {**executor, **{k: v for k, v in flags.items() if v is not None}}
+    )
+    result = run_sweep(
+        grid,
+        spec,
+        args.out,
+        force=args.force,
+        quiet=args.quiet,
+        command="runner " + shlex.join(args.argv),
+    )
     for g in result["groups"]:
         print(aggregate.group_line(g))
-    print(f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
-          f"failed {len(result['failed'])}; report: {args.out / 'study.md'}")
+    print(
+        f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
+        f"failed {len(result['failed'])}; report: {args.out / 'study.md'}"
+    )
     for failure in result["failed"]:
         print(f"failed: {failure['run']}: {failure['error']}")
     return 1 if result["failed"] else 0
@@ -456,24 +581,44 @@ def cmd_bench(args: argparse.Namespace) -> int:
     print(format_table(rows))
     memory = BatchReplay(1, 1_000_000, 8).nbytes / 1e6
     print(f"\nreplay memory, 1M LunarLander transitions preallocated: {memory:.0f} MB")
-    print(f"{os.cpu_count()} CPUs; load average before / after: {load[0]:.2f} / "
-          f"{os.getloadavg()[0]:.2f}")
+    print(
+        f"{os.cpu_count()} CPUs; load average before / after: {load[0]:.2f} / "
+        f"{os.getloadavg()[0]:.2f}"
+    )
     if args.json is not None:
-        rundir.write_json(args.json, {**rows_json(rows, config), "replay_1m_mb": memory,
-                                      "load_before": load[0], "load_after": os.getloadavg()[0]})
+        rundir.write_json(
+            args.json,
+            {
+                **rows_json(rows, config),
+                "replay_1m_mb": memory,
+                "load_before": load[0],
+                "load_after": os.getloadavg()[0],
+            },
+        )
     return 0
 
 
-COMMANDS = {"compare": cmd_compare, "train": cmd_train, "evaluate": cmd_evaluate,
-            "study": cmd_study, "resume": cmd_resume, "sweep": cmd_sweep, "bench": cmd_bench,
-            "list": cmd_list, "probe": probe.cmd_probe, "study-files": studyfiles.cmd_study_files}
+COMMANDS = {
+    "compare": cmd_compare,
+    "train": cmd_train,
+    "evaluate": cmd_evaluate,
+    "study": cmd_study,
+    "resume": cmd_resume,
+    "sweep": cmd_sweep,
+    "bench": cmd_bench,
+    "list": cmd_list,
+    "probe": probe.cmd_probe,
+    "study-files": studyfiles.cmd_study_files,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.WARNING if args.quiet else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
     started = time.perf_counter()

@@ -96,8 +96,9 @@ def train_model(
     With ``resume``, a finished model is loaded instead of trained, and an unfinished
     one continues from its last checkpoint (``out/checkpoint/``), if it has one.
     """
-    return train_models([config], family, [spec], [out], quiet=quiet, resume=resume,
-                        stop_requested=stop_requested)[0]
+    return train_models(
+        [config], family, [spec], [out], quiet=quiet, resume=resume, stop_requested=stop_requested
+    )[0]
 
 
 def train_models(
@@ -122,38 +123,54 @@ def train_models(
             learner = _new_learner(config, family)
             learner.load(out / "model.pt")
             done = rundir.read_json(out / DONE)
-            results[i] = TrainedModel(learner, rundir.read_json(out / "curriculum.json"),
-                                      done["decisions"], done["teacher_summary"])
+            results[i] = TrainedModel(
+                learner,
+                rundir.read_json(out / "curriculum.json"),
+                done["decisions"],
+                done["teacher_summary"],
+            )
         else:
             todo.append(i)
     if todo:
         probe = family.make(family.default(), 0)
         learners = make_learners([configs[i] for i in todo], probe)
         probe.close()
-        runs = [_new_run(configs[i], family, specs[i], outs[i], learner, resume,
-                         stop_requested) for i, learner in zip(todo, learners, strict=True)]
+        runs = [
+            _new_run(configs[i], family, specs[i], outs[i], learner, resume, stop_requested)
+            for i, learner in zip(todo, learners, strict=True)
+        ]
         label = specs[todo[0]].label if len({specs[i].label for i in todo}) == 1 else "runs"
         desc = f"{specs[todo[0]].name} ({label})" + (f" x {len(todo)}" if len(todo) > 1 else "")
         waits = progress.train_watched(
-            runs, [specs[i] for i in todo], [outs[i] for i in todo],
-            [configs[i].model_dump(mode="json") for i in todo], desc=desc, quiet=quiet,
-            resume=resume, total=sum(specs[i].total_steps for i in todo))
+            runs,
+            [specs[i] for i in todo],
+            [outs[i] for i in todo],
+            [configs[i].model_dump(mode="json") for i in todo],
+            desc=desc,
+            quiet=quiet,
+            resume=resume,
+            total=sum(specs[i].total_steps for i in todo),
+        )
         for i, run, wait in zip(todo, runs, waits, strict=True):
-            results[i] = _finish_run(specs[i], run, outs[i],
-                                     {"teacher_wait_s": round(wait, 3)})
+            results[i] = _finish_run(specs[i], run, outs[i], {"teacher_wait_s": round(wait, 3)})
     return results  # type: ignore[return-value]
 
 
-def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
-             learner: Learner, resume: bool,
-             stop_requested: Callable[[], bool] | None) -> CurriculumRun:
+def _new_run(
+    config: RunConfig,
+    family: EnvFamily,
+    spec: ModelSpec,
+    out: Path,
+    learner: Learner,
+    resume: bool,
+    stop_requested: Callable[[], bool] | None,
+) -> CurriculumRun:
     """One model's run: checkpoints wired, restored from the last one with ``resume``;
     its metrics.jsonl holds the rows so far."""
     out.mkdir(parents=True, exist_ok=True)
     validation, validation_seed = [], 0
     if spec.validation or spec.teacher.decides == "episode":
-        validation, validation_seed = validation_set(family, config.eval_episodes,
-                                                     config.test_seed)
+        validation, validation_seed = validation_set(family, config.eval_episodes, config.test_seed)
     spec.teacher.run_dir = out
     run = CurriculumRun(
         family=family,
@@ -173,9 +190,13 @@ def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
     folder = out / "checkpoint"
 
     def save_checkpoint(r: CurriculumRun) -> None:
-        checkpoint.save(folder, r.learner.step, r.state_dict(),
-                        lambda path: r.learner.save(path, include_memory=True),
-                        out.parent if out.name in report.MODELS else None)
+        checkpoint.save(
+            folder,
+            r.learner.step,
+            r.state_dict(),
+            lambda path: r.learner.save(path, include_memory=True),
+            out.parent if out.name in report.MODELS else None,
+        )
 
     run.on_checkpoint = save_checkpoint
     metrics = out / "metrics.jsonl"
@@ -189,8 +210,9 @@ def _new_run(config: RunConfig, family: EnvFamily, spec: ModelSpec, out: Path,
     return run
 
 
-def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path,
-                figures: dict[str, Any]) -> TrainedModel:
+def _finish_run(
+    spec: ModelSpec, run: CurriculumRun, out: Path, figures: dict[str, Any]
+) -> TrainedModel:
     """Write a trained model's files, done.json last; drop its checkpoints. ``figures``
     (the teacher wait) join the teacher's own in the summary."""
     rundir.write_json(out / "curriculum.json", [s.to_json() for s in run.curriculum])
@@ -199,16 +221,28 @@ def _finish_run(spec: ModelSpec, run: CurriculumRun, out: Path,
     except TypeError as exc:  # a teacher whose state is not JSON: the run stands without it
         log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
     run.learner.save(out / "model.pt")
-    result = TrainedModel(run.learner, [s.to_json() for s in run.curriculum], run.decisions,
-                          {**spec.teacher.summary(), **figures})
-    rundir.write_json(out / DONE, {"decisions": result.decisions,
-                                   "teacher_summary": result.teacher_summary})
+    result = TrainedModel(
+        run.learner,
+        [s.to_json() for s in run.curriculum],
+        run.decisions,
+        {**spec.teacher.summary(), **figures},
+    )
+    rundir.write_json(
+        out / DONE, {"decisions": result.decisions, "teacher_summary": result.teacher_summary}
+    )
     shutil.rmtree(out / "checkpoint", ignore_errors=True)
     return result
 
 
-def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: Path,
-                   workers: int = 1, *, resume: bool = False) -> bool:
+def evaluate_model(
+    config: RunConfig,
+    family: EnvFamily,
+    learner: Learner,
+    out: Path,
+    workers: int = 1,
+    *,
+    resume: bool = False,
+) -> bool:
     """Evaluate on the test set (over ``workers`` processes) and write eval.json.
 
     With ``config.default_env_episodes``, also on the family's default environment:
@@ -218,13 +252,19 @@ def evaluate_model(config: RunConfig, family: EnvFamily, learner: Learner, out: 
     wrote = not (resume and (out / "eval.json").exists())
     if wrote:
         test_set = family.test_set(config.test_envs, config.test_seed)
-        results = evaluate_test_set(family, learner.act, test_set, config.test_episodes,
-                                    config.test_seed, workers)
+        results = evaluate_test_set(
+            family, learner.act, test_set, config.test_episodes, config.test_seed, workers
+        )
         rundir.write_json(out / "eval.json", results)
     if config.default_env_episodes and not (resume and (out / report.EVAL_DEFAULT).exists()):
-        (record,) = evaluate_test_set(family, learner.act, [family.default()],
-                                      config.default_env_episodes,
-                                      default_env_seed(config.test_seed), workers)
+        (record,) = evaluate_test_set(
+            family,
+            learner.act,
+            [family.default()],
+            config.default_env_episodes,
+            default_env_seed(config.test_seed),
+            workers,
+        )
         rundir.write_json(out / report.EVAL_DEFAULT, record)
     return wrote
 
@@ -251,8 +291,14 @@ def compare(
     asking for model ``local`` gets the embedded LLM, served for the length of the run.
     The test set is evaluated over ``eval_workers`` processes (same results).
     """
-    return compare_many([config], [out], quiet=quiet, resume=resume,
-                        stop_requested=stop_requested, eval_workers=eval_workers)[0]
+    return compare_many(
+        [config],
+        [out],
+        quiet=quiet,
+        resume=resume,
+        stop_requested=stop_requested,
+        eval_workers=eval_workers,
+    )[0]
 
 
 def compare_many(
@@ -274,9 +320,13 @@ def compare_many(
     if len({c.env for c in configs}) != 1:
         raise UsageError("runs compared together must share one env family")
     family = get_family(configs[0].env)
-    local = [(uses_local_model(c.teacher, c.teacher_options),
-              c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options))
-             for c in configs]
+    local = [
+        (
+            uses_local_model(c.teacher, c.teacher_options),
+            c.baseline != "random" and uses_local_model(c.baseline, c.baseline_options),
+        )
+        for c in configs
+    ]
     wanted = []  # the settings of every teacher asking for the local server
     for c, (local1, local2) in zip(configs, local, strict=True):
         wanted += [get_teacher(c.teacher).Config.model_validate(c.teacher_options)] * local1
@@ -290,18 +340,24 @@ def compare_many(
         # Model 1's teachers ask at once, then Model 2's: how many may queue at the server
         sharers = max(1, *(sum(column) for column in zip(*local, strict=True)))
         for config, (local1, local2) in zip(configs, local, strict=True):
-            options1 = server.options(config.teacher_options, sharers) if local1 else \
-                config.teacher_options
-            options2.append(server.options(config.baseline_options, sharers) if local2
-                            else config.baseline_options)
-            teacher1 = build_teacher(family, config.teacher, options1,
-                                     config.seeds()["teacher"])
+            options1 = (
+                server.options(config.teacher_options, sharers)
+                if local1
+                else config.teacher_options
+            )
+            options2.append(
+                server.options(config.baseline_options, sharers)
+                if local2
+                else config.baseline_options
+            )
+            teacher1 = build_teacher(family, config.teacher, options1, config.seeds()["teacher"])
             if config.baseline != "random":
                 get_teacher(config.baseline)  # unknown names fail before anything is written
             elif config.baseline_budget == "fixed" and teacher1.decides == "episode":
                 raise UsageError(
                     f"baseline_budget 'fixed' gives P_feedback steps to each of Model 1's "
-                    f"environments; {config.teacher} changes them every episode: use 'same'")
+                    f"environments; {config.teacher} changes them every episode: use 'same'"
+                )
             teachers1.append(teacher1)
         if not resume:  # validated: held before the first file is written
             for out in outs:
@@ -311,37 +367,68 @@ def compare_many(
                 rundir.write_json(out / "config.json", _config_record(config, server))
         server.settle(outs[0])
         opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
-        specs1 = [ModelSpec("model1", c.teacher, t, c.n_envs, c.total_steps)
-                  for c, t in zip(configs, teachers1, strict=True)]
+        specs1 = [
+            ModelSpec("model1", c.teacher, t, c.n_envs, c.total_steps)
+            for c, t in zip(configs, teachers1, strict=True)
+        ]
         models1 = train_models(configs, family, specs1, [o / "model1" for o in outs], **opts)
-        specs2 = [_baseline_spec(c, family, t, m.curriculum, o)
-                  for c, t, m, o in zip(configs, teachers1, models1, options2, strict=True)]
+        specs2 = [
+            _baseline_spec(c, family, t, m.curriculum, o)
+            for c, t, m, o in zip(configs, teachers1, models1, options2, strict=True)
+        ]
         models2 = train_models(configs, family, specs2, [o / "model2" for o in outs], **opts)
     summaries = []
     for config, out, spec1, spec2, model1, model2 in zip(
         configs, outs, specs1, specs2, models1, models2, strict=True
     ):
-        evaluated = [name for model, name in ((model1, "model1"), (model2, "model2"))
-                     if evaluate_model(config, family, model.learner, out / name,
-                                       eval_workers, resume=resume)]
+        evaluated = [
+            name
+            for model, name in ((model1, "model1"), (model2, "model2"))
+            if evaluate_model(
+                config, family, model.learner, out / name, eval_workers, resume=resume
+            )
+        ]
         extra = {
-            "model1": {"teacher": config.teacher, "decisions": model1.decisions,
-                       **model1.teacher_summary},
-            "model2": {"teacher": spec2.label, "decisions": model2.decisions,
-                       **model2.teacher_summary},
+            "model1": {
+                "teacher": config.teacher,
+                "decisions": model1.decisions,
+                **model1.teacher_summary,
+            },
+            "model2": {
+                "teacher": spec2.label,
+                "decisions": model2.decisions,
+                **model2.teacher_summary,
+            },
         }
         notes = teacher_warnings.run_notes(
-            config.steps_per_env, config.baseline, config.baseline_budget,
-            [("model1", spec1.label, spec1.teacher.decides, model1.curriculum,
-              model1.teacher_summary),
-             ("model2", spec2.label, spec2.teacher.decides, model2.curriculum,
-              model2.teacher_summary)])
+            config.steps_per_env,
+            config.baseline,
+            config.baseline_budget,
+            [
+                (
+                    "model1",
+                    spec1.label,
+                    spec1.teacher.decides,
+                    model1.curriculum,
+                    model1.teacher_summary,
+                ),
+                (
+                    "model2",
+                    spec2.label,
+                    spec2.teacher.decides,
+                    model2.curriculum,
+                    model2.teacher_summary,
+                ),
+            ],
+        )
         summary = report.summarize(out, extra, notes)
-        tensorboard.log_test(out, summary, evaluated, {"model1": model1.learner.step,
-                                                      "model2": model2.learner.step})
+        tensorboard.log_test(
+            out, summary, evaluated, {"model1": model1.learner.step, "model2": model2.learner.step}
+        )
         labels = {"model1": spec1.label, "model2": spec2.label}
-        report.write_report(out, config.model_dump(), summary, labels,
-                            wall_seconds=time.perf_counter() - started)
+        report.write_report(
+            out, config.model_dump(), summary, labels, wall_seconds=time.perf_counter() - started
+        )
         summaries.append(summary)
     return summaries
 
@@ -357,19 +444,29 @@ def _config_record(config: RunConfig, server: local_llm.Serving) -> dict[str, An
     return {**data, RESOLVED: resolved} if resolved else data
 
 
-def _baseline_spec(config: RunConfig, family: EnvFamily, teacher1: Teacher,
-                   curriculum1: list[dict[str, Any]], options2: dict[str, Any]) -> ModelSpec:
+def _baseline_spec(
+    config: RunConfig,
+    family: EnvFamily,
+    teacher1: Teacher,
+    curriculum1: list[dict[str, Any]],
+    options2: dict[str, Any],
+) -> ModelSpec:
     """Model 2: Model 1's environments in random order, or another teacher."""
     seeds = config.seeds()
     if config.baseline == "random":
         options = random_order_options(config, curriculum1)
         teacher2 = build_teacher(family, "random", options, seeds["baseline"])
         stages = options["stages"]
-        budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps
-                     for s in stages)
+        budget = sum(config.steps_per_env if options["steps_per_env"] else s.steps for s in stages)
         # Model 1's environments changed every episode: evaluate Model 2 on the same
         # validation set so the training curves compare.
-        return ModelSpec("model2", "random order", teacher2, len(stages), budget,
-                         validation=teacher1.decides == "episode")
+        return ModelSpec(
+            "model2",
+            "random order",
+            teacher2,
+            len(stages),
+            budget,
+            validation=teacher1.decides == "episode",
+        )
     teacher2 = build_teacher(family, config.baseline, options2, seeds["baseline"])
     return ModelSpec("model2", config.baseline, teacher2, config.n_envs, config.total_steps)

@@ -41,8 +41,10 @@ class RunConfig(BaseModel):
     test_episodes: int = Field(100, ge=1, description="episodes per test environment")
     test_seed: int = Field(2024, ge=0, description="seed of the test set and its episodes")
     default_env_episodes: int = Field(
-        0, ge=0, description="also evaluate each model on the family's default environment "
-        "for this many episodes (eval_default.json; 0: not)"
+        0,
+        ge=0,
+        description="also evaluate each model on the family's default environment "
+        "for this many episodes (eval_default.json; 0: not)",
     )
     seed: int = Field(0, ge=0, description="seed of learners, teachers and training envs")
     checkpoint_every: int | None = Field(
@@ -110,8 +112,13 @@ def settings_of(data: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in data.items() if k != RESOLVED}
 
 
-_PAPER = {"n_envs": 10, "total_steps": 1_000_000, "eval_episodes": 5, "test_envs": 10,
-          "test_episodes": 100}
+_PAPER = {
+    "n_envs": 10,
+    "total_steps": 1_000_000,
+    "eval_episodes": 5,
+    "test_envs": 10,
+    "test_episodes": 100,
+}
 
 #: Named starting points; flags override single values. ``paper-*`` follow Table I.
 PRESETS: dict[str, dict[str, Any]] = {
@@ -125,8 +132,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "eval_episodes": 2,
         "test_envs": 3,
         "test_episodes": 4,
-        "dqn": {"learning_starts": 500, "eval_every": 500, "eps_decay": 0.999,
-                "buffer_size": 10_000, "target_update_every": 250},
+        "dqn": {
+            "learning_starts": 500,
+            "eval_every": 500,
+            "eps_decay": 0.999,
+            "buffer_size": 10_000,
+            "target_update_every": 250,
+        },
     },
     # MountainCar-v0 with force and gravity (README, "Environment families": calibration).
     "mountain-car-smoke": {
@@ -137,8 +149,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "eval_episodes": 2,
         "test_envs": 3,
         "test_episodes": 4,
-        "dqn": {"learning_starts": 500, "eval_every": 500, "eps_decay": 0.999,
-                "buffer_size": 10_000, "target_update_every": 250},
+        "dqn": {
+            "learning_starts": 500,
+            "eval_every": 500,
+            "eps_decay": 0.999,
+            "buffer_size": 10_000,
+            "target_update_every": 250,
+        },
     },
     "mountain-car": {
         "env": "mountain-car",
@@ -149,8 +166,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "test_envs": 10,
         "test_episodes": 20,
         "default_env_episodes": 100,
-        "dqn": {"learning_starts": 1_000, "eval_every": 2_500, "eps_decay": 0.99995,
-                "buffer_size": 100_000, "target_update_every": 500},
+        "dqn": {
+            "learning_starts": 1_000,
+            "eval_every": 2_500,
+            "eps_decay": 0.99995,
+            "buffer_size": 100_000,
+            "target_update_every": 500,
+        },
     },
 }
 
@@ -166,9 +188,7 @@ class LearnerOptionError(ValueError):
 def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
     """The preset's values with ``overrides`` on top (``dqn`` merged key by key)."""
     if preset not in PRESETS:
-        raise UnknownPresetError(
-            f"unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})"
-        )
+        raise UnknownPresetError(f"unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})")
     values: dict[str, Any] = {**PRESETS[preset], "preset": preset}
     for key, value in (overrides or {}).items():
         if key == "dqn":

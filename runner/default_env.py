@@ -47,11 +47,13 @@ def group_values(run_dirs: Sequence[Path]) -> dict[str, Any]:
         return {}
     found = [s["default_env"] for s in summaries]
     first = found[0][MODELS[0]]
-    return {"default_env": {
-        "params": first["params"],
-        "episodes": first["episodes"],
-        **{m: mean_interval([d[m]["mean_return"] for d in found]) for m in MODELS},
-    }}
+    return {
+        "default_env": {
+            "params": first["params"],
+            "episodes": first["episodes"],
+            **{m: mean_interval([d[m]["mean_return"] for d in found]) for m in MODELS},
+        }
+    }
 
 
 def row(group: Mapping[str, Any]) -> dict[str, Any]:
@@ -83,14 +85,23 @@ def study_block(groups: Sequence[Mapping[str, Any]], alpha: float = ALPHA) -> di
     if not rows:
         return {}
     tested = [r for r in rows if r["p_paired"] is not None]
-    adjusted = stats.false_discovery_control([r["p_paired"] for r in tested], method="bh") \
-        if tested else []
+    adjusted = (
+        stats.false_discovery_control([r["p_paired"] for r in tested], method="bh")
+        if tested
+        else []
+    )
     for r in rows:
         r["p_adjusted"], r["resolved"] = None, False
     for r, p in zip(tested, adjusted, strict=True):
         r["p_adjusted"], r["resolved"] = float(p), bool(p < alpha)
-    return {"default_env": {"alpha": alpha, "adjustment": ADJUSTMENT, "tests": len(tested),
-                            "rows": rows}}
+    return {
+        "default_env": {
+            "alpha": alpha,
+            "adjustment": ADJUSTMENT,
+            "tests": len(tested),
+            "rows": rows,
+        }
+    }
 
 
 def with_study_block(result: dict[str, Any]) -> dict[str, Any]:

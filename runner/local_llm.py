@@ -83,8 +83,10 @@ class ServerSettings:
         """The one setting all ``configs`` (teachers sharing the server) ask for."""
         found = {cls(**{k: getattr(c, k) for k in LOCAL_SETTINGS}) for c in configs}
         if len(found) > 1:
-            raise ValueError("teachers sharing the local server must ask for the same "
-                             f"{', '.join(LOCAL_SETTINGS)} (got {len(found)} different ones)")
+            raise ValueError(
+                "teachers sharing the local server must ask for the same "
+                f"{', '.join(LOCAL_SETTINGS)} (got {len(found)} different ones)"
+            )
         return found.pop() if found else cls()
 
 
@@ -111,9 +113,11 @@ def file_facts(path: Path) -> dict[str, Any]:
 
 
 #: What llama-cpp-python's server prints about the chat format it picked.
-_CHAT_FORMAT_LINES = (("Guessed chat format: ", None),
-                      ("Using gguf chat template: ", "chat_template.default"),
-                      ("Using fallback chat format: ", None))
+_CHAT_FORMAT_LINES = (
+    ("Guessed chat format: ", None),
+    ("Using gguf chat template: ", "chat_template.default"),
+    ("Using fallback chat format: ", None),
+)
 
 
 def chat_format_in_log(text: str) -> str | None:
@@ -212,7 +216,10 @@ class LocalLLMServer:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         with self.log_path.open("ab") as out:
             self.process = subprocess.Popen(
-                cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                cmd,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
                 preexec_fn=_die_with_parent,
             )
         log.info("local LLM server pid %d on %s", self.process.pid, self.api_base)
@@ -231,7 +238,8 @@ class LocalLLMServer:
                 with urllib.request.urlopen(f"{self.api_base}/models", timeout=2) as resp:
                     if resp.status == 200:
                         self.chat_format_used = self.chat_format or chat_format_in_log(
-                            self.log_path.read_text(errors="replace"))
+                            self.log_path.read_text(errors="replace")
+                        )
                         return
             except (urllib.error.URLError, OSError):
                 pass
@@ -296,9 +304,13 @@ class Serving:
         kept = {k: v for k, v in options.items() if k not in LOCAL_SETTINGS}
         if self.server.shipped:
             kept.setdefault("repair_attempts", SHIPPED_REPAIRS)
-        return {**kept, "model": self.server.model, "api_base": self.server.api_base,
-                "response_format": "json_object_schema" if fmt == "auto" else fmt,
-                "timeout": timeout}
+        return {
+            **kept,
+            "model": self.server.model,
+            "api_base": self.server.api_base,
+            "response_format": "json_object_schema" if fmt == "auto" else fmt,
+            "timeout": timeout,
+        }
 
     def resolved(self, name: str, options: dict[str, Any]) -> dict[str, Any] | None:
         """The model teacher ``name`` with ``options`` reaches, for config.json: None for a
@@ -313,9 +325,15 @@ class Serving:
             raise LocalModelError("no local server is running")
         if self._facts is None:
             self._facts = file_facts(self.server.model_path)
-        return {"model": LOCAL_MODEL, "served_as": self.server.model, "gguf": self._facts,
-                "chat_format": self.server.chat_format_used, "ctx": self.server.n_ctx,
-                "gpu_layers": self.server.gpu_layers, "server_threads": self.server.threads}
+        return {
+            "model": LOCAL_MODEL,
+            "served_as": self.server.model,
+            "gguf": self._facts,
+            "chat_format": self.server.chat_format_used,
+            "ctx": self.server.n_ctx,
+            "gpu_layers": self.server.gpu_layers,
+            "server_threads": self.server.threads,
+        }
 
     def settle(self, out: Path) -> None:
         """Move the log into the run directory ``out`` (once it exists); note the pid."""
@@ -326,15 +344,24 @@ class Serving:
             os.replace(self.server.log_path, target)  # the server keeps writing to it
             self.server.log_path = target
         assert self.server.process is not None
-        (out / INFO_NAME).write_text(json.dumps(
-            {"pid": self.server.process.pid, "api_base": self.server.api_base,
-             "model": self.server.model, "gguf": str(self.server.model_path),
-             "chat_format": self.server.chat_format_used, "log": LOG_NAME}, indent=2) + "\n")
+        (out / INFO_NAME).write_text(
+            json.dumps(
+                {
+                    "pid": self.server.process.pid,
+                    "api_base": self.server.api_base,
+                    "model": self.server.model,
+                    "gguf": str(self.server.model_path),
+                    "chat_format": self.server.chat_format_used,
+                    "log": LOG_NAME,
+                },
+                indent=2,
+            )
+            + "\n"
+        )
 
 
 @contextlib.contextmanager
-def serving(needed: bool, out: Path, settings: ServerSettings | None = None
-            ) -> Iterator[Serving]:
+def serving(needed: bool, out: Path, settings: ServerSettings | None = None) -> Iterator[Serving]:
     """The local server for a run writing to ``out``, when ``needed``; stopped on exit.
 
     ``settings``: the GGUF file and server settings (default: the shipped Gemma file).
@@ -350,9 +377,14 @@ def serving(needed: bool, out: Path, settings: ServerSettings | None = None
     log_path = out / LOG_NAME if out.is_dir() else out.parent / f".{out.name}.{LOG_NAME}"
     log_path.parent.mkdir(parents=True, exist_ok=True)
     settings = settings or ServerSettings()
-    with LocalLLMServer(log_path, settings.gguf, n_ctx=settings.ctx,
-                        gpu_layers=settings.gpu_layers, chat_format=settings.chat_format,
-                        threads=settings.server_threads) as server:
+    with LocalLLMServer(
+        log_path,
+        settings.gguf,
+        n_ctx=settings.ctx,
+        gpu_layers=settings.gpu_layers,
+        chat_format=settings.chat_format,
+        threads=settings.server_threads,
+    ) as server:
         try:
             yield Serving(server)
         finally:

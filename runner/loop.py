@@ -53,7 +53,6 @@ class TeacherCall:
     ask: Callable[[], EnvParams]
 
 
-
 #: Algorithm 2 as requests: each yielded call is answered by sending back its result.
 Plan = Generator[TrainJob | TeacherCall, Any, None]
 
@@ -114,8 +113,7 @@ class CurriculumRun:
     #: A chunk has been trained and the teacher not yet asked about it (a checkpoint
     #: written then must ask first when restored, not train another chunk).
     _pending: bool = field(default=False, init=False, repr=False)
-    _eval_specs: list[tuple[EnvParams, int]] = field(default_factory=list, init=False,
-                                                     repr=False)
+    _eval_specs: list[tuple[EnvParams, int]] = field(default_factory=list, init=False, repr=False)
     _env: gym.Env | None = field(default=None, init=False, repr=False)
     _eval_envs: list[gym.Env] = field(default_factory=list, init=False, repr=False)
     _first_step: int = field(default=0, init=False, repr=False)
@@ -125,8 +123,9 @@ class CurriculumRun:
     _env_started: bool = field(default=False, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._core = CurriculumCore(self.family, self.teacher, self.env_rng, self.steps_per_env,
-                                    self.n_envs)
+        self._core = CurriculumCore(
+            self.family, self.teacher, self.env_rng, self.steps_per_env, self.n_envs
+        )
 
     @property
     def curriculum(self) -> list[CurriculumEntry]:
@@ -148,11 +147,19 @@ class CurriculumRun:
         """`run` as a generator of `TrainJob` and `TeacherCall` requests."""
         if not self.curriculum:  # a fresh run; a restored one goes on where it stopped
             if self.validation_set:
-                self._set_eval_envs([
-                    (p, int(np.random.SeedSequence([self.validation_seed, i])
-                            .generate_state(1)[0]))
-                    for i, p in enumerate(self.validation_set)
-                ])
+                self._set_eval_envs(
+                    [
+                        (
+                            p,
+                            int(
+                                np.random.SeedSequence([self.validation_seed, i]).generate_state(1)[
+                                    0
+                                ]
+                            ),
+                        )
+                        for i, p in enumerate(self.validation_set)
+                    ]
+                )
             self._first_step = self.learner.step
             params = yield TeacherCall(self.teacher.initial)
             self._start_env(self._core.begin(self.learner.step, params))
@@ -207,8 +214,9 @@ class CurriculumRun:
             if self._env is not None:
                 self._env.close()
             self._env = RecordingEnv(self.family.make(params, seed), seed)
-        if not self.validation_set and (self.teacher.decides == "chunk"
-                                        or len(self.curriculum) == 1):
+        if not self.validation_set and (
+            self.teacher.decides == "chunk" or len(self.curriculum) == 1
+        ):
             self._set_eval_envs([(params, seed + 1 + i) for i in range(self.eval_episodes)])
         log.debug("environment %d: %s", len(self.curriculum) - 1, params)
 

@@ -22,8 +22,9 @@ RECORD_KEYS = ("params", "mean_return", "max_return", "min_return", "std_return"
 LONG_CURRICULUM = 40
 
 
-def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None,
-              notes: dict[str, Any] | None = None) -> dict[str, Any]:
+def summarize(
+    out: Path, extra: dict[str, dict[str, Any]] | None = None, notes: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Write ``summary.json`` from each model's ``eval.json`` (``notes``: top-level keys
     such as the teacher warnings); returns it."""
     summary: dict[str, Any] = {}
@@ -39,9 +40,9 @@ def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None,
             **(extra or {}).get(name, {}),
         }
     if all(m in summary for m in MODELS):
-        summary["delta_mean_return"] = summary["model1"]["mean_return"] - summary["model2"][
-            "mean_return"
-        ]
+        summary["delta_mean_return"] = (
+            summary["model1"]["mean_return"] - summary["model2"]["mean_return"]
+        )
     default = default_env_summary(out)
     if default:
         summary["default_env"] = default
@@ -53,12 +54,14 @@ def summarize(out: Path, extra: dict[str, dict[str, Any]] | None = None,
 def default_env_summary(out: Path) -> dict[str, Any]:
     """Each model's record on the default environment (`EVAL_DEFAULT`) and, with both,
     ``delta_mean_return``: Model 1 - Model 2; empty when no model has one."""
-    found = {m: read_json(out / m / EVAL_DEFAULT) for m in MODELS
-             if (out / m / EVAL_DEFAULT).exists()}
+    found = {
+        m: read_json(out / m / EVAL_DEFAULT) for m in MODELS if (out / m / EVAL_DEFAULT).exists()
+    }
     default: dict[str, Any] = {m: {k: r[k] for k in RECORD_KEYS} for m, r in found.items()}
     if len(found) == len(MODELS):
-        default["delta_mean_return"] = found["model1"]["mean_return"] - found["model2"][
-            "mean_return"]
+        default["delta_mean_return"] = (
+            found["model1"]["mean_return"] - found["model2"]["mean_return"]
+        )
     return default
 
 
@@ -69,26 +72,33 @@ def default_env_line(summary: dict[str, Any]) -> list[str]:
         return []
     first = default[MODELS[0]]
     params = teacher_warnings.params_text(first["params"])
-    return ["", f"Default environment ({params}; {first['episodes']} episodes): "
-            + ", ".join(f"{m} {default[m]['mean_return']:.2f}" for m in MODELS)
-            + f", difference {default['delta_mean_return']:+.2f}."]
+    return [
+        "",
+        f"Default environment ({params}; {first['episodes']} episodes): "
+        + ", ".join(f"{m} {default[m]['mean_return']:.2f}" for m in MODELS)
+        + f", difference {default['delta_mean_return']:+.2f}.",
+    ]
 
 
-def plot_training(out: Path, labels: dict[str, str],
-                  config: dict[str, Any] | None = None) -> Path:
+def plot_training(out: Path, labels: dict[str, str], config: dict[str, Any] | None = None) -> Path:
     """``training_curves.png`` (see `plots.training_figure`)."""
-    runs = {m: (read_jsonl(out / m / "metrics.jsonl"), read_json(out / m / "curriculum.json"))
-            for m in MODELS if (out / m / "metrics.jsonl").exists()}
+    runs = {
+        m: (read_jsonl(out / m / "metrics.jsonl"), read_json(out / m / "curriculum.json"))
+        for m in MODELS
+        if (out / m / "metrics.jsonl").exists()
+    }
     fig = plots.training_figure(runs, labels, config or {})
     return plots.save(fig, out / "training_curves.png")
 
 
-def plot_test(out: Path, summary: dict[str, Any], labels: dict[str, str],
-              config: dict[str, Any] | None = None) -> Path:
+def plot_test(
+    out: Path, summary: dict[str, Any], labels: dict[str, str], config: dict[str, Any] | None = None
+) -> Path:
     """``test_returns.png`` (see `plots.test_figure`)."""
     solved = get_family(config["env"]).solved_return if config else None
-    fig = plots.test_figure(summary, {m: labels.get(m, "") for m in MODELS if m in summary},
-                            config or {}, solved)
+    fig = plots.test_figure(
+        summary, {m: labels.get(m, "") for m in MODELS if m in summary}, config or {}, solved
+    )
     return plots.save(fig, out / "test_returns.png")
 
 
@@ -99,8 +109,13 @@ def llm_line(model: dict[str, Any] | None) -> str | None:
     return f"llm: {model['llm_decisions']} decisions, {model['llm_fallbacks']} fallbacks"
 
 
-def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
-                 labels: dict[str, str], wall_seconds: float | None = None) -> Path:
+def write_report(
+    out: Path,
+    config: dict[str, Any],
+    summary: dict[str, Any],
+    labels: dict[str, str],
+    wall_seconds: float | None = None,
+) -> Path:
     """``report.md``: settings, the comparison table, per-env results and both plots."""
     plot_training(out, labels, config)
     plot_test(out, summary, labels, config)
@@ -130,12 +145,16 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
     if wall_seconds is not None:
         lines += ["", f"Wall time: {wall_seconds:.1f} s."]
     for name in MODELS:
-        extra = {k: v for k, v in summary.get(name, {}).items()
-                 if k not in ("mean_return", "max_return", "per_env")
-                 and not isinstance(v, list | dict)}
+        extra = {
+            k: v
+            for k, v in summary.get(name, {}).items()
+            if k not in ("mean_return", "max_return", "per_env") and not isinstance(v, list | dict)
+        }
         if extra:
-            lines += ["", f"{name} teacher figures: " + ", ".join(
-                f"{k}={v}" for k, v in extra.items())]
+            lines += [
+                "",
+                f"{name} teacher figures: " + ", ".join(f"{k}={v}" for k, v in extra.items()),
+            ]
     for name in MODELS:
         calls = summary.get(name, {}).get("calls")
         if calls:
@@ -154,21 +173,31 @@ def write_report(out: Path, config: dict[str, Any], summary: dict[str, Any],
             params = ", ".join(f"{k}={v:.3f}" for k, v in c["params"].items())
             lines.append(f"{i}. {params} for {c['steps']} steps")
         lines.append("")
-    lines += ["## Test environments", "",
-              "| test env | params | " + " | ".join(
-                  f"{m} mean | {m} max" for m in MODELS if m in summary) + " |",
-              "|---|---|" + "---:|---:|" * sum(m in summary for m in MODELS)]
+    lines += [
+        "## Test environments",
+        "",
+        "| test env | params | "
+        + " | ".join(f"{m} mean | {m} max" for m in MODELS if m in summary)
+        + " |",
+        "|---|---|" + "---:|---:|" * sum(m in summary for m in MODELS),
+    ]
     first = next(m for m in MODELS if m in summary)
     for i, env in enumerate(summary[first]["per_env"]):
         params = ", ".join(f"{k}={v:.2f}" for k, v in env["params"].items())
         cells = " | ".join(
             f"{summary[m]['per_env'][i]['mean_return']:.1f} | "
             f"{summary[m]['per_env'][i]['max_return']:.1f}"
-            for m in MODELS if m in summary
+            for m in MODELS
+            if m in summary
         )
         lines.append(f"| {i} | {params} | {cells} |")
-    lines += ["", "![training curves](training_curves.png)", "",
-              "![test returns](test_returns.png)", ""]
+    lines += [
+        "",
+        "![training curves](training_curves.png)",
+        "",
+        "![test returns](test_returns.png)",
+        "",
+    ]
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
@@ -183,12 +212,16 @@ def _long_curriculum(stages: list[dict[str, Any]]) -> str:
         for n in names
     )
     steps = sum(c["steps"] for c in stages)
-    return (f"{len(stages)} environments over {steps} steps (see curriculum.json); "
-            f"parameters: {ranges}")
+    return (
+        f"{len(stages)} environments over {steps} steps (see curriculum.json); parameters: {ranges}"
+    )
 
 
 def _table(rows: list[dict[str, Any]]) -> list[str]:
     """A markdown table of dicts sharing the first one's keys."""
     keys = list(rows[0])
-    return ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys),
-            *("| " + " | ".join(f"{r.get(k)}" for k in keys) + " |" for r in rows)]
+    return [
+        "| " + " | ".join(keys) + " |",
+        "|" + "---|" * len(keys),
+        *("| " + " | ".join(f"{r.get(k)}" for k in keys) + " |" for r in rows),
+    ]

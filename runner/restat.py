@@ -42,8 +42,7 @@ def recompute(paths: Sequence[Path]) -> dict[str, dict[str, Any]]:
                 "study": Path(path).name,
                 "baseline": group["baseline"],
                 "robust": group["robust"],
-                **({"default_env": defaults[group["label"]]}
-                   if group["label"] in defaults else {}),
+                **({"default_env": defaults[group["label"]]} if group["label"] in defaults else {}),
             }
     return out
 
@@ -71,8 +70,10 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
         if defaults:
             tests = sum(r["p_adjusted"] is not None for r in defaults)
             block = {"alpha": ALPHA, "adjustment": ADJUSTMENT, "tests": tests, "rows": defaults}
-            lines += ["#" + line if line.startswith("## ") else line
-                      for line in stats_report.default_env_markdown(block)]
+            lines += [
+                "#" + line if line.startswith("## ") else line
+                for line in stats_report.default_env_markdown(block)
+            ]
     return "\n".join(lines)
 
 

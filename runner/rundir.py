@@ -43,8 +43,10 @@ def _probe(out: Path, parent: Path) -> None:
     try:
         probe = tempfile.mkdtemp(prefix=".runner-probe-", dir=parent)
     except OSError as exc:
-        raise RunDirError(f"--out {out} cannot be written: creating a folder in {parent} "
-                          f"failed ({exc.strerror or exc})") from None
+        raise RunDirError(
+            f"--out {out} cannot be written: creating a folder in {parent} "
+            f"failed ({exc.strerror or exc})"
+        ) from None
     os.rmdir(probe)
 
 

@@ -61,8 +61,10 @@ def compare_seeds(
     configs = [config.model_copy(update={"seed": s}) for s in seeds]
     groups = [list(g) for g in np.array_split(np.arange(len(seeds)), workers)]
     lock.acquire(out)  # validated: held from the first write to the process's end
-    rundir.write_json(out / "sweep.json", {"seeds": list(seeds), "workers": workers,
-                                           "config": config.model_dump(mode="json")})
+    rundir.write_json(
+        out / "sweep.json",
+        {"seeds": list(seeds), "workers": workers, "config": config.model_dump(mode="json")},
+    )
     jobs = [([configs[i] for i in g], [seed_dir(out, seeds[i]) for i in g]) for g in groups]
     with CellBar(len(seeds), desc="seeds", quiet=quiet) as cells:
         if workers == 1:
@@ -71,8 +73,10 @@ def compare_seeds(
         else:
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-                futures = {pool.submit(_run_group, c, o, quiet or n > 0): len(c)
-                           for n, (c, o) in enumerate(jobs)}
+                futures = {
+                    pool.submit(_run_group, c, o, quiet or n > 0): len(c)
+                    for n, (c, o) in enumerate(jobs)
+                }
                 for future in as_completed(futures):
                     cells.finished(futures[future], failed=future.exception() is not None)
                     future.result()
@@ -86,8 +90,9 @@ def default_workers() -> int:
     return multiprocessing.cpu_count()
 
 
-def _run_group(configs: list[RunConfig], outs: list[Path], quiet: bool,
-               eval_workers: int = 1) -> None:
+def _run_group(
+    configs: list[RunConfig], outs: list[Path], quiet: bool, eval_workers: int = 1
+) -> None:
     """A worker: one torch thread, the group's seeds trained together."""
     import torch
 
@@ -109,9 +114,11 @@ def batched_backend(workers: int = 1) -> Backend:
         for job in jobs:
             groups.setdefault(job.batch_key, []).append(job)
         cuts = max(1, -(-workers // len(groups)))  # ceil(workers / groups)
-        pieces = [[group[i] for i in part]
-                  for group in groups.values()
-                  for part in np.array_split(np.arange(len(group)), min(cuts, len(group)))]
+        pieces = [
+            [group[i] for i in part]
+            for group in groups.values()
+            for part in np.array_split(np.arange(len(group)), min(cuts, len(group)))
+        ]
         with CellBar(len(jobs), desc="study runs", quiet=quiet) as cells:
             if workers == 1:
                 for piece in pieces:
@@ -142,9 +149,14 @@ def _run_jobs(jobs: list[Job], quiet: bool) -> None:
     _run_group([j.config for j in jobs], [rundir.create(j.out) for j in jobs], quiet)
     wall = time.perf_counter() - started
     for job in jobs:
-        rundir.write_json(job.out / "timing.json", {
-            "wall_seconds": wall / len(jobs), "batch_wall_seconds": wall,
-            "runs_in_batch": len(jobs)})
+        rundir.write_json(
+            job.out / "timing.json",
+            {
+                "wall_seconds": wall / len(jobs),
+                "batch_wall_seconds": wall,
+                "runs_in_batch": len(jobs),
+            },
+        )
 
 
 def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
@@ -152,11 +164,15 @@ def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
     per_seed, per_env = [], []
     for seed in seeds:
         s = rundir.read_json(seed_dir(out, seed) / "summary.json")
-        per_seed.append({"seed": seed,
-                         **{m: s[m]["mean_return"] for m in MODELS},
-                         "delta": s["delta_mean_return"],
-                         "teacher_warnings": s.get("teacher_warnings", []),
-                         "model2_is_model1": bool(s.get("model2_is_model1"))})
+        per_seed.append(
+            {
+                "seed": seed,
+                **{m: s[m]["mean_return"] for m in MODELS},
+                "delta": s["delta_mean_return"],
+                "teacher_warnings": s.get("teacher_warnings", []),
+                "model2_is_model1": bool(s.get("model2_is_model1")),
+            }
+        )
         per_env.append([[e["mean_return"] for e in s[m]["per_env"]] for m in MODELS])
     summary: dict[str, Any] = {
         "seeds": list(seeds),
@@ -168,9 +184,12 @@ def summarize_seeds(out: Path, seeds: Sequence[int]) -> dict[str, Any]:
     delta = mean_interval([p["delta"] for p in per_seed])  # paired: same seed, same test set
     summary["delta_mean_return"] = delta.pop("mean")
     summary["delta"] = delta
-    summary["robust"] = compare_arms([p["model1"] for p in per_seed],
-                                     [p["model2"] for p in per_seed],
-                                     [e[0] for e in per_env], [e[1] for e in per_env])
+    summary["robust"] = compare_arms(
+        [p["model1"] for p in per_seed],
+        [p["model2"] for p in per_seed],
+        [e[0] for e in per_env],
+        [e[1] for e in per_env],
+    )
     rundir.write_json(out / "summary.json", summary)
     return summary
 
@@ -182,8 +201,9 @@ def _fmt(mean: float, stat: dict[str, Any]) -> str:
     return f"{mean:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
-def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], workers: int,
-                       wall_seconds: float) -> Path:
+def write_seeds_report(
+    out: Path, config: RunConfig, summary: dict[str, Any], workers: int, wall_seconds: float
+) -> Path:
     """``OUT/report.md``: the mean and 95 % interval of each model and of the difference."""
     n = len(summary["seeds"])
     lines = [
@@ -200,9 +220,11 @@ def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], wo
         "| | mean test return [95 % CI] | std over seeds |",
         "|---|---:|---:|",
     ]
-    rows = (("model1", f"model1 ({config.teacher})", summary["model1"]["mean_return"]),
-            ("model2", f"model2 ({config.baseline})", summary["model2"]["mean_return"]),
-            ("delta", "model1 - model2", summary["delta_mean_return"]))
+    rows = (
+        ("model1", f"model1 ({config.teacher})", summary["model1"]["mean_return"]),
+        ("model2", f"model2 ({config.baseline})", summary["model2"]["mean_return"]),
+        ("delta", "model1 - model2", summary["delta_mean_return"]),
+    )
     for key, label, mean in rows:
         stat = summary[key]
         std = "" if stat["std"] is None else f"{stat['std']:.2f}"
@@ -210,12 +232,13 @@ def write_seeds_report(out: Path, config: RunConfig, summary: dict[str, Any], wo
     arms = [(f"model1 ({config.teacher})", f"model2 ({config.baseline})", summary["robust"])]
     stats_report.plot_profiles(out / PROFILE_PNG, arms)
     lines += ["", *stats_report.markdown(arms, PROFILE_PNG)]
-    lines += ["| seed | model1 | model2 | model1 - model2 | report |",
-              "|---:|---:|---:|---:|---|"]
+    lines += ["| seed | model1 | model2 | model1 - model2 | report |", "|---:|---:|---:|---:|---|"]
     for p in summary["per_seed"]:
         delta = teacher_warnings.SAME_RUN if p["model2_is_model1"] else f"{p['delta']:+.2f}"
-        lines.append(f"| {p['seed']} | {p['model1']:.2f} | {p['model2']:.2f} | {delta} | "
-                     f"[seed-{p['seed']}](seed-{p['seed']}/report.md) |")
+        lines.append(
+            f"| {p['seed']} | {p['model1']:.2f} | {p['model2']:.2f} | {delta} | "
+            f"[seed-{p['seed']}](seed-{p['seed']}/report.md) |"
+        )
     lines += teacher_warnings.warning_lines(summary)
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")

@@ -63,9 +63,15 @@ def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[s
     xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     diff = float(xa.mean() - xb.mean())
     paired = len(xa) == len(xb)
-    out: dict[str, Any] = {"mean": diff, "ci95": None, "t": None, "df": None, "p_value": None,
-                           "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)]
-                           if paired else None, "p_paired": None}
+    out: dict[str, Any] = {
+        "mean": diff,
+        "ci95": None,
+        "t": None,
+        "df": None,
+        "p_value": None,
+        "per_seed": [float(u - v) for u, v in zip(xa, xb, strict=True)] if paired else None,
+        "p_paired": None,
+    }
     if len(xa) < 2 or len(xb) < 2:
         return out
     if paired and np.ptp(xa - xb) > 0:
@@ -77,8 +83,12 @@ def welch(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[s
     df = (va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1))
     half = float(stats.t.ppf(0.5 + level / 2, df)) * se
     test = stats.ttest_ind(xa, xb, equal_var=False)
-    out.update(ci95=[diff - half, diff + half], t=float(test.statistic), df=float(df),
-               p_value=float(test.pvalue))
+    out.update(
+        ci95=[diff - half, diff + half],
+        t=float(test.statistic),
+        df=float(df),
+        p_value=float(test.pvalue),
+    )
     return out
 
 

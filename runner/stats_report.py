@@ -150,9 +150,9 @@ def default_env_markdown(block: dict[str, Any] | None) -> list[str]:
     if not block:
         return []
     rows = block["rows"]
-    settings = "; ".join(sorted({
-        params_text(r["params"]) + f", {r['episodes']} episodes"
-        for r in rows}))
+    settings = "; ".join(
+        sorted({params_text(r["params"]) + f", {r['episodes']} episodes" for r in rows})
+    )
     lines = [
         "## Default environment",
         "",
@@ -189,8 +189,9 @@ def resolved_sentence(block: dict[str, Any]) -> str:
     rows = block["rows"]
 
     def named(chosen: list[dict[str, Any]], sign: bool = False) -> str:
-        names = [f"{r['label']} ({r['difference']['mean']:+.1f})" if sign else r["label"]
-                 for r in chosen]
+        names = [
+            f"{r['label']} ({r['difference']['mean']:+.1f})" if sign else r["label"] for r in chosen
+        ]
         return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
 
     resolved = [r for r in rows if r["resolved"]]
@@ -205,8 +206,10 @@ def resolved_sentence(block: dict[str, Any]) -> str:
     else:
         text = "No default-environment difference could be tested."
     if untested:
-        text += (f" No paired test for {named(untested)} (one seed, or the same difference "
-                 "on every seed).")
+        text += (
+            f" No paired test for {named(untested)} (one seed, or the same difference "
+            "on every seed)."
+        )
     return text
 
 

@@ -55,9 +55,11 @@ class StudyConfig(BaseModel):
     baseline: str = "random"
     seeds: tuple[int, ...] = Field(min_length=1)
     overrides: dict[str, Any] = Field(
-        default_factory=dict, description="RunConfig fields set on top of the preset")
+        default_factory=dict, description="RunConfig fields set on top of the preset"
+    )
     teacher_options: dict[str, dict[str, Any]] = Field(
-        default_factory=dict, description="teacher name -> its options")
+        default_factory=dict, description="teacher name -> its options"
+    )
     baseline_options: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -102,14 +104,17 @@ def plan(study: StudyConfig, out: Path) -> list[Job]:
     jobs = []
     for teacher in study.teachers:
         for seed in study.seeds:
-            config = resolve(study.preset, {
-                **study.overrides,
-                "teacher": teacher,
-                "teacher_options": study.teacher_options.get(teacher, {}),
-                "baseline": study.baseline,
-                "baseline_options": study.baseline_options,
-                "seed": seed,
-            })
+            config = resolve(
+                study.preset,
+                {
+                    **study.overrides,
+                    "teacher": teacher,
+                    "teacher_options": study.teacher_options.get(teacher, {}),
+                    "baseline": study.baseline,
+                    "baseline_options": study.baseline_options,
+                    "seed": seed,
+                },
+            )
             jobs.append(Job(teacher, seed, config, Path(out) / "runs" / teacher / f"seed-{seed}"))
     unknown = set(study.teacher_options) - set(study.teachers)
     if unknown:
@@ -131,7 +136,8 @@ def is_done(job: Job, *, force: bool = False) -> bool:
         if not force:
             raise rundir.RunDirError(
                 f"{job.out} was run with other settings than this study plans; use another "
-                f"--out, or --force to redo it")
+                f"--out, or --force to redo it"
+            )
         return False
     return aggregate.is_complete(job.out)
 
@@ -140,8 +146,9 @@ def check_out(out: Path, marker: str, kind: str, *, force: bool = False) -> None
     """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it)."""
     busy = out.is_dir() and any(p.name != lock.LOCKFILE for p in out.iterdir())
     if busy and not (out / marker).exists() and not force:
-        raise rundir.RunDirError(f"--out {out} is not empty and holds no {kind} "
-                                 f"(use --force to write into it)")
+        raise rundir.RunDirError(
+            f"--out {out} is not empty and holds no {kind} (use --force to write into it)"
+        )
 
 
 def unfinished(jobs: Sequence[Job], *, force: bool = False) -> list[Job]:
@@ -157,16 +164,16 @@ def run_job(job: Job, quiet: bool = True, threads: int = 1) -> None:
         shutil.rmtree(job.out)
     started = time.perf_counter()
     compare(job.config, rundir.create(job.out), quiet=quiet)
-    rundir.write_json(job.out / "timing.json",
-                      {"wall_seconds": time.perf_counter() - started})
+    rundir.write_json(job.out / "timing.json", {"wall_seconds": time.perf_counter() - started})
 
 
 def run_sequential(jobs: Sequence[Job], quiet: bool) -> None:
     """The default backend: one job after the other, in this process."""
     with CellBar(len(jobs), desc="study runs", quiet=quiet) as cells:
         for i, job in enumerate(jobs, 1):
-            log.info("study run %d/%d: %s seed %d -> %s", i, len(jobs), job.teacher, job.seed,
-                     job.out)
+            log.info(
+                "study run %d/%d: %s seed %d -> %s", i, len(jobs), job.teacher, job.seed, job.out
+            )
             with cells.track():
                 run_job(job, quiet, torch.get_num_threads())
 
@@ -176,16 +183,19 @@ def process_pool(workers: int, threads: int = 1) -> Backend:
 
     def backend(jobs: Sequence[Job], quiet: bool) -> None:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool, \
-                CellBar(len(jobs), desc="study runs", quiet=quiet) as cells:
+        with (
+            ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool,
+            CellBar(len(jobs), desc="study runs", quiet=quiet) as cells,
+        ):
             futures = {pool.submit(run_job, job, True, threads): job for job in jobs}
             try:
                 for n, future in enumerate(futures, 1):
                     with cells.track():
                         future.result()  # re-raises a failed run's error
                     job = futures[future]
-                    log.info("study run %d/%d done: %s seed %d", n, len(jobs), job.teacher,
-                             job.seed)
+                    log.info(
+                        "study run %d/%d done: %s seed %d", n, len(jobs), job.teacher, job.seed
+                    )
             except BaseException:
                 pool.shutdown(cancel_futures=True)  # finished runs stay for a restart
                 raise
@@ -193,23 +203,39 @@ def process_pool(workers: int, threads: int = 1) -> Backend:
     return backend
 
 
-def run_study(study: StudyConfig, out: Path, *, backend: Backend = run_sequential,
-              force: bool = False, quiet: bool = False,
-              command: str | None = None) -> dict[str, Any]:
+def run_study(
+    study: StudyConfig,
+    out: Path,
+    *,
+    backend: Backend = run_sequential,
+    force: bool = False,
+    quiet: bool = False,
+    command: str | None = None,
+) -> dict[str, Any]:
     """Run what is missing, then write study.json, study.md and the plot; returns the result."""
     started = time.perf_counter()
     out = Path(out)
     check_out(out, STUDY_CONFIG, "study", force=force)
     jobs = plan(study, out)
     pending = unfinished(jobs, force=force)
-    log.info("study: %d runs planned, %d reused, %d to run", len(jobs),
-             len(jobs) - len(pending), len(pending))
+    log.info(
+        "study: %d runs planned, %d reused, %d to run",
+        len(jobs),
+        len(jobs) - len(pending),
+        len(pending),
+    )
     lock.acquire(out)  # validated: held from the first write to the process's end
     rundir.write_json(out / STUDY_CONFIG, study.model_dump(mode="json"))
     if pending:
         backend(pending, quiet)
     result = aggregate.aggregate([job.out for job in jobs], root=out)
-    result = {"study": study.model_dump(mode="json"), "command": command,
-              "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
-              "ran": len(pending), "reused": len(jobs) - len(pending), **result}
+    result = {
+        "study": study.model_dump(mode="json"),
+        "command": command,
+        "machine": aggregate.machine(),
+        "wall_seconds": time.perf_counter() - started,
+        "ran": len(pending),
+        "reused": len(jobs) - len(pending),
+        **result,
+    }
     return aggregate.write_study(out, result)

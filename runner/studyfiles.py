@@ -62,8 +62,9 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     files = [src / name for name in TOP_FILES if (src / name).is_file()]
     runs = find_runs(src)
     for run in runs:
-        files += [run / name for name in (*RUN_FILES, *OPTIONAL_RUN_FILES)
-                  if (run / name).is_file()]
+        files += [
+            run / name for name in (*RUN_FILES, *OPTIONAL_RUN_FILES) if (run / name).is_file()
+        ]
     size = 0
     for path in files:
         target = dst / path.relative_to(src)

@@ -48,8 +48,7 @@ SWEEP_CONFIG = "sweep_config.json"
 #: Written by the driver while the sweep runs: finished, failed and running cells.
 STATUS = "sweep_status.json"
 #: Set by the grid's own axes, so neither ``set`` nor ``vary`` may name them.
-AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_options",
-                  "seed"})
+AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_options", "seed"})
 
 
 class MissingExtraError(UsageError):
@@ -66,10 +65,13 @@ class SweepGrid(BaseModel):
     presets: tuple[str, ...] = Field(("paper-50k",), min_length=1)
     seeds: tuple[int, ...] = Field((0, 1, 2, 3, 4), min_length=1)
     overrides: dict[str, Any] = Field(
-        default_factory=dict, alias="set",
-        description="RunConfig values of every cell; dotted keys set nested ones")
+        default_factory=dict,
+        alias="set",
+        description="RunConfig values of every cell; dotted keys set nested ones",
+    )
     vary: dict[str, tuple[Any, ...]] = Field(
-        default_factory=dict, description="dotted RunConfig key -> values, one axis each")
+        default_factory=dict, description="dotted RunConfig key -> values, one axis each"
+    )
     teacher_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
     baseline_options: dict[str, Any] = Field(default_factory=dict)
 
@@ -117,8 +119,10 @@ class ExecutorSpec(BaseModel):
 def _refuse_axes(table: str, flat: dict[str, Any]) -> None:
     for key in flat:
         if key.split(".")[0] in AXES:
-            raise ValueError(f"{table}.{key}: {key.split('.')[0]} is an axis of the sweep "
-                             f"(use teachers, presets, seeds, teacher_options, baseline...)")
+            raise ValueError(
+                f"{table}.{key}: {key.split('.')[0]} is an axis of the sweep "
+                f"(use teachers, presets, seeds, teacher_options, baseline...)"
+            )
 
 
 def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -163,8 +167,9 @@ def load_spec(path: Path) -> tuple[SweepGrid, dict[str, Any]]:
 def variants(vary: dict[str, tuple[Any, ...]]) -> list[dict[str, Any]]:
     """Every combination of the ``vary`` values, as flat dotted-key dicts."""
     keys = sorted(vary)
-    return [dict(zip(keys, combo, strict=True))
-            for combo in itertools.product(*(vary[k] for k in keys))]
+    return [
+        dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(vary[k] for k in keys))
+    ]
 
 
 def _slug(value: Any) -> str:
@@ -186,17 +191,24 @@ def plan(grid: SweepGrid, out: Path) -> list[Job]:
     for preset in grid.presets:
         for variant in variants(grid.vary):
             overrides = nest({**flatten(grid.overrides), **variant})
-            config = StudyConfig(preset=preset, teachers=grid.teachers, baseline=grid.baseline,
-                                 seeds=grid.seeds, overrides=overrides,
-                                 teacher_options=grid.teacher_options,
-                                 baseline_options=grid.baseline_options)
+            config = StudyConfig(
+                preset=preset,
+                teachers=grid.teachers,
+                baseline=grid.baseline,
+                seeds=grid.seeds,
+                overrides=overrides,
+                teacher_options=grid.teacher_options,
+                baseline_options=grid.baseline_options,
+            )
             for job in study.plan(config, out):
                 name = cell_name(preset, job.teacher, variant, job.seed)
                 jobs.append(replace(job, out=Path(out) / "runs" / name))
     names = [job.out for job in jobs]
     if len(set(names)) != len(names):
-        raise UsageError("two cells of the sweep get the same directory name: make the "
-                         "vary values differ in letters, digits or . _ + -")
+        raise UsageError(
+            "two cells of the sweep get the same directory name: make the "
+            "vary values differ in letters, digits or . _ + -"
+        )
     return jobs
 
 
@@ -230,8 +242,10 @@ class Progress:
         if error is None:
             self.done.append(name)
         else:
-            self.failed[name] = {"error": _one_line(error),
-                                 "traceback": "".join(traceback.format_exception(error))}
+            self.failed[name] = {
+                "error": _one_line(error),
+                "traceback": "".join(traceback.format_exception(error)),
+            }
             log.error("cell %s failed: %s", name, self.failed[name]["error"])
         self.bar.finished(failed=error is not None)
         self._write()
@@ -241,10 +255,17 @@ class Progress:
         return [name for name in self.attempts if name not in over]
 
     def _write(self) -> None:
-        rundir.write_json(self.out / STATUS, {
-            "cells": self.total, "reused": self.reused, "done": self.done,
-            "failed": {k: v["error"] for k, v in self.failed.items()},
-            "running": self.running(), "attempts": self.attempts})
+        rundir.write_json(
+            self.out / STATUS,
+            {
+                "cells": self.total,
+                "reused": self.reused,
+                "done": self.done,
+                "failed": {k: v["error"] for k, v in self.failed.items()},
+                "running": self.running(),
+                "attempts": self.attempts,
+            },
+        )
 
     def close(self) -> None:
         self.bar.close()
@@ -302,7 +323,8 @@ def ray_executor(spec: ExecutorSpec) -> Executor:
             raise
         raise MissingExtraError(
             "--executor ray needs Ray, which is not installed: "
-            "pip install 'acl-llm[ray]' (or pip install -e '.[ray]' in a checkout)") from None
+            "pip install 'acl-llm[ray]' (or pip install -e '.[ray]' in a checkout)"
+        ) from None
     return sweep_ray.run
 
 
@@ -318,24 +340,43 @@ def is_loopback(address: str) -> bool:
 
 
 #: Executor kind -> a function giving the executor (importing what it needs).
-EXECUTORS: dict[str, Callable[[ExecutorSpec], Executor]] = {"local": lambda _: run_local,
-                                                            "ray": ray_executor}
+EXECUTORS: dict[str, Callable[[ExecutorSpec], Executor]] = {
+    "local": lambda _: run_local,
+    "ray": ray_executor,
+}
 
 
-def run_sweep(grid: SweepGrid, executor: ExecutorSpec, out: Path, *, force: bool = False,
-              quiet: bool = False, command: str | None = None) -> dict[str, Any]:
+def run_sweep(
+    grid: SweepGrid,
+    executor: ExecutorSpec,
+    out: Path,
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    command: str | None = None,
+) -> dict[str, Any]:
     """Run the cells not finished yet, then write the aggregate; returns the result."""
     started = time.perf_counter()
     out = Path(out)
     study.check_out(out, SWEEP_CONFIG, "sweep", force=force)
     jobs = plan(grid, out)
     pending = study.unfinished(jobs, force=force)
-    log.info("sweep: %d cells, %d finished before, %d to run on %s", len(jobs),
-             len(jobs) - len(pending), len(pending), executor.kind)
+    log.info(
+        "sweep: %d cells, %d finished before, %d to run on %s",
+        len(jobs),
+        len(jobs) - len(pending),
+        len(pending),
+        executor.kind,
+    )
     execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now
     lock.acquire(out)  # validated: held from the first write to the process's end
-    rundir.write_json(out / SWEEP_CONFIG, {"grid": grid.model_dump(mode="json", by_alias=True),
-                                           "executor": executor.model_dump(mode="json")})
+    rundir.write_json(
+        out / SWEEP_CONFIG,
+        {
+            "grid": grid.model_dump(mode="json", by_alias=True),
+            "executor": executor.model_dump(mode="json"),
+        },
+    )
     progress = Progress(out, len(jobs), len(jobs) - len(pending), quiet=quiet)
     try:
         if execute is not None:
@@ -347,9 +388,16 @@ def run_sweep(grid: SweepGrid, executor: ExecutorSpec, out: Path, *, force: bool
     for group in result["groups"]:  # the cell's directory without the seed names the group
         group["label"] = Path(group["runs"][0]).parent.relative_to("runs").as_posix()
     failed = [{"run": name, **info} for name, info in sorted(progress.failed.items())]
-    result = {"sweep": grid.model_dump(mode="json", by_alias=True),
-              "executor": executor.model_dump(mode="json"), "command": command,
-              "machine": aggregate.machine(), "wall_seconds": time.perf_counter() - started,
-              "cells": len(jobs), "ran": len(progress.done), "reused": len(jobs) - len(pending),
-              "failed": failed, **result}
+    result = {
+        "sweep": grid.model_dump(mode="json", by_alias=True),
+        "executor": executor.model_dump(mode="json"),
+        "command": command,
+        "machine": aggregate.machine(),
+        "wall_seconds": time.perf_counter() - started,
+        "cells": len(jobs),
+        "ran": len(progress.done),
+        "reused": len(jobs) - len(pending),
+        "failed": failed,
+        **result,
+    }
     return aggregate.write_study(out, result)

@@ -57,14 +57,23 @@ class Tracker:
 
 def run_cell(job: Job, name: str, threads: int, tracker: Any) -> dict[str, bytes]:
     """The Ray task: train ``job`` in a temporary directory, return its files by path."""
-    tracker.started.remote(name, {"pid": os.getpid(),
-                                  "node": ray.get_runtime_context().get_node_id(),
-                                  "host": socket.gethostname(), "time": time.time()})
+    tracker.started.remote(
+        name,
+        {
+            "pid": os.getpid(),
+            "node": ray.get_runtime_context().get_node_id(),
+            "host": socket.gethostname(),
+            "time": time.time(),
+        },
+    )
     with tempfile.TemporaryDirectory(prefix="acl-llm-cell-") as tmp:
         local = replace(job, out=Path(tmp) / "run")
         study.run_job(local, True, threads)
-        return {path.relative_to(local.out).as_posix(): path.read_bytes()
-                for path in sorted(local.out.rglob("*")) if path.is_file()}
+        return {
+            path.relative_to(local.out).as_posix(): path.read_bytes()
+            for path in sorted(local.out.rglob("*"))
+            if path.is_file()
+        }
 
 
 def write_run(out: Path, files: dict[str, bytes]) -> None:
@@ -93,9 +102,13 @@ def connect(spec: ExecutorSpec) -> None:
         ray.init(address=spec.address, logging_level=logging.WARNING, **extra)
     else:
         # "local": a new Ray of our own, never one that happens to run on this machine
-        ray.init(address="local", num_cpus=max(1, round(spec.workers * spec.num_cpus)),
-                 include_dashboard=False, _node_ip_address="127.0.0.1",
-                 logging_level=logging.WARNING)
+        ray.init(
+            address="local",
+            num_cpus=max(1, round(spec.workers * spec.num_cpus)),
+            include_dashboard=False,
+            _node_ip_address="127.0.0.1",
+            logging_level=logging.WARNING,
+        )
     log.info("ray: %s CPUs in the cluster", ray.cluster_resources().get("CPU"))
 
 
@@ -104,9 +117,9 @@ def run(jobs: Sequence[Job], spec: ExecutorSpec, progress: Progress) -> None:
     connect(spec)
     try:
         tracker = Tracker.remote()
-        task = ray.remote(run_cell).options(num_cpus=spec.num_cpus,
-                                            max_retries=spec.max_retries,
-                                            retry_exceptions=False)
+        task = ray.remote(run_cell).options(
+            num_cpus=spec.num_cpus, max_retries=spec.max_retries, retry_exceptions=False
+        )
         threads = max(1, int(spec.num_cpus))
         refs = {task.remote(job, progress.name(job), threads, tracker): job for job in jobs}
         while refs:

@@ -92,15 +92,21 @@ class AlpGmmTeacher(Teacher):
         cfg = self._cfg
         x = self._points.copy()
         if len(x) < cfg.k_min * gmm.points_per_component(x.shape[1], cfg.diagonal):
-            log.debug("alp-gmm: %d points are too few for %d components; fit skipped",
-                      len(x), cfg.k_min)
+            log.debug(
+                "alp-gmm: %d points are too few for %d components; fit skipped", len(x), cfg.k_min
+            )
             return
         top = x[:, -1].max()
         if top > 0:
             x[:, -1] /= top
-        self._gmm = gmm.select(x, range(cfg.k_min, cfg.k_max + 1), self.rng,
-                               criterion=cfg.criterion, diagonal=cfg.diagonal,
-                               max_iter=cfg.em_iterations)
+        self._gmm = gmm.select(
+            x,
+            range(cfg.k_min, cfg.k_max + 1),
+            self.rng,
+            criterion=cfg.criterion,
+            diagonal=cfg.diagonal,
+            max_iter=cfg.em_iterations,
+        )
         self._fits += 1
 
     def _draw(self) -> EnvParams:
@@ -121,13 +127,21 @@ class AlpGmmTeacher(Teacher):
         return np.clip((values - self._low) / (self._high - self._low), 0.0, 1.0)
 
     def summary(self) -> dict[str, Any]:
-        return {"episodes_seen": len(self._returns), "gmm_fits": self._fits,
-                "gmm_components": self._gmm.k if self._gmm else 0}
+        return {
+            "episodes_seen": len(self._returns),
+            "gmm_fits": self._fits,
+            "gmm_components": self._gmm.k if self._gmm else 0,
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "tasks": self._tasks.tolist(),
-                "returns": self._returns.tolist(), "points": self._points.tolist(),
-                "gmm": self._gmm.to_dict() if self._gmm else None, "fits": self._fits}
+        return {
+            **super().state_dict(),
+            "tasks": self._tasks.tolist(),
+            "returns": self._returns.tolist(),
+            "points": self._points.tolist(),
+            "gmm": self._gmm.to_dict() if self._gmm else None,
+            "fits": self._fits,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)

@@ -19,8 +19,7 @@ from .base import Feedback, Teacher, TeacherConfig, TeacherError
 class DomainRandomizationConfig(TeacherConfig):
     box: dict[str, tuple[float, float]] = Field(
         default_factory=dict,
-        description="parameter name -> [low, high] to draw from; unlisted ones use the "
-        "whole range",
+        description="parameter name -> [low, high] to draw from; unlisted ones use the whole range",
     )
 
 
@@ -36,16 +35,20 @@ class DomainRandomizationTeacher(Teacher):
         space = self.family.space
         unknown = sorted(set(cfg.box) - set(space.names))
         if unknown:
-            raise TeacherError(f"dr box: unknown parameter(s) {', '.join(unknown)} "
-                               f"(known: {', '.join(space.names)})")
+            raise TeacherError(
+                f"dr box: unknown parameter(s) {', '.join(unknown)} "
+                f"(known: {', '.join(space.names)})"
+            )
         low, high = space.bounds()
         for i, spec in enumerate(space.specs):
             if spec.name not in cfg.box:
                 continue
             lo, hi = cfg.box[spec.name]
             if not spec.low <= lo <= hi <= spec.high:
-                raise TeacherError(f"dr box: {spec.name} [{lo:g}, {hi:g}] must be an ordered "
-                                   f"range within {spec.interval()}")
+                raise TeacherError(
+                    f"dr box: {spec.name} [{lo:g}, {hi:g}] must be an ordered "
+                    f"range within {spec.interval()}"
+                )
             low[i], high[i] = max(lo, spec.inner_low), min(hi, spec.inner_high)
         self._low, self._high = low, high
 
@@ -60,8 +63,12 @@ class DomainRandomizationTeacher(Teacher):
         return self.family.space.from_array(values)  # type: ignore[return-value]
 
     def summary(self) -> dict[str, Any]:
-        return {"box": {n: [float(lo), float(hi)] for n, lo, hi
-                        in zip(self.family.space.names, self._low, self._high, strict=True)}}
+        return {
+            "box": {
+                n: [float(lo), float(hi)]
+                for n, lo, hi in zip(self.family.space.names, self._low, self._high, strict=True)
+            }
+        }
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

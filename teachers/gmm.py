@@ -52,18 +52,33 @@ class GaussianMixture:
         return -2.0 * self.log_likelihood(x) + penalty * self.n_params()
 
     def to_dict(self) -> dict[str, Any]:
-        return {"weights": self.weights.tolist(), "means": self.means.tolist(),
-                "covs": self.covs.tolist(), "diagonal": self.diagonal}
+        return {
+            "weights": self.weights.tolist(),
+            "means": self.means.tolist(),
+            "covs": self.covs.tolist(),
+            "diagonal": self.diagonal,
+        }
 
     @classmethod
     def from_dict(cls, state: dict[str, Any]) -> GaussianMixture:
-        return cls(np.asarray(state["weights"], dtype=np.float64),
-                   np.asarray(state["means"], dtype=np.float64),
-                   np.asarray(state["covs"], dtype=np.float64), bool(state["diagonal"]))
+        return cls(
+            np.asarray(state["weights"], dtype=np.float64),
+            np.asarray(state["means"], dtype=np.float64),
+            np.asarray(state["covs"], dtype=np.float64),
+            bool(state["diagonal"]),
+        )
 
 
-def fit(x: np.ndarray, k: int, rng: np.random.Generator, *, diagonal: bool = False,
-        max_iter: int = 100, tol: float = 1e-4, reg: float = 1e-6) -> GaussianMixture:
+def fit(
+    x: np.ndarray,
+    k: int,
+    rng: np.random.Generator,
+    *,
+    diagonal: bool = False,
+    max_iter: int = 100,
+    tol: float = 1e-4,
+    reg: float = 1e-6,
+) -> GaussianMixture:
     """EM from ``k`` distinct data points as means and the data's covariance for each.
 
     ``reg`` is added to every covariance's diagonal so a component on identical points
@@ -75,8 +90,12 @@ def fit(x: np.ndarray, k: int, rng: np.random.Generator, *, diagonal: bool = Fal
         raise ValueError(f"cannot fit {k} components on {n} points")
     start_cov = np.atleast_2d(np.cov(x, rowvar=False)) if n > 1 else np.eye(d)
     start_cov = _shape_cov(start_cov, diagonal) + reg * np.eye(d)
-    gmm = GaussianMixture(np.full(k, 1.0 / k), x[rng.choice(n, size=k, replace=False)].copy(),
-                          np.repeat(start_cov[None], k, axis=0), diagonal)
+    gmm = GaussianMixture(
+        np.full(k, 1.0 / k),
+        x[rng.choice(n, size=k, replace=False)].copy(),
+        np.repeat(start_cov[None], k, axis=0),
+        diagonal,
+    )
     previous = -np.inf
     for _ in range(max_iter):
         log_p = gmm.component_log_prob(x)  # E-step
@@ -95,9 +114,15 @@ def fit(x: np.ndarray, k: int, rng: np.random.Generator, *, diagonal: bool = Fal
     return gmm
 
 
-def select(x: np.ndarray, ks: Iterable[int], rng: np.random.Generator, *,
-           criterion: Literal["aic", "bic"] = "aic", diagonal: bool = False,
-           max_iter: int = 100) -> GaussianMixture:
+def select(
+    x: np.ndarray,
+    ks: Iterable[int],
+    rng: np.random.Generator,
+    *,
+    criterion: Literal["aic", "bic"] = "aic",
+    diagonal: bool = False,
+    max_iter: int = 100,
+) -> GaussianMixture:
     """The best-scoring fit over the component counts ``ks``.
 
     Only counts that leave every component enough points for a proper covariance

@@ -65,16 +65,19 @@ class RuleTeacher(Teacher):
     def _cfg(self) -> RuleConfig:
         """The settings, with the family's thresholds where none were given."""
         assert isinstance(self.config, RuleConfig)
-        return with_family_thresholds(self.config, self.family.solved_return,
-                                      self.family.low_return)
+        return with_family_thresholds(
+            self.config, self.family.solved_return, self.family.low_return
+        )
 
 
 def with_family_thresholds(cfg: RuleConfig, high: float, low: float) -> RuleConfig:
     """``cfg`` with ``high``/``low`` for the return thresholds it leaves unset."""
-    return cfg.model_copy(update={
-        "high_return": high if cfg.high_return is None else cfg.high_return,
-        "low_return": low if cfg.low_return is None else cfg.low_return,
-    })
+    return cfg.model_copy(
+        update={
+            "high_return": high if cfg.high_return is None else cfg.high_return,
+            "low_return": low if cfg.low_return is None else cfg.low_return,
+        }
+    )
 
 
 def judge_returns(returns: list[float], cfg: RuleConfig) -> str:

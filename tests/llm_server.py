@@ -103,8 +103,9 @@ class FakeLLMServer:
                 body = json.loads(self.rfile.read(length) or b"{}")
                 with server._lock:
                     n = len(server.requests)
-                    server.requests.append({"path": self.path, "body": body,
-                                            "auth": self.headers.get("authorization")})
+                    server.requests.append(
+                        {"path": self.path, "body": body, "auth": self.headers.get("authorization")}
+                    )
                 reply = server.script(n, body.get("messages", []))
                 server._send(self, reply, body)
 
@@ -112,8 +113,7 @@ class FakeLLMServer:
         self.httpd.daemon_threads = True
         self.port = self.httpd.server_address[1]
         self.url = f"http://127.0.0.1:{self.port}/v1"
-        self._thread = threading.Thread(target=self.httpd.serve_forever, args=(0.02,),
-                                        daemon=True)
+        self._thread = threading.Thread(target=self.httpd.serve_forever, args=(0.02,), daemon=True)
 
     def __enter__(self) -> FakeLLMServer:
         self._thread.start()
@@ -168,8 +168,9 @@ def completion(text: Any, request: dict[str, Any]) -> dict[str, Any]:
         "object": "chat.completion",
         "created": 0,
         "model": request.get("model", "fake"),
-        "choices": [{"index": 0, "finish_reason": "stop",
-                     "message": {"role": "assistant", "content": text}}],
+        "choices": [
+            {"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": text}}
+        ],
         "usage": {"prompt_tokens": 100, "completion_tokens": 10, "total_tokens": 110},
     }
 

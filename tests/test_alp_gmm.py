@@ -18,8 +18,7 @@ class SquareParams(EnvParams):
     y: float = Field(ge=-1.0, le=1.0, json_schema_extra={"harder": "up"})
 
 
-SQUARE = EnvFamily("square", SquareParams, build=lambda p: None, description="",
-                   solved_return=1.0)
+SQUARE = EnvFamily("square", SquareParams, build=lambda p: None, description="", solved_return=1.0)
 
 
 def in_progress_region(p: SquareParams) -> bool:

@@ -8,8 +8,16 @@ from acl_llm.runner.bench import BenchConfig, format_table, run_bench
 
 
 def test_bench_rows_and_ratios():
-    cfg = BenchConfig(steps=150, runs=2, batched_steps=100, workers=1, learning_starts=64,
-                      eval_envs=2, eval_episodes=1, sb3=False)
+    cfg = BenchConfig(
+        steps=150,
+        runs=2,
+        batched_steps=100,
+        workers=1,
+        learning_starts=64,
+        eval_envs=2,
+        eval_episodes=1,
+        sb3=False,
+    )
     rows = run_bench(cfg)
     names = [r.name for r in rows]
     assert names[0].startswith("raw env") and any("2 runs batched" in n for n in names)
@@ -25,8 +33,17 @@ def test_bench_rows_and_ratios():
 
 def test_bench_rows_of_the_sb3_learners():
     pytest.importorskip("stable_baselines3")
-    cfg = BenchConfig(env="lunar-lander", steps=120, runs=2, batched_steps=50, workers=1,
-                      learning_starts=64, eval_envs=1, eval_episodes=1, rounds=2)
+    cfg = BenchConfig(
+        env="lunar-lander",
+        steps=120,
+        runs=2,
+        batched_steps=50,
+        workers=1,
+        learning_starts=64,
+        eval_envs=1,
+        eval_episodes=1,
+        rounds=2,
+    )
     rows = {r.name: r for r in run_bench(cfg)}
     for name in ("sb3-dqn (learners/sb3.py, defaults)", "sb3-ppo (learners/sb3.py, defaults)"):
         assert rows[name].steps == 120 and rows[name].rate > 0 and "x SB3" in rows[name].ratios

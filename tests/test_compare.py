@@ -10,8 +10,19 @@ from acl_llm.runner.cli import main
 from acl_llm.runner.config import PRESETS, resolve
 
 SMOKE = ["compare", "--preset", "smoke", "--teacher", "rules", "--baseline", "random", "--quiet"]
-METRIC_KEYS = {"step", "env_index", "eval_return_mean", "eval_return_max", "eval_return_min",
-               "eval_length_mean", "loss", "q_mean", "q_max", "q_min", "epsilon"}
+METRIC_KEYS = {
+    "step",
+    "env_index",
+    "eval_return_mean",
+    "eval_return_max",
+    "eval_return_min",
+    "eval_length_mean",
+    "loss",
+    "q_mean",
+    "q_max",
+    "q_min",
+    "epsilon",
+}
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +43,9 @@ def test_smoke_compare_writes_the_whole_contract(smoke_runs):
     for model in ("model1", "model2"):
         d = out / model
         curriculum = json.loads((d / "curriculum.json").read_text())
-        assert curriculum and all(set(c) == {"params", "steps"} and c["steps"] > 0
-                                  for c in curriculum)
+        assert curriculum and all(
+            set(c) == {"params", "steps"} and c["steps"] > 0 for c in curriculum
+        )
         assert sum(c["steps"] for c in curriculum) <= smoke["total_steps"]
         assert len(curriculum) <= smoke["n_envs"]
         rows = [json.loads(line) for line in (d / "metrics.jsonl").read_text().splitlines()]
@@ -70,8 +82,12 @@ def test_model2_trains_on_model1_environments_in_random_order(smoke_runs):
 
 def test_same_seed_twice_gives_identical_results(smoke_runs):
     a, b = smoke_runs
-    for name in ("model1/curriculum.json", "model2/curriculum.json", "summary.json",
-                 "model1/metrics.jsonl"):
+    for name in (
+        "model1/curriculum.json",
+        "model2/curriculum.json",
+        "summary.json",
+        "model1/metrics.jsonl",
+    ):
         assert contents(a / name) == contents(b / name), name
 
 
@@ -85,12 +101,30 @@ def test_evaluate_rewrites_eval_from_saved_models(smoke_runs, tmp_path):
 
 def test_train_one_fixed_environment(tmp_path):
     out = tmp_path / "train"
-    code = main(["train", "--preset", "smoke", "--gravity", "-8", "--wind-power", "3",
-                 "--turbulence-power", "0.5", "--steps", "1000", "--out", str(out), "--quiet"])
+    code = main(
+        [
+            "train",
+            "--preset",
+            "smoke",
+            "--gravity",
+            "-8",
+            "--wind-power",
+            "3",
+            "--turbulence-power",
+            "0.5",
+            "--steps",
+            "1000",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0
     (stage,) = json.loads((out / "curriculum.json").read_text())
-    assert stage == {"params": {"gravity": -8.0, "wind_power": 3.0, "turbulence_power": 0.5},
-                     "steps": 1000}
+    assert stage == {
+        "params": {"gravity": -8.0, "wind_power": 3.0, "turbulence_power": 0.5},
+        "steps": 1000,
+    }
     for name in ("config.json", "metrics.jsonl", "eval.json", "model.pt"):
         assert (out / name).exists()
 

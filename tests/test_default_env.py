@@ -22,11 +22,33 @@ from acl_llm.runner.studyfiles import OPTIONAL_RUN_FILES
 
 DOCS = Path(__file__).parents[1] / "docs" / "studies"
 #: Small runs: 2 environments of 500 steps, 2 test envs x 2 episodes.
-TINY = ["--total-steps", "1000", "--steps-per-env", "500", "--n-envs", "2",
-        "--eval-every", "500", "--eval-episodes", "1", "--test-envs", "2",
-        "--test-episodes", "2", "--quiet"]
-ALP = ["--teacher-option", "alp-gmm.bootstrap=4", "--teacher-option", "alp-gmm.fit_every=2",
-       "--teacher-option", "alp-gmm.k_min=1", "--teacher-option", "alp-gmm.k_max=2"]
+TINY = [
+    "--total-steps",
+    "1000",
+    "--steps-per-env",
+    "500",
+    "--n-envs",
+    "2",
+    "--eval-every",
+    "500",
+    "--eval-episodes",
+    "1",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+    "--quiet",
+]
+ALP = [
+    "--teacher-option",
+    "alp-gmm.bootstrap=4",
+    "--teacher-option",
+    "alp-gmm.fit_every=2",
+    "--teacher-option",
+    "alp-gmm.k_min=1",
+    "--teacher-option",
+    "alp-gmm.k_max=2",
+]
 
 
 def read(path: Path) -> dict:
@@ -42,8 +64,23 @@ def test_the_mountain_car_preset_plays_the_default_env_100_times() -> None:
 
 def test_compare_evaluates_the_default_env_and_resume_restores_it(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert cli.main(["compare", "--preset", "mountain-car-smoke", *TINY, "--teacher", "dr",
-                     "--default-env-episodes", "4", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "compare",
+                "--preset",
+                "mountain-car-smoke",
+                *TINY,
+                "--teacher",
+                "dr",
+                "--default-env-episodes",
+                "4",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert read(out / "config.json")["default_env_episodes"] == 4
     summary = read(out / "summary.json")
     records = {}
@@ -58,9 +95,12 @@ def test_compare_evaluates_the_default_env_and_resume_restores_it(tmp_path: Path
         assert summary["default_env"][model]["mean_return"] == record["mean_return"]
         records[model] = record
     assert summary["default_env"]["delta_mean_return"] == pytest.approx(
-        records["model1"]["mean_return"] - records["model2"]["mean_return"])
-    assert "Default environment (force=0.001, gravity=0.0025; 4 episodes)" in \
-        (out / "report.md").read_text()
+        records["model1"]["mean_return"] - records["model2"]["mean_return"]
+    )
+    assert (
+        "Default environment (force=0.001, gravity=0.0025; 4 episodes)"
+        in (out / "report.md").read_text()
+    )
 
     # killed after eval.json, before eval_default.json: resume adds it (the same
     # episodes) and does not evaluate the test set again
@@ -74,8 +114,9 @@ def test_compare_evaluates_the_default_env_and_resume_restores_it(tmp_path: Path
     assert read(out / "summary.json") == summary
     # a summary without the default env that the config asks for is not finished either
     (out / "model2" / "eval_default.json").unlink()
-    (out / "summary.json").write_text(json.dumps(
-        {k: v for k, v in summary.items() if k != "default_env"}))
+    (out / "summary.json").write_text(
+        json.dumps({k: v for k, v in summary.items() if k != "default_env"})
+    )
     assert cli.main(["resume", str(out), "--quiet"]) == 0
     assert read(out / "model2" / "eval_default.json") == records["model2"]
     assert read(out / "summary.json") == summary
@@ -85,10 +126,18 @@ def group(label: str, model1: list[float], model2: list[float]) -> dict:
     """A study group with default-environment values, as `aggregate` writes it."""
     from acl_llm.runner.stats import mean_interval
 
-    return {"label": label, "teacher": label, "baseline": "random order",
-            "seeds": list(range(len(model1))),
-            "default_env": {"params": {"force": 0.001, "gravity": 0.0025}, "episodes": 100,
-                            "model1": mean_interval(model1), "model2": mean_interval(model2)}}
+    return {
+        "label": label,
+        "teacher": label,
+        "baseline": "random order",
+        "seeds": list(range(len(model1))),
+        "default_env": {
+            "params": {"force": 0.001, "gravity": 0.0025},
+            "episodes": 100,
+            "model1": mean_interval(model1),
+            "model2": mean_interval(model2),
+        },
+    }
 
 
 def test_benjamini_hochberg_over_the_teachers() -> None:
@@ -104,8 +153,12 @@ def test_benjamini_hochberg_over_the_teachers() -> None:
     rows = {r["label"]: r for r in block["rows"]}
     assert list(rows) == ["big", "small", "worse", "same"] and block["tests"] == 3
     tested = ["big", "small", "worse"]
-    ps = [stats.ttest_rel(g["default_env"]["model1"]["per_seed"],
-                          g["default_env"]["model2"]["per_seed"]).pvalue for g in groups[:3]]
+    ps = [
+        stats.ttest_rel(
+            g["default_env"]["model1"]["per_seed"], g["default_env"]["model2"]["per_seed"]
+        ).pvalue
+        for g in groups[:3]
+    ]
     assert [rows[k]["p_paired"] for k in tested] == pytest.approx(ps)
     # by hand: p_(i) * m / i, then the running minimum from the largest p down
     order = np.argsort(ps)
@@ -114,7 +167,8 @@ def test_benjamini_hochberg_over_the_teachers() -> None:
     by_hand[order] = np.minimum.accumulate(scaled[::-1])[::-1].clip(max=1)
     assert [rows[k]["p_adjusted"] for k in tested] == pytest.approx(by_hand)
     assert [rows[k]["p_adjusted"] for k in tested] == pytest.approx(
-        stats.false_discovery_control(ps, method="bh"))
+        stats.false_discovery_control(ps, method="bh")
+    )
     assert [rows[k]["resolved"] for k in tested] == [p < 0.05 for p in by_hand]
     assert rows["big"]["resolved"] and not rows["small"]["resolved"]
     assert (rows["same"]["p_adjusted"], rows["same"]["resolved"]) == (None, False)
@@ -123,36 +177,60 @@ def test_benjamini_hochberg_over_the_teachers() -> None:
     half = stats.t.ppf(0.975, 4) * d.std(ddof=1) / np.sqrt(5)
     assert big["difference"]["ci95"] == pytest.approx([d.mean() - half, d.mean() + half])
     assert big["robust"]["iqm"]["difference"]["iqm"] == pytest.approx(
-        iqm(big["model1"]["per_seed"]) - iqm(base))
+        iqm(big["model1"]["per_seed"]) - iqm(base)
+    )
     assert big["robust"]["p_improvement"]["p"] == 1.0
     assert big["robust"]["power"]["mdd"] == pytest.approx(
-        min_detectable_difference(d.std(ddof=1), 5))
+        min_detectable_difference(d.std(ddof=1), 5)
+    )
     assert rows["same"]["robust"]["power"]["mdd"] is None
     page = "\n".join(default_env_markdown(block))
     assert "| big | random order | 5 | -121.0 [" in page
     assert "| same | random order | 5 |" in page and "| n/a | n/a |" in page
     assert "| +42.0 [+40.0, +44.0] | 0.000 | 0.000 |" in page  # the paired t interval
-    assert "| small | random order | 5 | -162.0 [-183.3, -140.7] | -163.0 [-178.0, -148.0] " \
+    assert (
+        "| small | random order | 5 | -162.0 [-183.3, -140.7] | -163.0 [-178.0, -148.0] "
         f"| +1.0 [-5.8, +7.8] | {ps[1]:.3f} | {by_hand[1]:.3f} |" in page
-    assert "resolved for big (+42.0) and worse (-10.2), not for small. No paired test " \
-        "for same" in page
+    )
+    assert (
+        "resolved for big (+42.0) and worse (-10.2), not for small. No paired test for same" in page
+    )
     assert default_env.study_block(groups[4:]) == {}
 
 
 def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) -> None:
     out = tmp_path / "study"
-    argv = ["study", "--preset", "smoke", *TINY, *ALP, "--teachers", "alp-gmm,dr",
-            "--seeds", "0-1", "--default-env-episodes", "3"]
+    argv = [
+        "study",
+        "--preset",
+        "smoke",
+        *TINY,
+        *ALP,
+        "--teachers",
+        "alp-gmm,dr",
+        "--seeds",
+        "0-1",
+        "--default-env-episodes",
+        "3",
+    ]
     assert cli.main([*argv, "--out", str(out)]) == 0
     result = read(out / "study.json")
     block = result["default_env"]
     assert [r["label"] for r in block["rows"]] == ["alp-gmm", "dr"]
     ps = []
     for row, g in zip(block["rows"], result["groups"], strict=True):
-        assert g["default_env"]["params"] == {"gravity": -10.0, "wind_power": 0.0,
-                                              "turbulence_power": 0.0}
-        values = {m: [read(out / run / "summary.json")["default_env"][m]["mean_return"]
-                      for run in g["runs"]] for m in ("model1", "model2")}
+        assert g["default_env"]["params"] == {
+            "gravity": -10.0,
+            "wind_power": 0.0,
+            "turbulence_power": 0.0,
+        }
+        values = {
+            m: [
+                read(out / run / "summary.json")["default_env"][m]["mean_return"]
+                for run in g["runs"]
+            ]
+            for m in ("model1", "model2")
+        }
         for m in ("model1", "model2"):
             assert row[m]["per_seed"] == values[m] == g["default_env"][m]["per_seed"]
             for run in g["runs"]:
@@ -165,9 +243,11 @@ def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) 
         ps.append(row["p_paired"])
         assert row["robust"]["p_improvement"]["p"] == np.mean((d > 0) + 0.5 * (d == 0))
         assert row["robust"]["power"]["mdd"] == pytest.approx(
-            min_detectable_difference(d.std(ddof=1), 2))
+            min_detectable_difference(d.std(ddof=1), 2)
+        )
     assert [r["p_adjusted"] for r in block["rows"]] == pytest.approx(
-        stats.false_discovery_control(ps, method="bh"))
+        stats.false_discovery_control(ps, method="bh")
+    )
     page = (out / "study.md").read_text()
     section = page.split("## Default environment")[1]
     assert "gravity=-10, wind_power=0, turbulence_power=0, 3 episodes" in section
@@ -188,8 +268,7 @@ def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) 
     assert again["default_env"] == block
     assert restat.main([str(kept)]) == 0  # the directory aggregated anew
     assert read(kept / "study.json")["default_env"] == block
-    assert restat.recompute([out / "study.json"])["smoke"]["dr"]["default_env"] == \
-        block["rows"][1]
+    assert restat.recompute([out / "study.json"])["smoke"]["dr"]["default_env"] == block["rows"][1]
 
     # a config.json from before the field (nothing said of the default env) is not
     # this study's: the study refuses it rather than mix it in
@@ -198,9 +277,16 @@ def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) 
     (kept / "runs/dr/seed-0/config.json").write_text(json.dumps(config))
     assert cli.main([*argv, "--out", str(kept)]) == 2
     # ... and is the same run as one planned without it
-    study = StudyConfig.model_validate({**read(kept / "study_config.json"), "overrides": {
-        k: v for k, v in read(kept / "study_config.json")["overrides"].items()
-        if k != "default_env_episodes"}})
+    study = StudyConfig.model_validate(
+        {
+            **read(kept / "study_config.json"),
+            "overrides": {
+                k: v
+                for k, v in read(kept / "study_config.json")["overrides"].items()
+                if k != "default_env_episodes"
+            },
+        }
+    )
     jobs = {(j.teacher, j.seed): j for j in plan(study, kept)}
     assert is_done(jobs["dr", 0])
     with pytest.raises(RunDirError, match="other settings"):
@@ -216,8 +302,7 @@ def test_committed_studies_are_reused_and_aggregate_again(tmp_path: Path) -> Non
         data = read(copy / "study_config.json")
         runs = {p.parent for p in copy.rglob("config.json")}
         assert len(runs) == n_runs
-        assert all(("default_env_episodes" in read(r / "config.json")) == has_field
-                   for r in runs)
+        assert all(("default_env_episodes" in read(r / "config.json")) == has_field for r in runs)
         jobs = plan(StudyConfig.model_validate(data), copy)
         assert {j.out for j in jobs if is_done(j)} == runs
         stored = read(copy / "study.json")

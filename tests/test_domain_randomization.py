@@ -23,8 +23,9 @@ def draws(box: dict[str, tuple[float, float]] | None = None, n: int = 3000) -> n
     p = teacher.initial()
     out = [FAMILY.space.to_array(p)]
     for i in range(n - 1):
-        p = teacher.next(Feedback(step=i, env_index=i, params=p, steps_in_env=1,
-                                  episode_return=0.0))
+        p = teacher.next(
+            Feedback(step=i, env_index=i, params=p, steps_in_env=1, episode_return=0.0)
+        )
         out.append(FAMILY.space.to_array(p))
     return np.array(out)
 

@@ -55,9 +55,15 @@ def set_length(env: gym.Env, params: EnvParams) -> None:
 
 
 def corridor_family(fast: bool) -> EnvFamily:
-    return EnvFamily("corridor", CorridorParams, build=lambda p: Corridor(p.length),
-                     description="", solved_return=10.0, default_params={"length": 5.0},
-                     reparametrize=set_length if fast else None)
+    return EnvFamily(
+        "corridor",
+        CorridorParams,
+        build=lambda p: Corridor(p.length),
+        description="",
+        solved_return=10.0,
+        default_params={"length": 5.0},
+        reparametrize=set_length if fast else None,
+    )
 
 
 @dataclass
@@ -78,15 +84,26 @@ class CountingTeacher(Teacher):
         return self.family.params({"length": 3.0 + (len(self.seen) % 9)})
 
 
-def tiny_run(family: EnvFamily, teacher: Teacher, total: int = 300,
-             validation: bool = True) -> CurriculumRun:
+def tiny_run(
+    family: EnvFamily, teacher: Teacher, total: int = 300, validation: bool = True
+) -> CurriculumRun:
     Corridor.ended.clear()
-    learner = DoubleDQN.for_env(Corridor(3.0), DQNConfig(
-        hidden=(8,), batch_size=8, learning_starts=50, eval_every=100, buffer_size=500))
+    learner = DoubleDQN.for_env(
+        Corridor(3.0),
+        DQNConfig(hidden=(8,), batch_size=8, learning_starts=50, eval_every=100, buffer_size=500),
+    )
     run = CurriculumRun(
-        family=family, learner=learner, teacher=teacher, env_rng=np.random.default_rng(0),
-        steps_per_env=120, n_envs=2, total_steps=total, eval_episodes=2, eval_every=100,
-        validation_set=family.test_set(2, seed=5) if validation else (), validation_seed=1,
+        family=family,
+        learner=learner,
+        teacher=teacher,
+        env_rng=np.random.default_rng(0),
+        steps_per_env=120,
+        n_envs=2,
+        total_steps=total,
+        eval_episodes=2,
+        eval_every=100,
+        validation_set=family.test_set(2, seed=5) if validation else (),
+        validation_seed=1,
     )
     run.run()
     return run
@@ -138,13 +155,42 @@ def test_lunar_lander_reparametrize_takes_effect_at_reset() -> None:
 
 def test_compare_episode_teacher_against_episode_baseline(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    code = cli.main(["compare", "--preset", "smoke", "--teacher", "alp-gmm", "--baseline", "dr",
-                     "--total-steps", "600", "--steps-per-env", "300", "--eval-every", "300",
-                     "--eval-episodes", "2", "--test-envs", "1", "--test-episodes", "1",
-                     "--teacher-option", "bootstrap=2", "--teacher-option", "fit_every=2",
-                     "--teacher-option", "k_min=1", "--teacher-option", "k_max=2",
-                     "--baseline-option", 'box={"wind_power": [0, 5]}',
-                     "--out", str(out), "--quiet"])
+    code = cli.main(
+        [
+            "compare",
+            "--preset",
+            "smoke",
+            "--teacher",
+            "alp-gmm",
+            "--baseline",
+            "dr",
+            "--total-steps",
+            "600",
+            "--steps-per-env",
+            "300",
+            "--eval-every",
+            "300",
+            "--eval-episodes",
+            "2",
+            "--test-envs",
+            "1",
+            "--test-episodes",
+            "1",
+            "--teacher-option",
+            "bootstrap=2",
+            "--teacher-option",
+            "fit_every=2",
+            "--teacher-option",
+            "k_min=1",
+            "--teacher-option",
+            "k_max=2",
+            "--baseline-option",
+            'box={"wind_power": [0, 5]}',
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     for model in ("model1", "model2"):
@@ -153,11 +199,14 @@ def test_compare_episode_teacher_against_episode_baseline(tmp_path: Path) -> Non
         assert summary[model]["decisions"] in (len(curriculum), len(curriculum) - 1)
         assert len(curriculum) > 2  # several episodes, each its own environment
         assert (out / model / "teacher_state.json").exists()
-        rows = [json.loads(line) for line in (out / model / "metrics.jsonl").read_text()
-                .splitlines()]
+        rows = [
+            json.loads(line) for line in (out / model / "metrics.jsonl").read_text().splitlines()
+        ]
         assert len(rows) == 2
-    winds = [c["params"]["wind_power"] for c in
-             json.loads((out / "model2" / "curriculum.json").read_text())]
+    winds = [
+        c["params"]["wind_power"]
+        for c in json.loads((out / "model2" / "curriculum.json").read_text())
+    ]
     assert max(winds) <= 5.0
     state = json.loads((out / "model1" / "teacher_state.json").read_text())
     assert len(state["returns"]) == summary["model1"]["decisions"]

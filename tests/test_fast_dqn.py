@@ -138,8 +138,9 @@ def test_parallel_evaluation_gives_the_lock_step_results(family):
     params = family.params({"gravity": -8.0, "wind_power": 3.0, "turbulence_power": 0.2})
     learner = FastDQN.for_env(family.make(params, 0), DQNConfig(seed=1))
     one = run_episodes(learner.act, [family.make(params, 10 + i) for i in range(3)], 2)
-    two = run_episodes_parallel(learner.act, [family.make(params, 10 + i) for i in range(3)], 2,
-                                workers=2)
+    two = run_episodes_parallel(
+        learner.act, [family.make(params, 10 + i) for i in range(3)], 2, workers=2
+    )
     assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
 
 

@@ -35,8 +35,19 @@ LLM = ["--teacher", "llm", "--model", "mock/rules"]
         ([*LLM, "--teacher-option", "backoff_base=-1"], "backoff_base"),
         ([*LLM, "--teacher-option", "token_budget=3"], "token_budget"),
         ([*LLM, "--teacher-option", "colour=red"], "colour: Extra inputs are not permitted"),
-        (["--teacher", "llm", "--model", "openai/local", "--api-base", "http://127.0.0.1:9/v1",
-          "--teacher-option", "api_key_env=ACL_LLM_TEST_UNSET_KEY"], "is not set"),
+        (
+            [
+                "--teacher",
+                "llm",
+                "--model",
+                "openai/local",
+                "--api-base",
+                "http://127.0.0.1:9/v1",
+                "--teacher-option",
+                "api_key_env=ACL_LLM_TEST_UNSET_KEY",
+            ],
+            "is not set",
+        ),
         (["--teacher", "llm", "--model", "gpt-4o-mini"], "needs OPENAI_API_KEY"),
         (["--teacher", "rules", "--model", "mock/rules"], "model: Extra inputs"),
         (["--teacher", "replay", "--transcript", "missing.jsonl"], "cannot read transcript"),
@@ -70,14 +81,21 @@ def unwritable(tmp_path: Path) -> list[Path]:
     """Output paths no one can write, root included."""
     a_file = tmp_path / "a-file"
     a_file.write_text("not a folder")
-    return [a_file / "run", a_file / "deeper" / "run", Path("/dev/null/run"),
-            Path(f"/proc/acl-llm-{uuid.uuid4().hex}/run")]
+    return [
+        a_file / "run",
+        a_file / "deeper" / "run",
+        Path("/dev/null/run"),
+        Path(f"/proc/acl-llm-{uuid.uuid4().hex}/run"),
+    ]
 
 
-@pytest.mark.parametrize("command", [
-    ["compare", "--preset", "smoke", *LLM],
-    ["train", "--preset", "smoke"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["compare", "--preset", "smoke", *LLM],
+        ["train", "--preset", "smoke"],
+    ],
+)
 def test_an_unwritable_out_is_reported_before_training(tmp_path, capsys, command):
     for out in unwritable(tmp_path):
         assert main([*command, "--quiet", "--out", str(out)]) == 2, out

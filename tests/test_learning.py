@@ -35,8 +35,9 @@ def test_double_dqn_beats_a_random_policy(family):
 
 def test_weights_memory_and_epsilon_carry_over_between_environments(family):
     a = family.make(family.params(family.default_params), seed=0)
-    b = family.make(family.params({"gravity": -4.0, "wind_power": 10.0,
-                                   "turbulence_power": 1.0}), seed=0)
+    b = family.make(
+        family.params({"gravity": -4.0, "wind_power": 10.0, "turbulence_power": 1.0}), seed=0
+    )
     config = DQNConfig(learning_starts=100, eval_every=10**9, buffer_size=5000)
     learner = DoubleDQN.for_env(a, config)
     learner.train(a, 300)
@@ -45,8 +46,9 @@ def test_weights_memory_and_epsilon_carry_over_between_environments(family):
     learner.train(b, 1)
     assert len(learner.memory) == size + 1 and learner.step == 301
     assert learner.epsilon == pytest.approx(eps * config.eps_decay)
-    moved = [(p - w).abs().max().item() for p, w in zip(learner.q.parameters(), weights,
-                                                        strict=True)]
+    moved = [
+        (p - w).abs().max().item() for p, w in zip(learner.q.parameters(), weights, strict=True)
+    ]
     assert max(moved) < 0.05  # one update on from where it was, not a fresh network
 
 

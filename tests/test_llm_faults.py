@@ -30,8 +30,14 @@ from acl_llm.teachers.llm.client import ModelUnreachable
 
 LUNAR = get_family("lunar-lander")
 #: Small timeouts and backoffs keep the file fast.
-QUICK = {"timeout": 0.3, "retry_attempts": 2, "repair_attempts": 2, "backoff_base": 0.01,
-         "backoff_max": 0.02, "retry_after_max": 0.2}
+QUICK = {
+    "timeout": 0.3,
+    "retry_attempts": 2,
+    "repair_attempts": 2,
+    "backoff_base": 0.01,
+    "backoff_max": 0.02,
+    "retry_after_max": 0.2,
+}
 CURRENT = LUNAR.params({"gravity": -4.0, "wind_power": 2.0, "turbulence_power": 0.1})
 GOOD = '{"gravity": -5.5, "wind_power": 3, "turbulence_power": 0.25}'
 SENTINEL_KEY = "sk-SENTINEL-openai-0123456789abcdef"
@@ -45,10 +51,22 @@ def teacher(url, run_dir, **options):
 
 
 def feedback(params=CURRENT):
-    rows = tuple({"step": 500.0 * (i + 1), "env_index": 0.0, "eval_return_mean": r,
-                  "eval_return_max": r + 5, "eval_return_min": r - 5, "eval_length_mean": 200.0,
-                  "loss": 2.0, "q_mean": -1.0, "q_max": 0.0, "q_min": -3.0, "epsilon": 0.3}
-                 for i, r in enumerate([-150.0] * 4))
+    rows = tuple(
+        {
+            "step": 500.0 * (i + 1),
+            "env_index": 0.0,
+            "eval_return_mean": r,
+            "eval_return_max": r + 5,
+            "eval_return_min": r - 5,
+            "eval_length_mean": 200.0,
+            "loss": 2.0,
+            "q_mean": -1.0,
+            "q_max": 0.0,
+            "q_min": -3.0,
+            "epsilon": 0.3,
+        }
+        for i, r in enumerate([-150.0] * 4)
+    )
     return Feedback(step=2000, env_index=0, params=params, steps_in_env=2000, rows=rows)
 
 
@@ -78,10 +96,14 @@ TRANSPORT = {  # name: (reply, kind of error litellm raises)
     "dropped_mid_answer": (DROP, "InternalServerError"),
     "body_not_json": (raw(b"<html>Bad gateway</html>"), "InternalServerError"),
     "body_is_an_array": (raw(b"[1, 2, 3]"), "InternalServerError"),
-    "no_choices_key": (raw(b'{"id": "x", "object": "chat.completion"}'),
-                       "InternalServerError"),
-    "empty_choices": (raw(b'{"id": "x", "object": "chat.completion", "created": 0, '
-                          b'"model": "fake", "choices": []}'), "BadResponse"),
+    "no_choices_key": (raw(b'{"id": "x", "object": "chat.completion"}'), "InternalServerError"),
+    "empty_choices": (
+        raw(
+            b'{"id": "x", "object": "chat.completion", "created": 0, '
+            b'"model": "fake", "choices": []}'
+        ),
+        "BadResponse",
+    ),
     "content_is_a_number": (content(123), "InternalServerError"),
     "content_is_an_object": (content({"gravity": -5.5}), "InternalServerError"),
 }
@@ -134,8 +156,9 @@ def test_refused_connections_stop_the_first_decision_then_keep_the_current_env(t
     s = t.summary()
     assert s["llm_fallbacks"] == 1 and s["llm_call_errors"] == 2 and s["llm_retries"] == 4
     assert sum(s["llm_failed_attempts"].values()) == 6
-    assert all(len(e["failures"]) == 3 and "Connection error" in e["error"]
-               for e in exchanges(tmp_path))
+    assert all(
+        len(e["failures"]) == 3 and "Connection error" in e["error"] for e in exchanges(tmp_path)
+    )
 
 
 def test_retry_after_is_honoured_and_capped(tmp_path):
@@ -210,17 +233,25 @@ def test_garbage_every_time_keeps_the_current_env(mode, tmp_path):
 
 # -- a whole run through the CLI against a misbehaving endpoint ------------------------------
 
+
 @pytest.mark.slow
-def test_a_run_against_a_faulty_endpoint_finishes_and_counts_everything(tmp_path,
-                                                                        monkeypatch):
+def test_a_run_against_a_faulty_endpoint_finishes_and_counts_everything(tmp_path, monkeypatch):
     monkeypatch.setenv("OPENAI_API_KEY", SENTINEL_KEY)
     monkeypatch.setenv("ANTHROPIC_API_KEY", "sk-ant-SENTINEL-0123456789abcdef")
     out = tmp_path / "run"
     # Decision 0: a timeout, a dropped connection, then an answer. Decision 1: a 500
     # echoing the key it was sent (as some providers do), a 429, a 500: a fallback.
     # Decision 2: NaN, then a very long text: a fallback. Model 2 asks nothing.
-    plan = [HANG, DROP, None, "echo", status(429, {"retry-after": "0.01"}), status(500),
-            content(GARBAGE["nan"]), content(GARBAGE["very_long_prose"])]
+    plan = [
+        HANG,
+        DROP,
+        None,
+        "echo",
+        status(429, {"retry-after": "0.01"}),
+        status(500),
+        content(GARBAGE["nan"]),
+        content(GARBAGE["very_long_prose"]),
+    ]
     with FakeLLMServer() as server:
 
         def script(n, messages):
@@ -230,12 +261,36 @@ def test_a_run_against_a_faulty_endpoint_finishes_and_counts_everything(tmp_path
             return reply or answer(messages)
 
         server.script = script
-        code = main(["compare", "--preset", "smoke", "--teacher", "llm", "--model",
-                     "openai/fake", "--api-base", server.url, "--timeout", "0.5",
-                     "--total-steps", "1500", "--steps-per-env", "500", "--test-envs", "2",
-                     "--test-episodes", "1", "--quiet", "--out", str(out),
-                     *[f"--teacher-option={k}={v}" for k, v in
-                       {**QUICK, "timeout": 0.5, "repair_attempts": 1}.items()]])
+        code = main(
+            [
+                "compare",
+                "--preset",
+                "smoke",
+                "--teacher",
+                "llm",
+                "--model",
+                "openai/fake",
+                "--api-base",
+                server.url,
+                "--timeout",
+                "0.5",
+                "--total-steps",
+                "1500",
+                "--steps-per-env",
+                "500",
+                "--test-envs",
+                "2",
+                "--test-episodes",
+                "1",
+                "--quiet",
+                "--out",
+                str(out),
+                *[
+                    f"--teacher-option={k}={v}"
+                    for k, v in {**QUICK, "timeout": 0.5, "repair_attempts": 1}.items()
+                ],
+            ]
+        )
         assert code == 0
         assert SENTINEL_KEY in server.requests[3]["auth"]  # the key was in play
     for name in ("model1", "model2"):
@@ -247,13 +302,21 @@ def test_a_run_against_a_faulty_endpoint_finishes_and_counts_everything(tmp_path
     assert [d["source"] for d in decisions] == ["llm", "fallback", "fallback"]
     assert [e["outcome"] for e in ex] == ["ok", "call_error", "invalid", "invalid"]
     kinds = [f.partition(":")[0] for e in ex for f in e["failures"]]
-    assert kinds == ["Timeout", "InternalServerError", "InternalServerError",
-                     "RateLimitError", "InternalServerError"]
+    assert kinds == [
+        "Timeout",
+        "InternalServerError",
+        "InternalServerError",
+        "RateLimitError",
+        "InternalServerError",
+    ]
     assert "[OPENAI_API_KEY redacted]" in ex[1]["failures"][0]
     m1 = json.loads((out / "summary.json").read_text())["model1"]
     assert m1["llm_retries"] == 4 and m1["llm_repairs"] == 1 and m1["llm_fallbacks"] == 2
     assert m1["llm_invalid_answers"] == 2 and m1["llm_call_errors"] == 1
-    assert m1["llm_failed_attempts"] == {"InternalServerError": 3, "RateLimitError": 1,
-                                         "Timeout": 1}
+    assert m1["llm_failed_attempts"] == {
+        "InternalServerError": 3,
+        "RateLimitError": 1,
+        "Timeout": 1,
+    }
     for path in [p for p in out.rglob("*") if p.is_file()]:
         assert b"SENTINEL" not in path.read_bytes(), path

@@ -36,11 +36,19 @@ def chars(messages):
 
 def rows_for(env_index, n, start_step=0, every=500, base=-200.0):
     return [
-        {"step": float(start_step + every * (i + 1)), "env_index": float(env_index),
-         "eval_return_mean": base + 10 * i, "eval_return_max": base + 20 * i,
-         "eval_return_min": base, "eval_length_mean": 100.0 + i,
-         "loss": math.nan if i == 0 else 1.0 / (i + 1), "q_mean": -2.0 + i,
-         "q_max": 0.0, "q_min": -5.0, "epsilon": 0.5}
+        {
+            "step": float(start_step + every * (i + 1)),
+            "env_index": float(env_index),
+            "eval_return_mean": base + 10 * i,
+            "eval_return_max": base + 20 * i,
+            "eval_return_min": base,
+            "eval_length_mean": 100.0 + i,
+            "loss": math.nan if i == 0 else 1.0 / (i + 1),
+            "q_mean": -2.0 + i,
+            "q_max": 0.0,
+            "q_min": -5.0,
+            "epsilon": 0.5,
+        }
         for i in range(n)
     ]
 
@@ -52,20 +60,39 @@ def feedback_for(family, n_rows=30, n_history=0):
         rows += rows_for(k, 3, start_step=1500 * k)
         history.append(EnvRecord(index=k, params=params, steps=1500, final_return=-180.0))
     rows += rows_for(n_history, n_rows, start_step=1500 * n_history)
-    return Feedback(step=1500 * n_history + 500 * n_rows, env_index=n_history, params=params,
-                    steps_in_env=500 * n_rows, rows=tuple(rows), history=tuple(history))
+    return Feedback(
+        step=1500 * n_history + 500 * n_rows,
+        env_index=n_history,
+        params=params,
+        steps_in_env=500 * n_rows,
+        rows=tuple(rows),
+        history=tuple(history),
+    )
 
 
 class FrictionParams(EnvParams):
-    friction: float = Field(ge=0.1, le=5.0, description="grip of the wheels on the track",
-                            json_schema_extra={"unit": "mu", "harder": "down"})
-    slope: float = Field(gt=-30.0, lt=30.0, description="tilt of the track",
-                         json_schema_extra={"unit": "deg", "harder": "up"})
+    friction: float = Field(
+        ge=0.1,
+        le=5.0,
+        description="grip of the wheels on the track",
+        json_schema_extra={"unit": "mu", "harder": "down"},
+    )
+    slope: float = Field(
+        gt=-30.0,
+        lt=30.0,
+        description="tilt of the track",
+        json_schema_extra={"unit": "deg", "harder": "up"},
+    )
 
 
-TOY = EnvFamily(name="toy-cart", params_model=FrictionParams, build=lambda p: None,
-                description="A toy cart on a track (a made-up family for prompt tests).",
-                solved_return=123.0, default_params={"friction": 2.0, "slope": 0.0})
+TOY = EnvFamily(
+    name="toy-cart",
+    params_model=FrictionParams,
+    build=lambda p: None,
+    description="A toy cart on a track (a made-up family for prompt tests).",
+    solved_return=123.0,
+    default_params={"friction": 2.0, "slope": 0.0},
+)
 
 
 @pytest.fixture
@@ -112,7 +139,8 @@ def test_output_tips_hand_no_answer_to_copy(lunar, answer):
 
 def test_gravity_is_harder_when_more_negative():
     rules = builder(get_family("lunar-lander")).next_messages(
-        feedback_for(get_family("lunar-lander"), 4))[1]["content"]
+        feedback_for(get_family("lunar-lander"), 4)
+    )[1]["content"]
     assert "- gravity: lower (more negative) values make the task harder (toward -12)" in rules
     assert "- wind_power: higher values make the task harder (toward 20)" in rules
 
@@ -120,8 +148,9 @@ def test_gravity_is_harder_when_more_negative():
 def test_feedback_prompt_shows_current_params_metrics_and_history(lunar):
     fb = feedback_for(lunar, 30, n_history=2)
     user = builder(lunar).next_messages(fb)[1]["content"]
-    assert 'Current parameters: {"gravity": -10.0, "wind_power": 0.0, "turbulence_power": 0.0}' \
-        in user
+    assert (
+        'Current parameters: {"gravity": -10.0, "wind_power": 0.0, "turbulence_power": 0.0}' in user
+    )
     assert "5 of 30 evaluation points shown" in user  # 10 % of 30 is 3, at least min_points
     assert "- eval return: mean -55.00, max 90.00, min -200.00" in user
     assert user.count("- environment ") == 2
@@ -169,8 +198,10 @@ def test_user_prompt_sets_are_checked(tmp_path):
         shutil.copy(package_dir() / f"{name}.md", tmp_path / f"{name}.md")
     assert PromptSet.load(tmp_path).texts == PromptSet.load().texts
     (tmp_path / "initial_user.md").write_text("Pick the first one for ${env_name}.")
-    assert PromptSet.load(tmp_path).render("initial_user", {"env_name": "x"}) == \
-        "Pick the first one for x."
+    assert (
+        PromptSet.load(tmp_path).render("initial_user", {"env_name": "x"})
+        == "Pick the first one for x."
+    )
     cases = [
         ("initial_user.md", "Costs $5 per ${env_name}", "write $$ for a dollar sign"),
         ("initial_user.md", "Use ${metrics} now", "unknown placeholder(s) metrics"),

@@ -31,12 +31,11 @@ SENTINELS = {
 
 
 def teacher(run_dir, model="mock/rules?fail=invalid_json&times=1"):
-    t = LLMTeacher(family=LUNAR, config=LLMConfig(model=model, **FAST),
-                   rng=np.random.default_rng(3))
+    t = LLMTeacher(
+        family=LUNAR, config=LLMConfig(model=model, **FAST), rng=np.random.default_rng(3)
+    )
     t.run_dir = run_dir
     return t
-
-
 
 
 PATTERNS = [[-300.0, -200.0, -100.0], [-150.0] * 4, [210.0, 220.0, 230.0], [-50.0] * 3]
@@ -135,17 +134,45 @@ HELD = 5
 
 
 def args(server, out):
-    return ["compare", "--preset", "smoke", "--teacher", "llm", "--model", "openai/fake",
-            "--api-base", server.url, "--timeout", "20", "--quiet",
-            "--teacher-option", "backoff_base=0", "--teacher-option", "backoff_max=0",
-            "--total-steps", "1500", "--steps-per-env", "500", "--checkpoint-every", "500",
-            "--test-envs", "2", "--test-episodes", "1", "--out", str(out)]
+    return [
+        "compare",
+        "--preset",
+        "smoke",
+        "--teacher",
+        "llm",
+        "--model",
+        "openai/fake",
+        "--api-base",
+        server.url,
+        "--timeout",
+        "20",
+        "--quiet",
+        "--teacher-option",
+        "backoff_base=0",
+        "--teacher-option",
+        "backoff_max=0",
+        "--total-steps",
+        "1500",
+        "--steps-per-env",
+        "500",
+        "--checkpoint-every",
+        "500",
+        "--test-envs",
+        "2",
+        "--test-episodes",
+        "1",
+        "--out",
+        str(out),
+    ]
 
 
 def without_latency(data):
     if isinstance(data, dict):
-        return {k: without_latency(v) for k, v in data.items()
-                if k not in {"latency_s", "teacher_wait_s"}}
+        return {
+            k: without_latency(v)
+            for k, v in data.items()
+            if k not in {"latency_s", "teacher_wait_s"}
+        }
     if isinstance(data, list):
         return [without_latency(v) for v in data]
     return data
@@ -168,8 +195,12 @@ def test_sigkill_mid_call_then_resume_reuses_the_transcript(tmp_path, monkeypatc
         base = first_attempts(GARBAGE)
         server.script = lambda n, m: HOLD if n == asked_whole + HELD else base(n, m)
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        proc = subprocess.Popen([sys.executable, "-m", "acl_llm.runner", *args(server, out)],
-                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "acl_llm.runner", *args(server, out)],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         try:
             assert server.holding.wait(120), "the run never reached the held request"
         finally:
@@ -194,7 +225,8 @@ def test_sigkill_mid_call_then_resume_reuses_the_transcript(tmp_path, monkeypatc
         assert (out / name).read_text() == (whole / name).read_text(), name
     summary = json.loads((out / "summary.json").read_text())
     assert without_latency(summary) == without_latency(
-        json.loads((whole / "summary.json").read_text()))
+        json.loads((whole / "summary.json").read_text())
+    )
     assert summary["model1"]["llm_repairs"] == summary["model1"]["llm_decisions"] > 0
     assert records(transcript) == records(whole / "model1" / "transcript.jsonl")
     for path in [p for p in out.rglob("*") if p.is_file()]:

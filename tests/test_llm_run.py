@@ -36,8 +36,26 @@ def test_smoke_compare_with_the_mock_llm_and_its_strict_replay(tmp_path, monkeyp
     model = f"mock/rules?fail={','.join(recoverable)}&times=1"
     recorded, replayed = tmp_path / "llm", tmp_path / "replay"
     fast = ["--teacher-option", "backoff_base=0", "--teacher-option", "backoff_max=0"]
-    assert main(["compare", "--preset", "smoke", "--teacher", "llm", "--baseline", "random",
-                 "--model", model, *fast, "--out", str(recorded), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--preset",
+                "smoke",
+                "--teacher",
+                "llm",
+                "--baseline",
+                "random",
+                "--model",
+                model,
+                *fast,
+                "--out",
+                str(recorded),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
 
     records = read_jsonl(recorded / "model1" / "transcript.jsonl")
     header, exchanges = records[0], [r for r in records if r["type"] == "exchange"]
@@ -62,18 +80,37 @@ def test_smoke_compare_with_the_mock_llm_and_its_strict_replay(tmp_path, monkeyp
     m1 = summary["model1"]
     assert m1["llm_decisions"] == len(decisions) == m1["decisions"] + 1
     assert m1["llm_calls"] == len(exchanges) == len(m1["calls"])
-    assert m1["total_tokens"] == sum(e["prompt_tokens"] + e["completion_tokens"]
-                                     for e in exchanges) > 0
+    assert (
+        m1["total_tokens"]
+        == sum(e["prompt_tokens"] + e["completion_tokens"] for e in exchanges)
+        > 0
+    )
     assert m1["cost_usd"] == 0.0 and m1["llm_fallbacks"] == 0
     report = (recorded / "report.md").read_text()
     assert "### model1: LLM calls" in report and f"total_tokens={m1['total_tokens']}" in report
 
-    assert main(["compare", "--preset", "smoke", "--teacher", "replay", "--transcript",
-                 str(recorded / "model1" / "transcript.jsonl"), "--strict",
-                 "--out", str(replayed), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--preset",
+                "smoke",
+                "--teacher",
+                "replay",
+                "--transcript",
+                str(recorded / "model1" / "transcript.jsonl"),
+                "--strict",
+                "--out",
+                str(replayed),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     for name in ("model1", "model2"):
-        assert (replayed / name / "curriculum.json").read_text() == \
-            (recorded / name / "curriculum.json").read_text()
+        assert (replayed / name / "curriculum.json").read_text() == (
+            recorded / name / "curriculum.json"
+        ).read_text()
     again = json.loads((replayed / "summary.json").read_text())
     assert without_wall_time(again) == without_wall_time(summary)
     assert json.loads((replayed / "config.json").read_text())["teacher"] == "replay"

@@ -42,8 +42,6 @@ def teacher(model="mock/rules", run_dir=None, seed=0, **options):
     return t
 
 
-
-
 def read(path):
     return [json.loads(line) for line in path.read_text().splitlines()]
 
@@ -69,8 +67,9 @@ def test_registered_and_mock_answers_like_the_rules(tmp_path):
     assert ex["priced"] is False and ex["model"] == "mock/rules" and ex["latency_s"] >= 0
     s = t.summary()
     assert s["llm_calls"] == 4 and s["llm_fallbacks"] == 0 and len(s["calls"]) == 4
-    assert s["total_tokens"] == sum(r["prompt_tokens"] + r["completion_tokens"]
-                                    for r in records if r["type"] == "exchange")
+    assert s["total_tokens"] == sum(
+        r["prompt_tokens"] + r["completion_tokens"] for r in records if r["type"] == "exchange"
+    )
 
 
 def test_mock_is_seeded():
@@ -133,8 +132,12 @@ def test_retries_are_bounded_then_the_current_env_is_kept(mode, tmp_path):
 
 
 def test_every_failure_mode_mixed_never_stops_the_teacher(tmp_path):
-    t = teacher(f"mock/rules?fail={','.join(FAILURES)}&rate=0.5", run_dir=tmp_path,
-                retry_attempts=1, repair_attempts=1)
+    t = teacher(
+        f"mock/rules?fail={','.join(FAILURES)}&rate=0.5",
+        run_dir=tmp_path,
+        retry_attempts=1,
+        repair_attempts=1,
+    )
     params = t.initial()
     for k in range(8):
         params = t.next(feedback(params, [-100.0 + 10 * i for i in range(k % 4 + 1)]))
@@ -146,20 +149,30 @@ def test_every_failure_mode_mixed_never_stops_the_teacher(tmp_path):
 
 def test_backoff_honours_retry_after_and_is_bounded():
     slept = []
-    client = LLMClient(ClientSettings(model="mock/rules?fail=rate_limit&times=2&retry_after=7",
-                                      backoff_base=0.5, backoff_max=1.0, retry_after_max=60),
-                       rng=np.random.default_rng(0), sleep=slept.append)
+    client = LLMClient(
+        ClientSettings(
+            model="mock/rules?fail=rate_limit&times=2&retry_after=7",
+            backoff_base=0.5,
+            backoff_max=1.0,
+            retry_after_max=60,
+        ),
+        rng=np.random.default_rng(0),
+        sleep=slept.append,
+    )
     client.complete([{"role": "user", "content": "hi"}])
     assert slept == [7.0, 7.0]
     slept.clear()
-    client = LLMClient(ClientSettings(model="mock/rules?fail=timeout", retry_attempts=4,
-                                      backoff_base=0.5, backoff_max=1.0),
-                       rng=np.random.default_rng(0), sleep=slept.append)
+    client = LLMClient(
+        ClientSettings(
+            model="mock/rules?fail=timeout", retry_attempts=4, backoff_base=0.5, backoff_max=1.0
+        ),
+        rng=np.random.default_rng(0),
+        sleep=slept.append,
+    )
     with pytest.raises(LLMCallError) as info:
         client.complete([{"role": "user", "content": "hi"}])
     assert info.value.retries == 4 and info.value.transient
-    assert len(slept) == 4 and all(0 <= w <= c for w, c in zip(slept, [0.5, 1, 1, 1],
-                                                                 strict=True))
+    assert len(slept) == 4 and all(0 <= w <= c for w, c in zip(slept, [0.5, 1, 1, 1], strict=True))
 
 
 def test_error_classes_and_retry_after_headers():
@@ -180,16 +193,20 @@ def test_error_classes_and_retry_after_headers():
     assert not any(is_transient(e) for e in final)
 
     def limited(headers):
-        return litellm.RateLimitError(message="r", model="m", llm_provider="p",
-                                      response=httpx.Response(429, headers=headers,
-                                                              request=request))
+        return litellm.RateLimitError(
+            message="r",
+            model="m",
+            llm_provider="p",
+            response=httpx.Response(429, headers=headers, request=request),
+        )
 
     assert retry_after(limited({"retry-after": "3"})) == 3.0
     assert retry_after(limited({"retry-after-ms": "250"})) == 0.25
     assert 0 <= retry_after(limited({"retry-after": "Wed, 21 Oct 2015 07:28:00 GMT"})) < 1
     assert retry_after(limited({})) is None
-    wait = BackoffWait(ClientSettings(model="x", backoff_base=0, retry_after_max=2.0),
-                       np.random.default_rng(0))
+    wait = BackoffWait(
+        ClientSettings(model="x", backoff_base=0, retry_after_max=2.0), np.random.default_rng(0)
+    )
 
     class State:  # the part of tenacity's RetryCallState the wait reads
         attempt_number = 1
@@ -202,8 +219,11 @@ def test_response_format_follows_the_model():
     schema = {"type": "object"}
 
     def fmt(model, option="auto"):
-        client = LLMClient(ClientSettings(model=model, response_format=option),
-                           rng=np.random.default_rng(0), schema=schema)
+        client = LLMClient(
+            ClientSettings(model=model, response_format=option),
+            rng=np.random.default_rng(0),
+            schema=schema,
+        )
         return client.response_format()
 
     assert fmt("gpt-4o-mini")["type"] == "json_schema"
@@ -213,8 +233,17 @@ def test_response_format_follows_the_model():
     assert fmt("openai/local", "none") is None
 
 
-@pytest.mark.parametrize("model", ["notamodel", "foo/bar", "mock/unknown", "mock/rules?fail=x",
-                                   "mock/rules?rate=2", "mock/rules?colour=red"])
+@pytest.mark.parametrize(
+    "model",
+    [
+        "notamodel",
+        "foo/bar",
+        "mock/unknown",
+        "mock/rules?fail=x",
+        "mock/rules?rate=2",
+        "mock/rules?colour=red",
+    ],
+)
 def test_bad_model_strings_fail_at_construction(model):
     with pytest.raises(TeacherError, match="model"):
         teacher(model)
@@ -224,8 +253,10 @@ def test_credentials_never_in_settings_and_keys_redacted(monkeypatch):
     with pytest.raises(ValueError, match="credentials"):
         LLMConfig(api_base="http://user:secret@127.0.0.1:8080/v1")
     monkeypatch.setenv("SOME_PROVIDER_API_KEY", "abcdefgh12345678")
-    assert redact("auth failed for abcdefgh12345678") == \
-        "auth failed for [SOME_PROVIDER_API_KEY redacted]"
+    assert (
+        redact("auth failed for abcdefgh12345678")
+        == "auth failed for [SOME_PROVIDER_API_KEY redacted]"
+    )
     assert "sk-proj-" not in redact("Incorrect API key provided: sk-proj-AAAABBBBCCCCDDDD1234")
 
 

@@ -19,17 +19,46 @@ from acl_llm.runner import local_llm
 from acl_llm.runner.cli import main
 from acl_llm.teachers.llm import LLMConfig
 
-needs_local = pytest.mark.skipif(not local_llm.local_model_installed(),
-                                 reason="the [local] extra is not installed")
+needs_local = pytest.mark.skipif(
+    not local_llm.local_model_installed(), reason="the [local] extra is not installed"
+)
 # Two decisions of the LLM teacher (the initial one and one after 750 steps).
-TINY = ["compare", "--preset", "smoke", "--teacher", "llm", "--model", "local", "--quiet",
-        "--steps-per-env", "750", "--total-steps", "1500", "--test-envs", "2",
-        "--test-episodes", "2", "--teacher-option", "backoff_base=0",
-        "--teacher-option", "retry_attempts=1", "--teacher-option", "repair_attempts=1",
-        # generous: on a loaded machine one answer of the 270M model took over a minute
-        "--teacher-option", "timeout=600"]
-CONTRACT = ["config.json", "summary.json", "report.md", "training_curves.png",
-            "test_returns.png", "local_llm.log", "local_llm.json"]
+TINY = [
+    "compare",
+    "--preset",
+    "smoke",
+    "--teacher",
+    "llm",
+    "--model",
+    "local",
+    "--quiet",
+    "--steps-per-env",
+    "750",
+    "--total-steps",
+    "1500",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+    "--teacher-option",
+    "backoff_base=0",
+    "--teacher-option",
+    "retry_attempts=1",
+    "--teacher-option",
+    "repair_attempts=1",
+    # generous: on a loaded machine one answer of the 270M model took over a minute
+    "--teacher-option",
+    "timeout=600",
+]
+CONTRACT = [
+    "config.json",
+    "summary.json",
+    "report.md",
+    "training_curves.png",
+    "test_returns.png",
+    "local_llm.log",
+    "local_llm.json",
+]
 MODEL_FILES = ["curriculum.json", "metrics.jsonl", "eval.json", "model.pt"]
 
 
@@ -66,8 +95,7 @@ def test_compare_with_the_local_model(tmp_path):
     assert gone(info["pid"]), "the server outlived the run"
     assert info["model"] == f"openai/{local_llm.LOCAL_ALIAS}"
     assert info["api_base"].startswith("http://127.0.0.1:")
-    exchanges = [r for r in records(out / "model1" / "transcript.jsonl")
-                 if r["type"] == "exchange"]
+    exchanges = [r for r in records(out / "model1" / "transcript.jsonl") if r["type"] == "exchange"]
     assert exchanges
     for e in exchanges:
         # a completion that came from the model: the server named it, it produced tokens
@@ -90,12 +118,31 @@ def test_compare_with_the_local_model(tmp_path):
 def test_compare_serves_a_gguf_file_given_with_its_settings(tmp_path):
     out = tmp_path / "run"
     shipped = local_llm.embedded_model_path()
-    assert main([*TINY, "--gguf", str(shipped), "--ctx", "2048", "--chat-format", "gemma",
-                 "--server-threads", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                *TINY,
+                "--gguf",
+                str(shipped),
+                "--ctx",
+                "2048",
+                "--chat-format",
+                "gemma",
+                "--server-threads",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     check_run_dir(out)
     resolved = json.loads((out / "config.json").read_text())["resolved"]["model1"]
-    assert resolved["gguf"] == {"name": shipped.name, "size": shipped.stat().st_size,
-                                "sha256": hashlib.sha256(shipped.read_bytes()).hexdigest()}
+    assert resolved["gguf"] == {
+        "name": shipped.name,
+        "size": shipped.stat().st_size,
+        "sha256": hashlib.sha256(shipped.read_bytes()).hexdigest(),
+    }
     assert (resolved["chat_format"], resolved["ctx"]) == ("gemma", 2048)
     assert resolved["server_threads"] == 1
     assert re.search(r"n_ctx\s+= 2048", (out / "local_llm.log").read_text())
@@ -106,7 +153,8 @@ def test_compare_serves_a_gguf_file_given_with_its_settings(tmp_path):
 
 @pytest.mark.parametrize("content", [None, b"", b"GGU", b"not a model at all"])
 def test_a_missing_or_non_gguf_file_is_refused_before_anything_is_written(
-        tmp_path, capsys, content):
+    tmp_path, capsys, content
+):
     bad = tmp_path / "model.gguf"
     if content is not None:
         bad.write_bytes(content)
@@ -115,7 +163,8 @@ def test_a_missing_or_non_gguf_file_is_refused_before_anything_is_written(
     err = capsys.readouterr().err
     assert "gguf" in err and ("no such file" in err if content is None else "not a GGUF" in err)
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == (
-        [] if content is None else ["model.gguf"])
+        [] if content is None else ["model.gguf"]
+    )
 
 
 def test_local_settings_need_model_local(tmp_path, capsys):
@@ -136,8 +185,9 @@ def test_teachers_sharing_the_server_must_agree_on_its_settings():
 def test_the_chat_format_the_server_reports():
     assert local_llm.chat_format_in_log("x\nUsing fallback chat format: llama-2\n") == "llama-2"
     assert local_llm.chat_format_in_log("Guessed chat format: chatml") == "chatml"
-    assert local_llm.chat_format_in_log("Using gguf chat template: {{ x }}") == \
-        "chat_template.default"
+    assert (
+        local_llm.chat_format_in_log("Using gguf chat template: {{ x }}") == "chat_template.default"
+    )
     assert local_llm.chat_format_in_log("nothing said") is None
 
 
@@ -194,8 +244,9 @@ def test_shared_server_stretches_the_default_timeout():
 
     from acl_llm.teachers.llm import LLMConfig
 
-    fake = SimpleNamespace(model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1",
-                           shipped=False)
+    fake = SimpleNamespace(
+        model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1", shipped=False
+    )
     serving = local_llm.Serving(fake)  # type: ignore[arg-type]
     default = LLMConfig.model_fields["timeout"].default
     one = serving.options({"model": "local"})
@@ -210,8 +261,9 @@ def test_the_shipped_model_is_asked_no_repairs_unless_told():
     """Repairs never made the shipped 270M answer validly (docs/probe): none by default."""
     from types import SimpleNamespace
 
-    shipped = SimpleNamespace(model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1",
-                              shipped=True)
+    shipped = SimpleNamespace(
+        model="openai/gemma-3-270m", api_base="http://127.0.0.1:9/v1", shipped=True
+    )
     serving = local_llm.Serving(shipped)  # type: ignore[arg-type]
     assert serving.options({"model": "local"})["repair_attempts"] == local_llm.SHIPPED_REPAIRS
     assert serving.options({"model": "local", "repair_attempts": 2})["repair_attempts"] == 2

@@ -18,11 +18,17 @@ from acl_llm.teachers import Feedback, Teacher
 
 
 def _config(seed: int):
-    return resolve("smoke", {
-        "learner": "fast-dqn", "seed": seed, "total_steps": 1200, "steps_per_env": 400,
-        "eval_episodes": 1,
-        "dqn": {"eval_every": 200, "learning_starts": 100, "buffer_size": 5000},
-    })
+    return resolve(
+        "smoke",
+        {
+            "learner": "fast-dqn",
+            "seed": seed,
+            "total_steps": 1200,
+            "steps_per_env": 400,
+            "eval_episodes": 1,
+            "dqn": {"eval_every": 200, "learning_starts": 100, "buffer_size": 5000},
+        },
+    )
 
 
 def _spec(family, config, teacher: str) -> ModelSpec:
@@ -39,10 +45,14 @@ def test_batched_seeds_match_alone(family, tmp_path, teacher):
     """K=3 seeds trained together: each gets the curriculum and curve it gets alone."""
     configs = [_config(s) for s in range(3)]
     for c in configs:
-        train_model(c, family, _spec(family, c, teacher), tmp_path / f"alone-{c.seed}",
-                    quiet=True)
-    trained = train_models(configs, family, [_spec(family, c, teacher) for c in configs],
-                           [tmp_path / f"together-{c.seed}" for c in configs], quiet=True)
+        train_model(c, family, _spec(family, c, teacher), tmp_path / f"alone-{c.seed}", quiet=True)
+    trained = train_models(
+        configs,
+        family,
+        [_spec(family, c, teacher) for c in configs],
+        [tmp_path / f"together-{c.seed}" for c in configs],
+        quiet=True,
+    )
     assert trained[0].learner.batch is trained[2].learner.batch  # one batch, stepped together
     curricula = []
     for c in configs:
@@ -54,9 +64,11 @@ def test_batched_seeds_match_alone(family, tmp_path, teacher):
         rows_together = _rows(together / "metrics.jsonl")
         assert [r.keys() for r in rows_alone] == [r.keys() for r in rows_together]
         for key in rows_alone[0]:
-            np.testing.assert_allclose([np.nan if r[key] is None else r[key] for r in rows_alone],
-                                       [np.nan if r[key] is None else r[key]
-                                        for r in rows_together], rtol=1e-6)
+            np.testing.assert_allclose(
+                [np.nan if r[key] is None else r[key] for r in rows_alone],
+                [np.nan if r[key] is None else r[key] for r in rows_together],
+                rtol=1e-6,
+            )
     assert curricula[0] != curricula[1]  # the seeds really differ
 
 
@@ -84,9 +96,19 @@ def test_teachers_are_asked_concurrently_at_the_same_points(family):
         teacher.meeting = meeting
         env = family.make(family.params(family.default_params), s)
         learner = DoubleDQN.for_env(env, DQNConfig(learning_starts=10_000, seed=s))
-        runs.append(CurriculumRun(family=family, learner=learner, teacher=teacher,
-                                  env_rng=np.random.default_rng(s), steps_per_env=100,
-                                  n_envs=3, total_steps=300, eval_episodes=1, eval_every=1000))
+        runs.append(
+            CurriculumRun(
+                family=family,
+                learner=learner,
+                teacher=teacher,
+                env_rng=np.random.default_rng(s),
+                steps_per_env=100,
+                n_envs=3,
+                total_steps=300,
+                eval_episodes=1,
+                eval_every=1000,
+            )
+        )
     run_together([r.plan() for r in runs])
     assert [r.teacher.asked_at for r in runs] == [[100, 200]] * k
     assert all(r.learner.step == 300 and r.decisions == 2 for r in runs)

@@ -46,8 +46,9 @@ def test_the_ci_lock_is_hashed_and_clean():
 
 def test_the_readme_test_command_adds_pytorchs_cpu_index_without_naming_a_host():
     readme = (ROOT / "README.md").read_text()
-    command = next(line for line in readme.splitlines()
-                   if "--require-hashes" in line and "pytest" in line)
+    command = next(
+        line for line in readme.splitlines() if "--require-hashes" in line and "pytest" in line
+    )
     assert '--extra-index-url "$TORCH_CPU_INDEX"' in command and "-r requirements-ci.txt" in command
     assert "export TORCH_CPU_INDEX=" in readme and "pytorch.org's install page" in readme
     ci = (ROOT / ".ci" / "run").read_text()

@@ -17,15 +17,21 @@ from acl_llm.teachers.llm.parse import AnswerError, parse_params
 LUNAR = get_family("lunar-lander")
 SPECS = {s.name: s for s in LUNAR.space.specs}
 NAMES = sorted(SPECS)
-SETTINGS = settings(max_examples=300, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-numbers = (st.floats(allow_nan=True, allow_infinity=True)
-           | st.integers(min_value=-(10**30), max_value=10**30)
-           | st.floats(min_value=-15, max_value=25))
+numbers = (
+    st.floats(allow_nan=True, allow_infinity=True)
+    | st.integers(min_value=-(10**30), max_value=10**30)
+    | st.floats(min_value=-15, max_value=25)
+)
 scalars = st.none() | st.booleans() | numbers | st.text(max_size=20)
-values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=4)
-                      | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
+values = st.recursive(
+    scalars,
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
 keys = st.sampled_from(NAMES) | st.text(max_size=12)
 # Mostly the right keys with any values; sometimes keys missing or extra.
 param_dicts = st.one_of(
@@ -53,8 +59,11 @@ def in_bounds(name: str, value: object) -> bool:
 
 
 def acceptable(obj: object) -> bool:
-    return (isinstance(obj, dict) and sorted(obj) == NAMES
-            and all(in_bounds(k, v) for k, v in obj.items()))
+    return (
+        isinstance(obj, dict)
+        and sorted(obj) == NAMES
+        and all(in_bounds(k, v) for k, v in obj.items())
+    )
 
 
 def check_valid(params: EnvParams, obj: dict) -> None:
@@ -90,8 +99,15 @@ def test_validation_of_anything_gives_params_or_a_validation_error(obj):
     assert acceptable(obj)
 
 
-wrappers = st.sampled_from(["{}", "```json\n{}\n```", "Here you go: {} Good luck.",
-                            "{}\n\nAgain: {}", "```\n{}\n``` or { not this"])
+wrappers = st.sampled_from(
+    [
+        "{}",
+        "```json\n{}\n```",
+        "Here you go: {} Good luck.",
+        "{}\n\nAgain: {}",
+        "```\n{}\n``` or { not this",
+    ]
+)
 
 
 @SETTINGS
@@ -99,8 +115,7 @@ wrappers = st.sampled_from(["{}", "```json\n{}\n```", "Here you go: {} Good luck
 @example({"gravity": math.nan, "wind_power": 1, "turbulence_power": 1}, "{}")
 @example({"gravity": -1e308 * 10, "wind_power": 1, "turbulence_power": 1}, "{}")
 @example({"gravity": 10**400, "wind_power": 1, "turbulence_power": 1}, "{}")
-@example({"gravity": [[[[1]]]], "wind_power": {"a": {"b": [None]}}, "turbulence_power": ""},
-         "{}")
+@example({"gravity": [[[[1]]]], "wind_power": {"a": {"b": [None]}}, "turbulence_power": ""}, "{}")
 def test_any_json_answer_gives_params_or_an_answer_error(obj, wrapper):
     text = wrapper.replace("{}", json.dumps(obj, allow_nan=True))
     try:

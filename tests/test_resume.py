@@ -16,11 +16,31 @@ from acl_llm.runner.checkpoint import RecordingEnv
 from acl_llm.runner.cli import main
 
 # Short enough for a test, long enough for several checkpoints and environment switches.
-ARGS = ["compare", "--preset", "smoke", "--teacher", "rules", "--quiet",
-        "--steps-per-env", "1000", "--total-steps", "3000", "--checkpoint-every", "500",
-        "--test-envs", "2", "--test-episodes", "2"]
-SAME = ["model1/curriculum.json", "model2/curriculum.json", "summary.json",
-        "model1/metrics.jsonl", "model2/metrics.jsonl"]
+ARGS = [
+    "compare",
+    "--preset",
+    "smoke",
+    "--teacher",
+    "rules",
+    "--quiet",
+    "--steps-per-env",
+    "1000",
+    "--total-steps",
+    "3000",
+    "--checkpoint-every",
+    "500",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+]
+SAME = [
+    "model1/curriculum.json",
+    "model2/curriculum.json",
+    "summary.json",
+    "model1/metrics.jsonl",
+    "model2/metrics.jsonl",
+]
 
 
 def test_recording_env_rebuilds_the_same_state(family):
@@ -51,8 +71,12 @@ def uninterrupted(tmp_path_factory):
 def test_sigkill_then_resume_gives_the_same_run(uninterrupted, tmp_path):
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "acl_llm.runner", *ARGS, "--out", str(out)],
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "acl_llm.runner", *ARGS, "--out", str(out)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     pointer = out / "model1" / "checkpoint" / "latest.json"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:

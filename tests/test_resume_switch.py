@@ -83,7 +83,8 @@ def assert_same(run: Path, whole: Path) -> None:
         text, expected = (run / name).read_text(), (whole / name).read_text()
         if name.endswith("summary.json"):
             assert without_latency(contents(run / name)) == without_latency(
-                contents(whole / name)), name
+                contents(whole / name)
+            ), name
         elif "latency" in expected:
             assert without_latency(json.loads(text)) == without_latency(json.loads(expected))
         else:

@@ -11,9 +11,25 @@ from scipy import stats
 
 from acl_llm.runner.cli import main
 
-TINY = ["--preset", "smoke", "--learner", "fast-dqn", "--total-steps", "600",
-        "--steps-per-env", "300", "--eval-every", "300", "--eval-episodes", "1",
-        "--test-envs", "2", "--test-episodes", "2", "--quiet"]
+TINY = [
+    "--preset",
+    "smoke",
+    "--learner",
+    "fast-dqn",
+    "--total-steps",
+    "600",
+    "--steps-per-env",
+    "300",
+    "--eval-every",
+    "300",
+    "--eval-episodes",
+    "1",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+    "--quiet",
+]
 
 
 def test_compare_seeds_batched_over_workers(tmp_path, capsys):
@@ -34,8 +50,9 @@ def test_compare_seeds_batched_over_workers(tmp_path, capsys):
     assert main(["compare", *TINY, "--out", str(alone), "--seed", "2"]) == 0
     for model in ("model1", "model2"):
         for name in ("curriculum.json", "eval.json"):
-            assert (json.loads((alone / model / name).read_text())
-                    == json.loads((out / "seed-2" / model / name).read_text()))
+            assert json.loads((alone / model / name).read_text()) == json.loads(
+                (out / "seed-2" / model / name).read_text()
+            )
     summary = json.loads((out / "summary.json").read_text())
     per_seed = summary["per_seed"]
     assert [p["seed"] for p in per_seed] == [0, 1, 2]

@@ -16,16 +16,52 @@ from acl_llm.runner.study import parse_seeds
 from acl_llm.runner.studyfiles import RUN_FILES, copy_small_files
 
 #: The smoke preset made smaller still: 4 comparisons in well under a minute on 2 cores.
-TINY = ["--preset", "smoke", "--total-steps", "1000", "--steps-per-env", "500",
-        "--n-envs", "2", "--eval-every", "500", "--eval-episodes", "1",
-        "--test-envs", "2", "--test-episodes", "2", "--quiet"]
-ALP = ["--teacher-option", "alp-gmm.bootstrap=4", "--teacher-option", "alp-gmm.fit_every=2",
-       "--teacher-option", "alp-gmm.k_min=1", "--teacher-option", "alp-gmm.k_max=2"]
+TINY = [
+    "--preset",
+    "smoke",
+    "--total-steps",
+    "1000",
+    "--steps-per-env",
+    "500",
+    "--n-envs",
+    "2",
+    "--eval-every",
+    "500",
+    "--eval-episodes",
+    "1",
+    "--test-envs",
+    "2",
+    "--test-episodes",
+    "2",
+    "--quiet",
+]
+ALP = [
+    "--teacher-option",
+    "alp-gmm.bootstrap=4",
+    "--teacher-option",
+    "alp-gmm.fit_every=2",
+    "--teacher-option",
+    "alp-gmm.k_min=1",
+    "--teacher-option",
+    "alp-gmm.k_max=2",
+]
 
 
 def study(out: Path, *extra: str) -> int:
-    return cli.main(["study", *TINY, *ALP, "--teachers", "alp-gmm,dr", "--seeds", "0-1",
-                     "--out", str(out), *extra])
+    return cli.main(
+        [
+            "study",
+            *TINY,
+            *ALP,
+            "--teachers",
+            "alp-gmm,dr",
+            "--seeds",
+            "0-1",
+            "--out",
+            str(out),
+            *extra,
+        ]
+    )
 
 
 def read(out: Path) -> dict:
@@ -48,8 +84,10 @@ def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
         assert g["runs"] == [f"runs/{g['teacher']}/seed-0", f"runs/{g['teacher']}/seed-1"]
         for run, seed in zip(g["runs"], g["seeds"], strict=True):
             summary = json.loads((out / run / "summary.json").read_text())
-            assert g["model1"]["mean_return"]["per_seed"][g["seeds"].index(seed)] == \
-                summary["model1"]["mean_return"]
+            assert (
+                g["model1"]["mean_return"]["per_seed"][g["seeds"].index(seed)]
+                == summary["model1"]["mean_return"]
+            )
         for model in ("model1", "model2"):
             for key in ("mean_return", "mastered_share", "max_return"):
                 stat = g[model][key]
@@ -58,8 +96,9 @@ def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
                 assert lo <= stat["mean"] <= hi
             assert all(0.0 <= v <= 1.0 for v in g[model]["mastered_share"]["per_seed"])
         diff = g["difference"]["mean_return"]
-        assert diff["mean"] == pytest.approx(g["model1"]["mean_return"]["mean"]
-                                             - g["model2"]["mean_return"]["mean"])
+        assert diff["mean"] == pytest.approx(
+            g["model1"]["mean_return"]["mean"] - g["model2"]["mean_return"]["mean"]
+        )
         assert diff["ci95"][0] <= diff["mean"] <= diff["ci95"][1]
         assert 0.0 <= diff["p_value"] <= 1.0
         assert 0.0 <= diff["p_paired"] <= 1.0
@@ -95,13 +134,28 @@ def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
 
 
 def test_study_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli.main(["study", *TINY, "--teachers", "dr", "--seed", "3",
-                     "--out", str(tmp_path / "a")]) == 2
+    assert (
+        cli.main(["study", *TINY, "--teachers", "dr", "--seed", "3", "--out", str(tmp_path / "a")])
+        == 2
+    )
     assert "--seeds" in capsys.readouterr().err
     assert cli.main(["study", *TINY, "--teachers", "nope", "--out", str(tmp_path / "b")]) == 2
     assert "unknown teacher 'nope'" in capsys.readouterr().err
-    assert cli.main(["study", *TINY, "--teachers", "dr", "--teacher-option", "dr.box=3",
-                     "--out", str(tmp_path / "c")]) == 2
+    assert (
+        cli.main(
+            [
+                "study",
+                *TINY,
+                "--teachers",
+                "dr",
+                "--teacher-option",
+                "dr.box=3",
+                "--out",
+                str(tmp_path / "c"),
+            ]
+        )
+        == 2
+    )
     assert "box" in capsys.readouterr().err
     (tmp_path / "d").mkdir()
     (tmp_path / "d" / "other.txt").write_text("x")
@@ -147,14 +201,17 @@ def test_paired_test_matches_the_textbook() -> None:
     assert welch([1.0, 2.0], [0.0, 1.0])["p_paired"] is None  # equal differences: no test
 
 
-def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch,
-                                           tmp_path: Path) -> None:
+def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """`--teachers llm` (model ``local``) is planned without a server; no extra: a message."""
     from acl_llm.runner import local_llm
     from acl_llm.runner.study import StudyConfig, plan
 
-    study = StudyConfig(preset="smoke", teachers=("llm", "dr"), seeds=(0, 1),
-                        teacher_options={"llm": {"timeout": 600}})
+    study = StudyConfig(
+        preset="smoke",
+        teachers=("llm", "dr"),
+        seeds=(0, 1),
+        teacher_options={"llm": {"timeout": 600}},
+    )
     monkeypatch.setattr(local_llm, "local_model_installed", lambda: True)
     jobs = plan(study, tmp_path)
     assert [(j.teacher, j.seed) for j in jobs] == [("llm", 0), ("llm", 1), ("dr", 0), ("dr", 1)]
@@ -221,8 +278,9 @@ def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixt
         copy_small_files(out, out / "copy")
 
 
-def test_restat_of_a_study_json_without_its_runs(tmp_path: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_restat_of_a_study_json_without_its_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """docs/results_paper-50k.json predates per-env values: statistics over seeds only."""
     from acl_llm.runner import restat as restat_module
 
@@ -232,7 +290,16 @@ def test_restat_of_a_study_json_without_its_runs(tmp_path: Path,
     rules = json.loads((tmp_path / "r.json").read_text())["paper-50k"]["rules"]["robust"]
     # per-seed differences +244.1, -82.6, +89.3, +86.9, -190.3: three of five improve
     assert rules["p_improvement"]["p"] == pytest.approx(0.6)
-    assert rules["power"]["sd"] == pytest.approx(np.std([244.13957473745853, -82.56800408850246,
-                                                         89.2644238034642, 86.93858111954013,
-                                                         -190.2621740755454], ddof=1))
+    assert rules["power"]["sd"] == pytest.approx(
+        np.std(
+            [
+                244.13957473745853,
+                -82.56800408850246,
+                89.2644238034642,
+                86.93858111954013,
+                -190.2621740755454,
+            ],
+            ddof=1,
+        )
+    )
     assert rules["per_env"] is None

@@ -22,10 +22,29 @@ from pydantic import ValidationError
 from acl_llm.runner import cli, study, sweep
 
 #: 4 cells (2 teachers x 2 seeds) of the smoke preset made smaller still.
-GRID = ["--teachers", "rules,dr", "--presets", "smoke", "--seeds", "0-1",
-        "--set", "total_steps=1000", "--set", "steps_per_env=500", "--set", "n_envs=2",
-        "--set", "dqn.eval_every=500", "--set", "eval_episodes=1", "--set", "test_envs=2",
-        "--set", "test_episodes=2", "--quiet"]
+GRID = [
+    "--teachers",
+    "rules,dr",
+    "--presets",
+    "smoke",
+    "--seeds",
+    "0-1",
+    "--set",
+    "total_steps=1000",
+    "--set",
+    "steps_per_env=500",
+    "--set",
+    "n_envs=2",
+    "--set",
+    "dqn.eval_every=500",
+    "--set",
+    "eval_episodes=1",
+    "--set",
+    "test_envs=2",
+    "--set",
+    "test_episodes=2",
+    "--quiet",
+]
 #: The same grid as a spec file.
 SPEC = """
 teachers = ["rules", "dr"]
@@ -45,8 +64,12 @@ dqn.eval_every = 500
 kind = "local"
 workers = 1
 """
-CELLS = ["runs/smoke/dr/seed-0", "runs/smoke/dr/seed-1", "runs/smoke/rules/seed-0",
-         "runs/smoke/rules/seed-1"]
+CELLS = [
+    "runs/smoke/dr/seed-0",
+    "runs/smoke/dr/seed-1",
+    "runs/smoke/rules/seed-0",
+    "runs/smoke/rules/seed-1",
+]
 
 
 def read(path: Path) -> dict:
@@ -68,8 +91,10 @@ def check_complete(out: Path, result: dict) -> None:
     assert all(sweep.aggregate.is_complete(out / cell) for cell in CELLS)
     assert [g["label"] for g in result["groups"]] == ["smoke/rules", "smoke/dr"]
     for g in result["groups"]:
-        assert g["runs"] == [f"runs/smoke/{g['teacher']}/seed-0",
-                             f"runs/smoke/{g['teacher']}/seed-1"]
+        assert g["runs"] == [
+            f"runs/smoke/{g['teacher']}/seed-0",
+            f"runs/smoke/{g['teacher']}/seed-1",
+        ]
         for i, run in enumerate(g["runs"]):
             summary = read(out / run / "summary.json")
             assert g["model1"]["mean_return"]["per_seed"][i] == summary["model1"]["mean_return"]
@@ -80,11 +105,12 @@ def check_complete(out: Path, result: dict) -> None:
 
 
 def test_local_sweep_two_workers_restart_and_a_failing_cell(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "sweep"
-    assert cli.main(["sweep", *GRID, "--executor", "local", "--workers", "2",
-                     "--out", str(out)]) == 0
+    assert (
+        cli.main(["sweep", *GRID, "--executor", "local", "--workers", "2", "--out", str(out)]) == 0
+    )
     result = read(out / "study.json")
     assert (result["ran"], result["reused"]) == (4, 0)
     check_complete(out, result)
@@ -115,7 +141,8 @@ def test_local_sweep_two_workers_restart_and_a_failing_cell(
     broken = read(out / "study.json")
     assert (broken["ran"], broken["reused"]) == (1, 2)
     assert [(f["run"], f["error"]) for f in broken["failed"]] == [
-        ("runs/smoke/dr/seed-1", "RuntimeError: boom")]
+        ("runs/smoke/dr/seed-1", "RuntimeError: boom")
+    ]
     assert "raise RuntimeError" in broken["failed"][0]["traceback"]
     assert [g["seeds"] for g in broken["groups"]] == [[0, 1], [0]]
     assert "failed: runs/smoke/dr/seed-1: RuntimeError: boom" in capsys.readouterr().out
@@ -129,29 +156,43 @@ def test_local_sweep_two_workers_restart_and_a_failing_cell(
     assert numbers(fixed["groups"]) == numbers(result["groups"])  # same seeds, same numbers
 
 
-def test_grid_from_flags_equals_grid_from_spec_and_variations_name_cells(
-        tmp_path: Path) -> None:
+def test_grid_from_flags_equals_grid_from_spec_and_variations_name_cells(tmp_path: Path) -> None:
     spec = tmp_path / "sweep.toml"
     spec.write_text(SPEC)
     grid, executor = sweep.load_spec(spec)
     assert executor == {"kind": "local", "workers": 1}
-    flags = sweep.SweepGrid.model_validate({
-        "teachers": ["rules", "dr"], "presets": ["smoke"], "seeds": "0-1",
-        "set": cli._options(GRID[7:-1:2], "--set")})
+    flags = sweep.SweepGrid.model_validate(
+        {
+            "teachers": ["rules", "dr"],
+            "presets": ["smoke"],
+            "seeds": "0-1",
+            "set": cli._options(GRID[7:-1:2], "--set"),
+        }
+    )
     assert grid == flags
-    assert sorted(j.out.relative_to(tmp_path).as_posix() for j in sweep.plan(grid, tmp_path)) \
-        == CELLS
+    assert (
+        sorted(j.out.relative_to(tmp_path).as_posix() for j in sweep.plan(grid, tmp_path)) == CELLS
+    )
 
-    varied = sweep.SweepGrid.model_validate({
-        "teachers": ["rules"], "presets": ["smoke", "paper-50k"], "seeds": [3],
-        "set": {"dqn": {"lr": 0.01}},
-        "vary": cli._vary(["steps_per_env=250,500", 'dqn.eps_decay=[0.99]'])})
+    varied = sweep.SweepGrid.model_validate(
+        {
+            "teachers": ["rules"],
+            "presets": ["smoke", "paper-50k"],
+            "seeds": [3],
+            "set": {"dqn": {"lr": 0.01}},
+            "vary": cli._vary(["steps_per_env=250,500", "dqn.eps_decay=[0.99]"]),
+        }
+    )
     jobs = sweep.plan(varied, tmp_path)
     names = [j.out.relative_to(tmp_path / "runs").as_posix() for j in jobs]
-    assert names == [f"{preset}/rules/dqn.eps_decay=0.99,steps_per_env={steps}/seed-3"
-                     for preset in ("smoke", "paper-50k") for steps in (250, 500)]
-    assert [(j.config.steps_per_env, j.config.dqn.eps_decay, j.config.dqn.lr)
-            for j in jobs[:2]] == [(250, 0.99, 0.01), (500, 0.99, 0.01)]
+    assert names == [
+        f"{preset}/rules/dqn.eps_decay=0.99,steps_per_env={steps}/seed-3"
+        for preset in ("smoke", "paper-50k")
+        for steps in (250, 500)
+    ]
+    assert [
+        (j.config.steps_per_env, j.config.dqn.eps_decay, j.config.dqn.lr) for j in jobs[:2]
+    ] == [(250, 0.99, 0.01), (500, 0.99, 0.01)]
     assert jobs[2].config.total_steps == 1_000_000  # each preset keeps its own values
 
     with pytest.raises(ValidationError, match="axis of the sweep"):
@@ -159,12 +200,15 @@ def test_grid_from_flags_equals_grid_from_spec_and_variations_name_cells(
     with pytest.raises(ValidationError, match="non-empty list"):
         sweep.SweepGrid.model_validate({"teachers": ["rules"], "vary": {"n_envs": []}})
     with pytest.raises(ValidationError, match="no_such_field"):
-        sweep.plan(sweep.SweepGrid.model_validate(
-            {"teachers": ["rules"], "set": {"no_such_field": 1}}), tmp_path)
+        sweep.plan(
+            sweep.SweepGrid.model_validate({"teachers": ["rules"], "set": {"no_such_field": 1}}),
+            tmp_path,
+        )
 
 
-def test_sweep_refuses_bad_input(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_sweep_refuses_bad_input(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     spec = tmp_path / "sweep.toml"
     spec.write_text(SPEC)
     cases = [
@@ -189,8 +233,11 @@ def test_sweep_refuses_bad_input(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 # --- Ray -------------------------------------------------------------------------------
 
 #: Keeps Ray on 127.0.0.1, lets a second process join without token setup, no telemetry.
-RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled",
-           "RAY_USAGE_STATS_ENABLED": "0"}
+RAY_ENV = {
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    "RAY_AUTH_MODE": "disabled",
+    "RAY_USAGE_STATS_ENABLED": "0",
+}
 RAY_CLI = "import sys; from ray.scripts.scripts import main; sys.argv[0] = 'ray'; main()"
 
 
@@ -227,10 +274,30 @@ def ray_head(tmp_path: Path) -> Iterator[tuple[str, dict[str, str], list[int]]]:
     workers: list[int] = []
     with log_path.open("w") as log:
         head = subprocess.Popen(
-            [sys.executable, "-c", RAY_CLI, "start", "--head", "--node-ip-address", "127.0.0.1",
-             "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
-             "--disable-usage-stats", "--temp-dir", str(temp), "--block"],
-            env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+            [
+                sys.executable,
+                "-c",
+                RAY_CLI,
+                "start",
+                "--head",
+                "--node-ip-address",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--num-cpus",
+                "2",
+                "--include-dashboard",
+                "false",
+                "--disable-usage-stats",
+                "--temp-dir",
+                str(temp),
+                "--block",
+            ],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
     try:
         deadline = time.monotonic() + 90
         while "Ray runtime started" not in log_path.read_text():
@@ -251,16 +318,32 @@ def ray_head(tmp_path: Path) -> Iterator[tuple[str, dict[str, str], list[int]]]:
 
 
 def test_ray_sweep_survives_a_killed_worker_and_restarts_without_training(
-        ray_head: tuple[str, dict[str, str], list[int]], tmp_path: Path,
-        monkeypatch: pytest.MonkeyPatch) -> None:
+    ray_head: tuple[str, dict[str, str], list[int]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     address, env, workers = ray_head
     out = tmp_path / "sweep"
-    argv = ["sweep", *GRID, "--executor", "ray", "--address", address, "--num-cpus", "1",
-            "--max-retries", "2", "--out", str(out)]
+    argv = [
+        "sweep",
+        *GRID,
+        "--executor",
+        "ray",
+        "--address",
+        address,
+        "--num-cpus",
+        "1",
+        "--max-retries",
+        "2",
+        "--out",
+        str(out),
+    ]
     logs = tmp_path / "sweep.log"
     with logs.open("w") as log:
-        driver = subprocess.Popen([sys.executable, "-m", "acl_llm.runner", *argv], env=env,
-                                  stdout=log, stderr=subprocess.STDOUT)
+        driver = subprocess.Popen(
+            [sys.executable, "-m", "acl_llm.runner", *argv],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
     killed = None
     deadline = time.monotonic() + 150
     try:

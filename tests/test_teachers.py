@@ -17,8 +17,13 @@ def make_feedback(params, returns, env_index=0):
         {"step": 1000.0 * (i + 1), "env_index": env_index, "eval_return_mean": r}
         for i, r in enumerate(returns)
     )
-    return Feedback(step=len(returns) * 1000, env_index=env_index, params=params,
-                    steps_in_env=len(returns) * 1000, rows=rows)
+    return Feedback(
+        step=len(returns) * 1000,
+        env_index=env_index,
+        params=params,
+        steps_in_env=len(returns) * 1000,
+        rows=rows,
+    )
 
 
 @pytest.fixture
@@ -76,8 +81,10 @@ def test_rules_reject_bad_settings():
 
 
 STAGES = [
-    {"params": {"gravity": -2.0 - i, "wind_power": float(i), "turbulence_power": 0.1 * i},
-     "steps": 1000 * (i + 1)}
+    {
+        "params": {"gravity": -2.0 - i, "wind_power": float(i), "turbulence_power": 0.1 * i},
+        "steps": 1000 * (i + 1),
+    }
     for i in range(6)
 ]
 
@@ -92,16 +99,21 @@ def play(teacher):
 
 
 def test_random_order_uses_exactly_model1_environments(family):
-    teacher = RandomOrderTeacher(family=family, config=RandomOrderTeacher.Config(stages=STAGES),
-                                 rng=np.random.default_rng(5))
+    teacher = RandomOrderTeacher(
+        family=family, config=RandomOrderTeacher.Config(stages=STAGES), rng=np.random.default_rng(5)
+    )
     played = play(teacher)
     as_key = [(tuple(p.as_dict().items()), n) for p, n in played]
     want = [(tuple(family.params(s["params"]).as_dict().items()), s["steps"]) for s in STAGES]
     assert Counter(as_key) == Counter(want)
     assert as_key != want  # shuffled (this seed moves several)
-    again = play(RandomOrderTeacher(family=family,
-                                    config=RandomOrderTeacher.Config(stages=STAGES),
-                                    rng=np.random.default_rng(5)))
+    again = play(
+        RandomOrderTeacher(
+            family=family,
+            config=RandomOrderTeacher.Config(stages=STAGES),
+            rng=np.random.default_rng(5),
+        )
+    )
     assert again == played
 
 
@@ -114,8 +126,9 @@ def test_random_order_fixed_budget(family):
 def test_replay_reproduces_a_recorded_curriculum_and_refuses_more(family, tmp_path):
     path = tmp_path / "curriculum.json"
     path.write_text(json.dumps(STAGES))
-    teacher = ReplayTeacher(family=family, config=ReplayTeacher.Config(curriculum=path),
-                            rng=np.random.default_rng(0))
+    teacher = ReplayTeacher(
+        family=family, config=ReplayTeacher.Config(curriculum=path), rng=np.random.default_rng(0)
+    )
     played = play(teacher)
     assert [(p.as_dict(), n) for p, n in played] == [(s["params"], s["steps"]) for s in STAGES]
     with pytest.raises(TeacherError, match="asked for environment 7 but holds only 6"):
@@ -124,14 +137,21 @@ def test_replay_reproduces_a_recorded_curriculum_and_refuses_more(family, tmp_pa
 
 def test_replay_of_unreadable_or_invalid_curriculum(family, tmp_path):
     with pytest.raises(TeacherError, match="cannot read curriculum"):
-        ReplayTeacher(family=family, config=ReplayTeacher.Config(curriculum=tmp_path / "no"),
-                      rng=np.random.default_rng(0))
+        ReplayTeacher(
+            family=family,
+            config=ReplayTeacher.Config(curriculum=tmp_path / "no"),
+            rng=np.random.default_rng(0),
+        )
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps([{"params": {"gravity": 3.0, "wind_power": 0.0,
-                                           "turbulence_power": 0.0}, "steps": 10}]))
+    bad.write_text(
+        json.dumps(
+            [{"params": {"gravity": 3.0, "wind_power": 0.0, "turbulence_power": 0.0}, "steps": 10}]
+        )
+    )
     with pytest.raises(ValueError, match="gravity"):
-        ReplayTeacher(family=family, config=ReplayTeacher.Config(curriculum=bad),
-                      rng=np.random.default_rng(0))
+        ReplayTeacher(
+            family=family, config=ReplayTeacher.Config(curriculum=bad), rng=np.random.default_rng(0)
+        )
 
 
 @pytest.mark.parametrize("name", ["lunar-lander", "mountain-car"])

@@ -71,8 +71,15 @@ def load_litellm() -> ModuleType:
 class LLMCallError(TeacherError):
     """A call failed for good (after retries, or at once for errors not worth retrying)."""
 
-    def __init__(self, message: str, *, retries: int, transient: bool,
-                 failures: tuple[str, ...] = (), unreachable: bool = False) -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        retries: int,
+        transient: bool,
+        failures: tuple[str, ...] = (),
+        unreachable: bool = False,
+    ) -> None:
         super().__init__(message)
         self.retries = retries
         self.transient = transient
@@ -157,13 +164,15 @@ def no_answer(exc: BaseException) -> bool:
 
     status = getattr(exc, "status_code", None)
     return isinstance(exc, openai.APIConnectionError) or (
-        isinstance(exc, openai.APIStatusError) and isinstance(status, int) and status >= 500)
+        isinstance(exc, openai.APIStatusError) and isinstance(status, int) and status >= 500
+    )
 
 
 def retry_after(exc: BaseException) -> float | None:
     """Seconds a ``Retry-After`` (or ``retry-after-ms``) header of the error asks to wait."""
     headers: Any = getattr(getattr(exc, "response", None), "headers", None) or getattr(
-        exc, "headers", None)
+        exc, "headers", None
+    )
     if not headers:
         return None
     millis = headers.get("retry-after-ms")
@@ -203,9 +212,13 @@ class BackoffWait:
 class LLMClient:
     """Calls one model through ``litellm.completion``; see the module docstring."""
 
-    def __init__(self, settings: ClientSettings, rng: np.random.Generator,
-                 schema: dict[str, Any] | None = None,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        settings: ClientSettings,
+        rng: np.random.Generator,
+        schema: dict[str, Any] | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         self.settings = settings
         self.rng = rng
         self.schema = schema or {"type": "object"}
@@ -249,12 +262,16 @@ class LLMClient:
             return
         found = self.litellm.validate_environment(model=s.model)
         missing = list(found.get("missing_keys") or [])
-        if found.get("keys_in_environment") or not missing or not all(
-                k.endswith("_API_KEY") for k in missing):
+        if (
+            found.get("keys_in_environment")
+            or not missing
+            or not all(k.endswith("_API_KEY") for k in missing)
+        ):
             return
         raise TeacherError(
             f"model {s.model!r} needs {' or '.join(missing)} set in the environment "
-            "(or --teacher-option api_key_env=NAME naming the variable that holds the key)")
+            "(or --teacher-option api_key_env=NAME naming the variable that holds the key)"
+        )
 
     def _format_kind(self) -> str:
         s = self.settings
@@ -271,9 +288,10 @@ class LLMClient:
         """The ``response_format`` argument for this model and answer schema."""
         kind, schema = self.format_kind, self.schema
         if kind == "json_schema":
-            return {"type": "json_schema",
-                    "json_schema": {"name": "environment_parameters", "schema": schema,
-                                    "strict": True}}
+            return {
+                "type": "json_schema",
+                "json_schema": {"name": "environment_parameters", "schema": schema, "strict": True},
+            }
         if kind == "json_object_schema":  # llama.cpp's server reads the schema here
             return {"type": "json_object", "schema": schema}
         if kind == "json_object":
@@ -320,10 +338,13 @@ class LLMClient:
                     latency = time.perf_counter() - started
                     done = self._completion(response, messages, latency, tries - 1)
         except (openai.OpenAIError, BadResponse) as exc:
-            raise LLMCallError(redact(f"{type(exc).__name__}: {exc}"), retries=max(tries - 1, 0),
-                               transient=is_transient(exc),
-                               failures=(*failures, describe_failure(exc)),
-                               unreachable=all(map(no_answer, (*errors, exc)))) from exc
+            raise LLMCallError(
+                redact(f"{type(exc).__name__}: {exc}"),
+                retries=max(tries - 1, 0),
+                transient=is_transient(exc),
+                failures=(*failures, describe_failure(exc)),
+                unreachable=all(map(no_answer, (*errors, exc))),
+            ) from exc
         return dataclasses.replace(done, failures=tuple(failures))
 
     def endpoint(self) -> str:
@@ -338,8 +359,12 @@ class LLMClient:
 
     def _kwargs(self, messages: list[dict[str, str]]) -> dict[str, Any]:
         s = self.settings
-        kwargs: dict[str, Any] = {"model": s.model, "messages": messages, "timeout": s.timeout,
-                                  "num_retries": 0}
+        kwargs: dict[str, Any] = {
+            "model": s.model,
+            "messages": messages,
+            "timeout": s.timeout,
+            "num_retries": 0,
+        }
         for key in ("temperature", "max_tokens", "seed", "api_base"):
             value = getattr(s, key)
             if value is not None:
@@ -349,13 +374,13 @@ class LLMClient:
             kwargs["response_format"] = fmt
         if s.api_key_env is not None:
             kwargs["api_key"] = os.environ.get(s.api_key_env)
-        elif s.api_base and s.model.startswith("openai/") and not os.environ.get(
-                "OPENAI_API_KEY"):
+        elif s.api_base and s.model.startswith("openai/") and not os.environ.get("OPENAI_API_KEY"):
             kwargs["api_key"] = NO_KEY
         return kwargs
 
-    def _completion(self, response: Any, messages: list[dict[str, str]], latency: float,
-                    retries: int) -> Completion:
+    def _completion(
+        self, response: Any, messages: list[dict[str, str]], latency: float, retries: int
+    ) -> Completion:
         lm = self.litellm
         text = answer_text(response)
         usage = getattr(response, "usage", None)
@@ -364,21 +389,35 @@ class LLMClient:
         if not completion and text:
             completion = int(lm.token_counter(model=self.settings.model, text=text))
         try:
-            cost = float(lm.completion_cost(completion_response=response,
-                                            model=self.settings.model))
+            cost = float(
+                lm.completion_cost(completion_response=response, model=self.settings.model)
+            )
             priced = True
         except lm.exceptions.ModelNotMappedError:
             log.debug("no price known for %s; its calls count 0", self.settings.model)
             cost, priced = 0.0, False
-        return Completion(text=text, prompt_tokens=prompt, completion_tokens=completion,
-                          cost_usd=cost, priced=priced, latency_s=latency, retries=retries,
-                          response_model=getattr(response, "model", None))
+        return Completion(
+            text=text,
+            prompt_tokens=prompt,
+            completion_tokens=completion,
+            cost_usd=cost,
+            priced=priced,
+            latency_s=latency,
+            retries=retries,
+            response_model=getattr(response, "model", None),
+        )
 
     def _log_retry(self, state: tenacity.RetryCallState) -> None:
         exc = state.outcome.exception() if state.outcome else None
         wait = state.next_action.sleep if state.next_action else 0.0
-        log.warning("LLM call to %s failed (%s); retry %d/%d in %.2f s", self.settings.model,
-                    type(exc).__name__, state.attempt_number, self.settings.retry_attempts, wait)
+        log.warning(
+            "LLM call to %s failed (%s); retry %d/%d in %.2f s",
+            self.settings.model,
+            type(exc).__name__,
+            state.attempt_number,
+            self.settings.retry_attempts,
+            wait,
+        )
 
 
 def answer_text(response: Any) -> str:

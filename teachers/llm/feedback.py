@@ -43,8 +43,9 @@ class FeedbackOptions:
     max_history: int | None = None
 
 
-def downsample_indices(n: int, share: float, min_points: int, max_points: int | None = None
-                       ) -> list[int]:
+def downsample_indices(
+    n: int, share: float, min_points: int, max_points: int | None = None
+) -> list[int]:
     """Evenly spaced indices into ``n`` points, always holding the first and the last.
 
     ``ceil(share * n)`` points are kept, at least ``min_points`` and at most
@@ -111,7 +112,8 @@ def metrics_text(rows: Sequence[dict[str, float]], options: FeedbackOptions) -> 
     for title, key in SERIES:
         s = stats([r.get(key, math.nan) for r in rows])
         lines.append(
-            f"- {title}: no value yet" if s is None
+            f"- {title}: no value yet"
+            if s is None
             else f"- {title}: mean {fmt(s[0])}, max {fmt(s[1])}, min {fmt(s[2])}"
         )
     return "\n".join(lines)
@@ -127,19 +129,25 @@ def history_text(feedback: Feedback, options: FeedbackOptions) -> str:
     history = list(feedback.history)
     if not history:
         return "None: this is the first environment."
-    shown = history if options.max_history is None else history[len(history)
-                                                                - options.max_history:]
+    shown = (
+        history if options.max_history is None else history[len(history) - options.max_history :]
+    )
     lines = []
     if len(shown) < len(history):
         lines.append(f"({len(history) - len(shown)} older environments left out)")
     for record in shown:
-        returns = [r["eval_return_mean"] for r in feedback.rows
-                   if int(r["env_index"]) == record.index]
+        returns = [
+            r["eval_return_mean"] for r in feedback.rows if int(r["env_index"]) == record.index
+        ]
         values = ", ".join(f"{k}={v:.4g}" for k, v in record.params.as_dict().items())
         s = stats(returns)
-        how = "no evaluation" if s is None else (
-            f"eval return first {fmt(returns[0])}, last {fmt(returns[-1])}, "
-            f"best {fmt(s[1])}, mean {fmt(s[0])}"
+        how = (
+            "no evaluation"
+            if s is None
+            else (
+                f"eval return first {fmt(returns[0])}, last {fmt(returns[-1])}, "
+                f"best {fmt(s[1])}, mean {fmt(s[0])}"
+            )
         )
         lines.append(f"- environment {record.index + 1}: {values}; {record.steps} steps; {how}")
     return "\n".join(lines)

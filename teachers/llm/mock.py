@@ -55,8 +55,16 @@ PROVIDER = "mock"
 BEHAVIOURS = ("rules", "constant")
 #: The rules' thresholds the mock applies (LunarLander's: it reads no family).
 MOCK_RULES = RuleConfig(high_return=200.0, low_return=0.0)
-FAILURES = ("invalid_json", "out_of_bounds", "empty", "timeout", "rate_limit", "server_error",
-            "connection", "auth")
+FAILURES = (
+    "invalid_json",
+    "out_of_bounds",
+    "empty",
+    "timeout",
+    "rate_limit",
+    "server_error",
+    "connection",
+    "auth",
+)
 #: Difficulty of the first environment and the steps of harder / easier moves.
 START_LEVEL, HARDER_STEP, EASIER_STEP = 0.2, 0.15, 0.1
 
@@ -137,7 +145,7 @@ def read_returns(user: str) -> list[float]:
         if line.startswith("|") and "eval return" in cells:
             col = cells.index("eval return")
             values = []
-            for row in lines[i + 2:]:
+            for row in lines[i + 2 :]:
                 if not row.startswith("|"):
                     break
                 cell = [c.strip() for c in row.strip("|").split("|")][col]
@@ -148,6 +156,7 @@ def read_returns(user: str) -> list[float]:
 
 
 # -- answering --------------------------------------------------------------------------
+
 
 def rules_answer(messages: list[dict[str, Any]]) -> tuple[dict[str, float] | None, str]:
     """(parameters, verdict) the rules give for the conversation's first request."""
@@ -177,8 +186,9 @@ def asks_moves(messages: list[dict[str, Any]]) -> bool:
     return bool(_MOVES_ASKED.search(user))
 
 
-def mock_answer(messages: list[dict[str, Any]], behaviour: str = "rules"
-                ) -> tuple[dict[str, Any] | None, str]:
+def mock_answer(
+    messages: list[dict[str, Any]], behaviour: str = "rules"
+) -> tuple[dict[str, Any] | None, str]:
     """(answer object, verdict) of a mock for the conversation, in the mode it asks for:
     parameters, or a move. ``constant`` always gives the same answer (the easiest
     environment, or a small move easier), whatever the report says."""
@@ -223,29 +233,37 @@ def styled(obj: dict[str, Any], verdict: str, rng: np.random.Generator) -> str:
     return text
 
 
-def _failure(mode: str, model: str, answer: dict[str, Any] | None, spec: MockSpec
-             ) -> str:
+def _failure(mode: str, model: str, answer: dict[str, Any] | None, spec: MockSpec) -> str:
     """The broken answer of an answer failure; raises for a transport failure."""
     request = httpx.Request("POST", "http://127.0.0.1/mock")
     if mode == "timeout":
-        raise litellm.Timeout(message="mock: request timed out", model=model,
-                              llm_provider=PROVIDER)
+        raise litellm.Timeout(message="mock: request timed out", model=model, llm_provider=PROVIDER)
     if mode == "rate_limit":
-        response = httpx.Response(429, headers={"retry-after": f"{spec.retry_after:g}"},
-                                  request=request)
-        raise litellm.RateLimitError(message="mock: rate limit reached", model=model,
-                                     llm_provider=PROVIDER, response=response)
+        response = httpx.Response(
+            429, headers={"retry-after": f"{spec.retry_after:g}"}, request=request
+        )
+        raise litellm.RateLimitError(
+            message="mock: rate limit reached",
+            model=model,
+            llm_provider=PROVIDER,
+            response=response,
+        )
     if mode == "server_error":
-        raise litellm.InternalServerError(message="mock: internal server error", model=model,
-                                          llm_provider=PROVIDER,
-                                          response=httpx.Response(500, request=request))
+        raise litellm.InternalServerError(
+            message="mock: internal server error",
+            model=model,
+            llm_provider=PROVIDER,
+            response=httpx.Response(500, request=request),
+        )
     if mode == "connection":
-        raise litellm.APIConnectionError(message="mock: connection refused", model=model,
-                                         llm_provider=PROVIDER, request=request)
+        raise litellm.APIConnectionError(
+            message="mock: connection refused", model=model, llm_provider=PROVIDER, request=request
+        )
     if mode == "auth":
         key = os.environ.get("OPENAI_API_KEY", "")
-        raise litellm.AuthenticationError(message=f"mock: incorrect API key provided: {key}",
-                                          model=model, llm_provider=PROVIDER)
+        raise litellm.AuthenticationError(
+            message=f"mock: incorrect API key provided: {key}", model=model, llm_provider=PROVIDER
+        )
     if mode == "empty":
         return ""
     text = json.dumps(answer or {"value": 1.0})
@@ -264,19 +282,36 @@ def _digest(messages: list[dict[str, Any]]) -> int:
 class MockLLM(CustomLLM):
     """The litellm handler of every ``mock/...`` model."""
 
-    def completion(self, model: str, messages: list, api_base: str, custom_prompt_dict: dict,
-                   model_response: Any, print_verbose: Any, encoding: Any, api_key: Any,
-                   logging_obj: Any, optional_params: dict, acompletion: Any = None,
-                   litellm_params: Any = None, logger_fn: Any = None, headers: Any = None,
-                   timeout: Any = None, client: Any = None) -> Any:
+    def completion(
+        self,
+        model: str,
+        messages: list,
+        api_base: str,
+        custom_prompt_dict: dict,
+        model_response: Any,
+        print_verbose: Any,
+        encoding: Any,
+        api_key: Any,
+        logging_obj: Any,
+        optional_params: dict,
+        acompletion: Any = None,
+        litellm_params: Any = None,
+        logger_fn: Any = None,
+        headers: Any = None,
+        timeout: Any = None,
+        client: Any = None,
+    ) -> Any:
         spec = parse_model(model)
         seed = spec.seed if spec.seed is not None else int(optional_params.get("seed") or 0)
         retry = int(((litellm_params or {}).get("metadata") or {}).get("retry", 0))
         rng = np.random.default_rng([seed, _digest(messages), retry])
         answer, verdict = mock_answer(messages, spec.behaviour)
         repairs = sum(m["role"] == "assistant" for m in messages)
-        failing = bool(spec.fail) and rng.random() < spec.rate and (
-            spec.times is None or repairs + retry < spec.times)
+        failing = (
+            bool(spec.fail)
+            and rng.random() < spec.rate
+            and (spec.times is None or repairs + retry < spec.times)
+        )
         if failing:
             text = _failure(str(rng.choice(spec.fail)), model, answer, spec)
         elif answer is None:
@@ -285,11 +320,14 @@ class MockLLM(CustomLLM):
             text = styled(answer, verdict, rng)
         model_response.choices[0].message.content = text
         prompt_tokens = litellm.token_counter(model=f"{PROVIDER}/{model}", messages=messages)
-        completion_tokens = litellm.token_counter(model=f"{PROVIDER}/{model}", text=text) \
-            if text else 0
-        model_response.usage = litellm.Usage(prompt_tokens=prompt_tokens,
-                                             completion_tokens=completion_tokens,
-                                             total_tokens=prompt_tokens + completion_tokens)
+        completion_tokens = (
+            litellm.token_counter(model=f"{PROVIDER}/{model}", text=text) if text else 0
+        )
+        model_response.usage = litellm.Usage(
+            prompt_tokens=prompt_tokens,
+            completion_tokens=completion_tokens,
+            total_tokens=prompt_tokens + completion_tokens,
+        )
         model_response.model = f"{PROVIDER}/{model}"
         return model_response
 

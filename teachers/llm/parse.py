@@ -51,8 +51,9 @@ def _short_int(text: str) -> int:
     return int(text)
 
 
-_DECODER = json.JSONDecoder(parse_constant=_no_constant, parse_float=_finite_float,
-                            parse_int=_short_int)
+_DECODER = json.JSONDecoder(
+    parse_constant=_no_constant, parse_float=_finite_float, parse_int=_short_int
+)
 
 
 def extract_object(text: str) -> dict[str, Any]:
@@ -62,8 +63,9 @@ def extract_object(text: str) -> dict[str, Any]:
     if not text.strip():
         raise AnswerError("the answer was empty; reply with one JSON object")
     if len(text) > MAX_ANSWER_CHARS:
-        raise AnswerError(f"the answer is {len(text)} characters long; reply with one short "
-                          "JSON object")
+        raise AnswerError(
+            f"the answer is {len(text)} characters long; reply with one short JSON object"
+        )
     found: list[dict[str, Any]] = []
     first_error: str | None = None
     start, tried = text.find("{"), 0
@@ -76,8 +78,9 @@ def extract_object(text: str) -> dict[str, Any]:
             start = text.find("{", start + 1)
             continue
         except RecursionError:
-            raise AnswerError("the answer nests too deeply to read; give one flat JSON "
-                              "object") from None
+            raise AnswerError(
+                "the answer nests too deeply to read; give one flat JSON object"
+            ) from None
         if isinstance(obj, dict):
             found.append(obj)
         start = text.find("{", end)
@@ -87,11 +90,13 @@ def extract_object(text: str) -> dict[str, Any]:
     try:
         distinct = {json.dumps(o, sort_keys=True) for o in found}
     except RecursionError:
-        raise AnswerError("the answer nests too deeply to read; give one flat JSON "
-                          "object") from None
+        raise AnswerError(
+            "the answer nests too deeply to read; give one flat JSON object"
+        ) from None
     if len(distinct) > 1:
-        raise AnswerError(f"the answer holds {len(distinct)} different JSON objects; "
-                          "give exactly one")
+        raise AnswerError(
+            f"the answer holds {len(distinct)} different JSON objects; give exactly one"
+        )
     return found[0]
 
 

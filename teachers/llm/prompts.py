@@ -57,9 +57,22 @@ TIPS = {"params": "code_output_tips", "moves": "code_output_moves"}
 SUFFIX = ".md"
 
 #: Filled from the env family; every template may use them.
-STATIC = ("env_name", "env_description", "n_params", "parameters", "parameter_names",
-          "example", "answer_shape", "schema", "solved_return", "difficulty_rules", "moves",
-          "small_step", "large_step", "start_params")
+STATIC = (
+    "env_name",
+    "env_description",
+    "n_params",
+    "parameters",
+    "parameter_names",
+    "example",
+    "answer_shape",
+    "schema",
+    "solved_return",
+    "difficulty_rules",
+    "moves",
+    "small_step",
+    "large_step",
+    "start_params",
+)
 #: Filled from the feedback at a decision; only the feedback templates may use them.
 DYNAMIC = ("current_params", "step", "steps_in_env", "env_number", "metrics", "history")
 #: template -> (allowed placeholders, required placeholders)
@@ -145,20 +158,24 @@ def check_template(name: str, text: str, source: str) -> None:
     template = Template(text)
     where = f"prompt {name}{SUFFIX} ({source})"
     if not template.is_valid():
-        raise PromptError(f"{where}: a '$' must start a placeholder like ${{name}}; "
-                          "write $$ for a dollar sign")
+        raise PromptError(
+            f"{where}: a '$' must start a placeholder like ${{name}}; write $$ for a dollar sign"
+        )
     allowed, required = PLACEHOLDERS[name]
     used = set(template.get_identifiers())
     unknown = sorted(used - allowed)
     if unknown:
-        raise PromptError(f"{where}: unknown placeholder(s) {', '.join(unknown)} "
-                          f"(allowed: {', '.join(sorted(allowed))})")
+        raise PromptError(
+            f"{where}: unknown placeholder(s) {', '.join(unknown)} "
+            f"(allowed: {', '.join(sorted(allowed))})"
+        )
     lacking = sorted(required - used)
     if lacking:
         raise PromptError(f"{where}: required placeholder(s) {', '.join(lacking)} missing")
 
 
 # -- what the family says ---------------------------------------------------------------
+
 
 def _ends(spec: ParamSpec) -> str:
     if spec.low_open and spec.high_open:
@@ -176,8 +193,10 @@ def parameter_line(spec: ParamSpec) -> str:
     """
     unit = f"; unit {spec.unit}" if spec.unit else ""
     harder = "higher" if spec.harder == "up" else "lower"
-    return (f"- {spec.name}: {spec.description}{unit}; range {spec.interval()}, {_ends(spec)}; "
-            f"harder when {harder}.")
+    return (
+        f"- {spec.name}: {spec.description}{unit}; range {spec.interval()}, {_ends(spec)}; "
+        f"harder when {harder}."
+    )
 
 
 def difficulty_line(spec: ParamSpec) -> str:
@@ -187,8 +206,10 @@ def difficulty_line(spec: ParamSpec) -> str:
         hard, easy, hard_end, easy_end = "lower", "higher", spec.low, spec.high
     if spec.harder == "down" and spec.high <= 0:
         hard += " (more negative)"
-    return (f"- {spec.name}: {hard} values make the task harder (toward {hard_end:g}), "
-            f"{easy} values make it easier (toward {easy_end:g}).")
+    return (
+        f"- {spec.name}: {hard} values make the task harder (toward {hard_end:g}), "
+        f"{easy} values make it easier (toward {easy_end:g})."
+    )
 
 
 def response_schema(space: ParamSpace) -> dict[str, Any]:
@@ -199,8 +220,12 @@ def response_schema(space: ParamSpace) -> dict[str, Any]:
         prop["exclusiveMinimum" if s.low_open else "minimum"] = s.low
         prop["exclusiveMaximum" if s.high_open else "maximum"] = s.high
         props[s.name] = prop
-    return {"type": "object", "properties": props, "required": list(space.names),
-            "additionalProperties": False}
+    return {
+        "type": "object",
+        "properties": props,
+        "required": list(space.names),
+        "additionalProperties": False,
+    }
 
 
 def example_answer(space: ParamSpace) -> str:
@@ -221,8 +246,9 @@ def answer_shape(space: ParamSpace) -> str:
 MOVE_STEPS = (0.1, 0.25)
 
 
-def static_values(family: EnvFamily, move_steps: tuple[float, float] = MOVE_STEPS
-                  ) -> dict[str, str]:
+def static_values(
+    family: EnvFamily, move_steps: tuple[float, float] = MOVE_STEPS
+) -> dict[str, str]:
     space = family.space
     return {
         "answer_shape": answer_shape(space),
@@ -287,22 +313,28 @@ class PromptBuilder:
             # request, so a server's prompt cache (llama.cpp's) reuses them; the report
             # after them, then the answer's shape last.
             user = self._join("code_feedback", "policy_feedback", self._tips, values=values)
-            messages = [{"role": "system", "content": self._system},
-                        {"role": "user", "content": user}]
+            messages = [
+                {"role": "system", "content": self._system},
+                {"role": "user", "content": user},
+            ]
             if self.count_tokens(messages) <= self.token_budget:
                 return messages
         self.over_budget += 1
         return messages
 
-    def repair_messages(self, messages: list[Message], answer: str, error: str
-                        ) -> list[Message]:
+    def repair_messages(self, messages: list[Message], answer: str, error: str) -> list[Message]:
         """``messages`` plus the rejected answer and a request to answer again."""
         tips = self.prompts.render(self._tips, self._static)
         if len(answer) > REPAIR_ECHO_CHARS:  # a runaway answer is not sent back whole
-            answer = (f"{answer[:REPAIR_ECHO_CHARS]}\n[... answer cut here: "
-                      f"{len(answer)} characters in all]")
-        return [*messages, {"role": "assistant", "content": answer},
-                {"role": "user", "content": REPAIR_INTRO.format(error=error) + "\n\n" + tips}]
+            answer = (
+                f"{answer[:REPAIR_ECHO_CHARS]}\n[... answer cut here: "
+                f"{len(answer)} characters in all]"
+            )
+        return [
+            *messages,
+            {"role": "assistant", "content": answer},
+            {"role": "user", "content": REPAIR_INTRO.format(error=error) + "\n\n" + tips},
+        ]
 
     def _join(self, *names: str, values: dict[str, str]) -> str:
         return "\n\n".join(self.prompts.render(n, values) for n in names)
@@ -329,6 +361,7 @@ class PromptBuilder:
         points = len(downsample_indices(n_rows, base.share, base.min_points, base.max_points))
         while points > 2:
             points = max(points // 2, 2)
-            steps.append(replace(base, max_history=0, share=0.0, min_points=points,
-                                 max_points=points))
+            steps.append(
+                replace(base, max_history=0, share=0.0, min_points=points, max_points=points)
+            )
         return steps

@@ -28,13 +28,18 @@ class TranscriptPlayer:
         self.records = read_transcript(self.path)
         self.header = self.records[0]
         if self.header.get("family") != family.name:
-            raise TeacherError(f"transcript {path} was recorded on env family "
-                               f"{self.header.get('family')!r}, not {family.name!r}")
+            raise TeacherError(
+                f"transcript {path} was recorded on env family "
+                f"{self.header.get('family')!r}, not {family.name!r}"
+            )
         self.decisions = [r for r in self.records if r["type"] == "decision"]
         if not self.decisions:
             raise TeacherError(f"transcript {path} holds no decision")
-        self._first = {e["decision"]: e["messages"] for e in self.records
-                       if e["type"] == "exchange" and e["attempt"] == 0}
+        self._first = {
+            e["decision"]: e["messages"]
+            for e in self.records
+            if e["type"] == "exchange" and e["attempt"] == 0
+        }
         self.builder = self._builder() if strict else None
         self.pos = 0
 
@@ -47,13 +52,20 @@ class TranscriptPlayer:
         fb = self.header["feedback"]
         prompts = PromptSet.from_texts(self.header["templates"], f"transcript {self.path}")
         settings = self.header.get("settings", {})
-        steps = (settings.get("move_small", MOVE_STEPS[0]), settings.get("move_large",
-                                                                          MOVE_STEPS[1]))
-        return make_builder(self.family, prompts, fb["downsample"], fb["min_points"],
-                            fb["token_budget"],
-                            lambda messages: int(litellm.token_counter(model=model,
-                                                                       messages=messages)),
-                            settings.get("answer", "params"), steps)
+        steps = (
+            settings.get("move_small", MOVE_STEPS[0]),
+            settings.get("move_large", MOVE_STEPS[1]),
+        )
+        return make_builder(
+            self.family,
+            prompts,
+            fb["downsample"],
+            fb["min_points"],
+            fb["token_budget"],
+            lambda messages: int(litellm.token_counter(model=model, messages=messages)),
+            settings.get("answer", "params"),
+            steps,
+        )
 
     def initial(self) -> EnvParams:
         self.pos = 0
@@ -64,8 +76,10 @@ class TranscriptPlayer:
     def next(self, feedback: Feedback) -> EnvParams:
         self.pos += 1
         if self.pos >= len(self.decisions):
-            raise TeacherError(f"transcript {self.path} holds {len(self.decisions)} decisions; "
-                               f"the run asked for decision {self.pos + 1}")
+            raise TeacherError(
+                f"transcript {self.path} holds {len(self.decisions)} decisions; "
+                f"the run asked for decision {self.pos + 1}"
+            )
         if self.builder is not None:
             self._check(self.builder.next_messages(feedback))
         return self._params()
@@ -83,8 +97,10 @@ class TranscriptPlayer:
             return  # the decision made no call (nothing to compare)
         problem = first_difference(recorded, messages)
         if problem:
-            raise TeacherError(f"replay --strict: the prompt of decision {index} differs from "
-                               f"the one recorded in {self.path}: {problem}")
+            raise TeacherError(
+                f"replay --strict: the prompt of decision {index} differs from "
+                f"the one recorded in {self.path}: {problem}"
+            )
 
 
 def first_difference(recorded: list[Message], rebuilt: list[Message]) -> str | None:

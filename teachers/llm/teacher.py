@@ -52,56 +52,85 @@ GGUF_MAGIC = b"GGUF"
 class LLMConfig(TeacherConfig):
     """Settings of the LLM teacher (``--teacher-option KEY=VALUE`` or the CLI flags)."""
 
-    model: str = Field(LOCAL_MODEL, description="any litellm model string, a mock/... model, "
-                       "or 'local': the embedded model the runner serves ([local] extra)")
-    api_base: str | None = Field(None, description="URL of an OpenAI-compatible server "
-                                  "(default: the provider's own)")
+    model: str = Field(
+        LOCAL_MODEL,
+        description="any litellm model string, a mock/... model, "
+        "or 'local': the embedded model the runner serves ([local] extra)",
+    )
+    api_base: str | None = Field(
+        None, description="URL of an OpenAI-compatible server (default: the provider's own)"
+    )
     api_key_env: str | None = Field(
-        None, description="environment variable holding the API key (default: the "
-        "provider's own, read by litellm)")
-    temperature: float | None = Field(0.2, ge=0, le=2,
-                                      description="sampling temperature; null: the model's")
+        None,
+        description="environment variable holding the API key (default: the "
+        "provider's own, read by litellm)",
+    )
+    temperature: float | None = Field(
+        0.2, ge=0, le=2, description="sampling temperature; null: the model's"
+    )
     max_tokens: int | None = Field(512, ge=1, description="answer length cap")
     timeout: float = Field(60.0, gt=0, description="seconds per request")
-    response_format: Literal["auto", "json_schema", "json_object_schema", "json_object",
-                             "none"] = Field(
-        "auto", description="auto: JSON schema where litellm says the model supports it, "
-        "else JSON mode where supported, else none; json_object_schema is llama.cpp's form")
+    response_format: Literal["auto", "json_schema", "json_object_schema", "json_object", "none"] = (
+        Field(
+            "auto",
+            description="auto: JSON schema where litellm says the model supports it, "
+            "else JSON mode where supported, else none; json_object_schema is llama.cpp's form",
+        )
+    )
     repair_attempts: int = Field(2, ge=0, description="re-asks after an invalid answer")
     retry_attempts: int = Field(3, ge=0, description="retries after a transport error")
     backoff_base: float = Field(1.0, ge=0, description="first backoff ceiling, seconds")
     backoff_max: float = Field(30.0, ge=0, description="largest backoff ceiling, seconds")
     retry_after_max: float = Field(120.0, ge=0, description="cap on a Retry-After wait")
-    prompts: Path | None = Field(None, description="directory of the five prompt templates "
-                                  "(default: the shipped prompts/)")
+    prompts: Path | None = Field(
+        None, description="directory of the five prompt templates (default: the shipped prompts/)"
+    )
     downsample: float = Field(0.1, gt=0, le=1, description="share of metric points shown")
     min_points: int = Field(5, ge=1, description="metric points shown at least")
     token_budget: int = Field(TOKEN_BUDGET, ge=64, description="prompt tokens per request")
     keep_tolerance: float = Field(
-        1e-3, ge=0, lt=0.5, description="an answer this close to the current parameters "
-        "(share of each range) counts as keeping them")
+        1e-3,
+        ge=0,
+        lt=0.5,
+        description="an answer this close to the current parameters "
+        "(share of each range) counts as keeping them",
+    )
     seed: int | None = Field(None, description="seed sent to the model (mocks: drawn if unset)")
     answer: Literal["params", "moves"] = Field(
-        "params", description="params: the model writes every parameter (the paper's); "
+        "params",
+        description="params: the model writes every parameter (the paper's); "
         "moves: it picks easier|keep|harder and small|large from an enum, the teacher "
-        "moves along the difficulty axis")
-    move_small: float = Field(MOVE_STEPS[0], gt=0, le=1,
-                              description="moves: share of each range of a small step")
-    move_large: float = Field(MOVE_STEPS[1], gt=0, le=1,
-                              description="moves: share of each range of a large step")
+        "moves along the difficulty axis",
+    )
+    move_small: float = Field(
+        MOVE_STEPS[0], gt=0, le=1, description="moves: share of each range of a small step"
+    )
+    move_large: float = Field(
+        MOVE_STEPS[1], gt=0, le=1, description="moves: share of each range of a large step"
+    )
     gguf: Path | None = Field(
-        None, description="model 'local': the GGUF file to serve (default: the shipped "
-        "Gemma 3 270M Q4_K_M)")
+        None,
+        description="model 'local': the GGUF file to serve (default: the shipped "
+        "Gemma 3 270M Q4_K_M)",
+    )
     ctx: int = Field(4096, ge=64, description="model 'local': context length in tokens")
     gpu_layers: int | None = Field(
-        None, ge=-1, description="model 'local': layers offloaded to a GPU, -1 all (default: "
-        "llama-cpp-python's, none on a CPU build)")
+        None,
+        ge=-1,
+        description="model 'local': layers offloaded to a GPU, -1 all (default: "
+        "llama-cpp-python's, none on a CPU build)",
+    )
     chat_format: str | None = Field(
-        None, description="model 'local': llama-cpp-python chat format, e.g. gemma (default: "
-        "the file's own chat template, else llama-cpp-python's guess, else llama-2)")
+        None,
+        description="model 'local': llama-cpp-python chat format, e.g. gemma (default: "
+        "the file's own chat template, else llama-cpp-python's guess, else llama-2)",
+    )
     server_threads: int | None = Field(
-        None, ge=1, description="model 'local': CPU threads of the server (default: every "
-        "core this process may use; training waits for each decision anyway)")
+        None,
+        ge=1,
+        description="model 'local': CPU threads of the server (default: every "
+        "core this process may use; training waits for each decision anyway)",
+    )
 
     @field_validator("gguf")
     @classmethod
@@ -113,24 +142,29 @@ class LLMConfig(TeacherConfig):
         with value.open("rb") as fh:
             magic = fh.read(len(GGUF_MAGIC))
         if magic != GGUF_MAGIC:
-            raise ValueError(f"{value} is not a GGUF file (it starts with {magic!r}, not "
-                             f"{GGUF_MAGIC!r})")
+            raise ValueError(
+                f"{value} is not a GGUF file (it starts with {magic!r}, not {GGUF_MAGIC!r})"
+            )
         return value
 
     @model_validator(mode="after")
     def _local_settings_need_local(self) -> LLMConfig:
         given = [k for k in LOCAL_SETTINGS if k in self.model_fields_set]
         if given and self.model != LOCAL_MODEL:
-            raise ValueError(f"{', '.join(given)}: settings of model 'local' (the runner's "
-                             f"embedded server), not of {self.model!r}")
+            raise ValueError(
+                f"{', '.join(given)}: settings of model 'local' (the runner's "
+                f"embedded server), not of {self.model!r}"
+            )
         return self
 
     @field_validator("api_base")
     @classmethod
     def _no_credentials(cls, value: str | None) -> str | None:
         if value is not None and redact_urls(value) != value:
-            raise ValueError("api_base must not hold credentials (user info, or a key or "
-                             "token in the query); keys come from the environment only")
+            raise ValueError(
+                "api_base must not hold credentials (user info, or a key or "
+                "token in the query); keys come from the environment only"
+            )
         return value
 
 
@@ -145,25 +179,40 @@ class LLMTeacher(Teacher):
             raise TeacherError(
                 "model 'local' is served by the runner (runner compare --teacher llm "
                 "--model local, with the [local] extra installed); a teacher built by hand "
-                "needs a litellm model string and api_base")
+                "needs a litellm model string and api_base"
+            )
         client_seed, mock_seed = (int(x) for x in self.rng.integers(2**31 - 1, size=2))
         self.prompts = PromptSet.load(cfg.prompts)
         seed = cfg.seed if cfg.seed is not None or not is_mock(cfg.model) else mock_seed
         self.client = LLMClient(
-            ClientSettings(model=cfg.model, api_base=cfg.api_base, api_key_env=cfg.api_key_env,
-                           temperature=cfg.temperature, max_tokens=cfg.max_tokens,
-                           timeout=cfg.timeout, response_format=cfg.response_format,
-                           retry_attempts=cfg.retry_attempts, backoff_base=cfg.backoff_base,
-                           backoff_max=cfg.backoff_max, retry_after_max=cfg.retry_after_max,
-                           seed=seed),
+            ClientSettings(
+                model=cfg.model,
+                api_base=cfg.api_base,
+                api_key_env=cfg.api_key_env,
+                temperature=cfg.temperature,
+                max_tokens=cfg.max_tokens,
+                timeout=cfg.timeout,
+                response_format=cfg.response_format,
+                retry_attempts=cfg.retry_attempts,
+                backoff_base=cfg.backoff_base,
+                backoff_max=cfg.backoff_max,
+                retry_after_max=cfg.retry_after_max,
+                seed=seed,
+            ),
             rng=np.random.default_rng(client_seed),
-            schema=move_schema() if cfg.answer == "moves" else response_schema(
-                self.family.space),
+            schema=move_schema() if cfg.answer == "moves" else response_schema(self.family.space),
         )
         self.client.check_key()
-        self.builder = make_builder(self.family, self.prompts, cfg.downsample, cfg.min_points,
-                                    cfg.token_budget, self.client.count_tokens, cfg.answer,
-                                    (cfg.move_small, cfg.move_large))
+        self.builder = make_builder(
+            self.family,
+            self.prompts,
+            cfg.downsample,
+            cfg.min_points,
+            cfg.token_budget,
+            self.client.count_tokens,
+            cfg.answer,
+            (cfg.move_small, cfg.move_large),
+        )
         self.transcript: Transcript | None = None
         self._decision = 0  # decisions made so far
         self._call = 0  # calls made so far (exchanges in the transcript)
@@ -180,8 +229,12 @@ class LLMTeacher(Teacher):
         return summarize(self._records().records)
 
     def state_dict(self) -> dict[str, Any]:
-        state = {**super().state_dict(), "decision": self._decision, "call": self._call,
-                 "client_rng": self.client.rng.bit_generator.state}
+        state = {
+            **super().state_dict(),
+            "decision": self._decision,
+            "call": self._call,
+            "client_rng": self.client.rng.bit_generator.state,
+        }
         if self.transcript is not None and self.transcript.path is None:
             state["records"] = list(self.transcript.records)  # no file to read them back
         return state
@@ -200,42 +253,72 @@ class LLMTeacher(Teacher):
             self.transcript.records = list(state["records"])
 
     # -- one decision ---------------------------------------------------------------------------
-    def _decide(self, kind: str, messages: list[dict[str, str]], feedback: Feedback | None
-                ) -> EnvParams:
+    def _decide(
+        self, kind: str, messages: list[dict[str, str]], feedback: Feedback | None
+    ) -> EnvParams:
         cfg = self._cfg
         decision = self._decision
         self._decision += 1
-        where = {"decision": decision, "kind": kind,
-                 "step": feedback.step if feedback else 0,
-                 "env_index": feedback.env_index if feedback else None}
+        where = {
+            "decision": decision,
+            "kind": kind,
+            "step": feedback.step if feedback else 0,
+            "env_index": feedback.env_index if feedback else None,
+        }
         calls: list[int] = []
         reason = "no valid answer"
         for attempt in range(cfg.repair_attempts + 1):
             call = self._call
             self._call += 1
             calls.append(call)
-            exchange = {"type": "exchange", "call": call, **where, "attempt": attempt,
-                        "model": cfg.model, "response_format": self.client.format_kind,
-                        "messages": messages}
+            exchange = {
+                "type": "exchange",
+                "call": call,
+                **where,
+                "attempt": attempt,
+                "model": cfg.model,
+                "response_format": self.client.format_kind,
+                "messages": messages,
+            }
             record = self._recorded(exchange) or self._records().append(
-                self._ask(exchange, feedback))
+                self._ask(exchange, feedback)
+            )
             if record["outcome"] == "call_error":
                 reason = f"call failed: {record['error']}"
                 break
             if record["outcome"] == "invalid":
                 reason = f"invalid answer: {record['error']}"
-                messages = self.builder.repair_messages(messages, record["raw"],
-                                                        record["error"])
+                messages = self.builder.repair_messages(messages, record["raw"], record["error"])
                 continue
             chosen = self._snap(self.family.params(record["params"]), feedback)
-            self._note({"type": "decision", **where, "params": chosen.as_dict(),
-                        "source": "llm", "calls": calls})
+            self._note(
+                {
+                    "type": "decision",
+                    **where,
+                    "params": chosen.as_dict(),
+                    "source": "llm",
+                    "calls": calls,
+                }
+            )
             return chosen
         fallback = feedback.params if feedback else self._default()
-        log.warning("LLM teacher (%s), decision %d: %s; keeping %s", cfg.model, decision,
-                    reason, "the current environment" if feedback else "default parameters")
-        self._note({"type": "decision", **where, "params": fallback.as_dict(),
-                    "source": "fallback", "calls": calls, "reason": reason})
+        log.warning(
+            "LLM teacher (%s), decision %d: %s; keeping %s",
+            cfg.model,
+            decision,
+            reason,
+            "the current environment" if feedback else "default parameters",
+        )
+        self._note(
+            {
+                "type": "decision",
+                **where,
+                "params": fallback.as_dict(),
+                "source": "fallback",
+                "calls": calls,
+                "reason": reason,
+            }
+        )
         return fallback
 
     def _ask(self, exchange: dict[str, Any], feedback: Feedback | None) -> dict[str, Any]:
@@ -244,66 +327,107 @@ class LLMTeacher(Teacher):
         try:
             done = self.client.complete(exchange["messages"])
         except LLMCallError as exc:
-            record = {**exchange, "outcome": "call_error", "raw": None, "params": None,
-                      "error": str(exc), "prompt_tokens": 0, "completion_tokens": 0,
-                      "cost_usd": 0.0, "priced": False, "latency_s": 0.0,
-                      "retries": exc.retries, "failures": list(exc.failures)}
+            record = {
+                **exchange,
+                "outcome": "call_error",
+                "raw": None,
+                "params": None,
+                "error": str(exc),
+                "prompt_tokens": 0,
+                "completion_tokens": 0,
+                "cost_usd": 0.0,
+                "priced": False,
+                "latency_s": 0.0,
+                "retries": exc.retries,
+                "failures": list(exc.failures),
+            }
             if exc.unreachable and exchange["kind"] == "initial":
                 self._records().append(record)
                 raise ModelUnreachable(self._unreachable(exc)) from exc
             return record
-        figures = {"prompt_tokens": done.prompt_tokens,
-                   "completion_tokens": done.completion_tokens, "cost_usd": done.cost_usd,
-                   "priced": done.priced, "latency_s": round(done.latency_s, 6),
-                   "retries": done.retries, "failures": list(done.failures),
-                   "response_model": done.response_model}
+        figures = {
+            "prompt_tokens": done.prompt_tokens,
+            "completion_tokens": done.completion_tokens,
+            "cost_usd": done.cost_usd,
+            "priced": done.priced,
+            "latency_s": round(done.latency_s, 6),
+            "retries": done.retries,
+            "failures": list(done.failures),
+            "response_model": done.response_model,
+        }
         moved: dict[str, Any] = {}
         try:
             if self._cfg.answer == "moves":
                 move = parse_move(done.text)
                 here = feedback.params if feedback else start_params(self.family)
-                params = apply_move(self.family, here, move, self._cfg.move_small,
-                                    self._cfg.move_large)
+                params = apply_move(
+                    self.family, here, move, self._cfg.move_small, self._cfg.move_large
+                )
                 moved = {"move": move.as_dict()}
             else:
                 params = parse_params(done.text, self.family)
         except AnswerError as exc:
-            return {**exchange, "outcome": "invalid", "raw": done.text, "params": None,
-                    "error": str(exc), **figures}
-        return {**exchange, "outcome": "ok", "raw": done.text, "params": params.as_dict(),
-                **moved, "error": None, **figures}
+            return {
+                **exchange,
+                "outcome": "invalid",
+                "raw": done.text,
+                "params": None,
+                "error": str(exc),
+                **figures,
+            }
+        return {
+            **exchange,
+            "outcome": "ok",
+            "raw": done.text,
+            "params": params.as_dict(),
+            **moved,
+            "error": None,
+            **figures,
+        }
 
     def _unreachable(self, exc: LLMCallError) -> str:
         s = self.client.settings
-        return (f"model {s.model} cannot be reached at {self.client.endpoint()}: "
-                f"{exc.retries + 1} attempts ({exc.retries} retries with backoff, "
-                f"{s.timeout:g} s timeout each) all failed without an answer (last: "
-                f"{exc.failures[-1] if exc.failures else exc}); nothing was trained. Start "
-                "the model's server or check --model and --api-base")
+        return (
+            f"model {s.model} cannot be reached at {self.client.endpoint()}: "
+            f"{exc.retries + 1} attempts ({exc.retries} retries with backoff, "
+            f"{s.timeout:g} s timeout each) all failed without an answer (last: "
+            f"{exc.failures[-1] if exc.failures else exc}); nothing was trained. Start "
+            "the model's server or check --model and --api-base"
+        )
 
     # -- a resumed run: the transcript's calls answered from it --------------------------
     def _recorded(self, exchange: dict[str, Any]) -> dict[str, Any] | None:
         """The transcript's record of this call when a resumed run made it before, for
         the same messages; None when the model must be asked."""
         records = self._records()
-        found = next((r for r in records.records if r["type"] == "exchange"
-                      and r["call"] == exchange["call"]), None)
+        found = next(
+            (
+                r
+                for r in records.records
+                if r["type"] == "exchange" and r["call"] == exchange["call"]
+            ),
+            None,
+        )
         if found is None:
             return None
         same = all(found.get(k) == v for k, v in redacted(exchange).items())
         if same:
             log.debug("call %d answered from the transcript", exchange["call"])
             return found
-        self._forget(exchange["call"], exchange["decision"],
-                     f"call {exchange['call']} was recorded for another request")
+        self._forget(
+            exchange["call"],
+            exchange["decision"],
+            f"call {exchange['call']} was recorded for another request",
+        )
         return None
 
     def _note(self, decision: dict[str, Any]) -> None:
         """Append a decision record, unless a resumed run recorded the same one before."""
         records = self._records()
         index = decision["decision"]
-        found = next((r for r in records.records if r["type"] == "decision"
-                      and r["decision"] == index), None)
+        found = next(
+            (r for r in records.records if r["type"] == "decision" and r["decision"] == index), None
+        )
         if found is not None:
             if found["params"] == decision["params"] and found["source"] == decision["source"]:
                 return
@@ -313,11 +437,19 @@ class LLMTeacher(Teacher):
     def _forget(self, call: int, decision: int, why: str) -> None:
         """Drop the transcript's records from ``call`` and ``decision`` on: the resumed
         run no longer follows them (settings or code changed since they were made)."""
-        log.warning("transcript %s: %s; dropping the records from there and asking the "
-                    "model again", self._records().path, why)
-        self._records().keep(lambda r: not (
-            (r["type"] == "exchange" and r["call"] >= call)
-            or (r["type"] == "decision" and r["decision"] >= decision)))
+        log.warning(
+            "transcript %s: %s; dropping the records from there and asking the model again",
+            self._records().path,
+            why,
+        )
+        self._records().keep(
+            lambda r: (
+                not (
+                    (r["type"] == "exchange" and r["call"] >= call)
+                    or (r["type"] == "decision" and r["decision"] >= decision)
+                )
+            )
+        )
 
     def _default(self) -> EnvParams:
         """The first environment when the model gives none: the family's default
@@ -334,8 +466,7 @@ class LLMTeacher(Teacher):
         space = self.family.space
         gap = np.abs(space.to_array(params) - space.to_array(feedback.params))
         spans = np.array([s.span for s in space.specs])
-        return feedback.params if bool(np.all(gap <= self._cfg.keep_tolerance * spans)) \
-            else params
+        return feedback.params if bool(np.all(gap <= self._cfg.keep_tolerance * spans)) else params
 
     def _records(self) -> Transcript:
         """The transcript, opened on first use in ``run_dir`` (memory only without one);
@@ -345,19 +476,32 @@ class LLMTeacher(Teacher):
             self.transcript = Transcript(path, reuse=self._resumed)
         if not self.transcript.records:
             if self._resumed and self._call:
-                log.warning("resuming without the transcript of the first %d calls (%s)",
-                            self._call, self.transcript.path)
+                log.warning(
+                    "resuming without the transcript of the first %d calls (%s)",
+                    self._call,
+                    self.transcript.path,
+                )
             cfg = self._cfg
-            self.transcript.append({
-                "type": "header", "model": cfg.model, "api_base": redact_url(cfg.api_base),
-                "family": self.family.name, "response_format": self.client.format_kind,
-                "seed": self.client.settings.seed,
-                "prompts": self.prompts.source, "templates": self.prompts.texts,
-                "feedback": {"downsample": cfg.downsample, "min_points": cfg.min_points,
-                             "token_budget": cfg.token_budget},
-                "settings": cfg.model_dump(mode="json", exclude={"prompts", "api_base",
-                                                                  *LOCAL_SETTINGS}),
-            })
+            self.transcript.append(
+                {
+                    "type": "header",
+                    "model": cfg.model,
+                    "api_base": redact_url(cfg.api_base),
+                    "family": self.family.name,
+                    "response_format": self.client.format_kind,
+                    "seed": self.client.settings.seed,
+                    "prompts": self.prompts.source,
+                    "templates": self.prompts.texts,
+                    "feedback": {
+                        "downsample": cfg.downsample,
+                        "min_points": cfg.min_points,
+                        "token_budget": cfg.token_budget,
+                    },
+                    "settings": cfg.model_dump(
+                        mode="json", exclude={"prompts", "api_base", *LOCAL_SETTINGS}
+                    ),
+                }
+            )
         return self.transcript
 
     @property
@@ -366,10 +510,23 @@ class LLMTeacher(Teacher):
         return self.config
 
 
-def make_builder(family: Any, prompts: PromptSet, downsample: float, min_points: int,
-                 token_budget: int, count_tokens: Any, answer: str = "params",
-                 move_steps: tuple[float, float] = MOVE_STEPS) -> PromptBuilder:
+def make_builder(
+    family: Any,
+    prompts: PromptSet,
+    downsample: float,
+    min_points: int,
+    token_budget: int,
+    count_tokens: Any,
+    answer: str = "params",
+    move_steps: tuple[float, float] = MOVE_STEPS,
+) -> PromptBuilder:
     """The prompt builder of a teacher's settings (shared with the transcript replay)."""
-    return PromptBuilder(family, prompts, FeedbackOptions(share=downsample,
-                                                          min_points=min_points),
-                         token_budget, count_tokens, answer=answer, move_steps=move_steps)
+    return PromptBuilder(
+        family,
+        prompts,
+        FeedbackOptions(share=downsample, min_points=min_points),
+        token_budget,
+        count_tokens,
+        answer=answer,
+        move_steps=move_steps,
+    )

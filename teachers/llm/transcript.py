@@ -80,8 +80,10 @@ class Transcript:
         self.records = [r for r in self.records if wanted(r)]
         if self.path is not None:
             tmp = self.path.with_name(f".{self.path.name}.tmp")
-            tmp.write_text("".join(json.dumps(r, allow_nan=False) + "\n"
-                                   for r in self.records), encoding="utf-8")
+            tmp.write_text(
+                "".join(json.dumps(r, allow_nan=False) + "\n" for r in self.records),
+                encoding="utf-8",
+            )
             os.replace(tmp, self.path)
 
     def append(self, record: dict[str, Any]) -> dict[str, Any]:
@@ -117,8 +119,7 @@ def read_back(path: Path) -> list[dict[str, Any]]:
         records.append(record)
         good += len(line)
     if good < len(data):
-        log.warning("%s: dropping %d bytes after its last complete record", path,
-                    len(data) - good)
+        log.warning("%s: dropping %d bytes after its last complete record", path, len(data) - good)
         with path.open("r+b") as fh:
             fh.truncate(good)
     return records
@@ -163,8 +164,20 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
         "total_tokens": prompt + completion,
         "cost_usd": sum(e["cost_usd"] for e in exchanges),
         "calls": [
-            {k: e[k] for k in ("call", "decision", "attempt", "outcome", "prompt_tokens",
-                               "completion_tokens", "cost_usd", "latency_s", "retries")}
+            {
+                k: e[k]
+                for k in (
+                    "call",
+                    "decision",
+                    "attempt",
+                    "outcome",
+                    "prompt_tokens",
+                    "completion_tokens",
+                    "cost_usd",
+                    "latency_s",
+                    "retries",
+                )
+            }
             for e in exchanges
         ],
     }

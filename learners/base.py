@@ -155,7 +155,8 @@ class Learner(ABC):
     def load(self, path: Path) -> None:
         """Restore what `save` wrote. After loading a full checkpoint, the next `train`
         call carries on the saved episode on the env it is given, which the caller must
-        have rebuilt in the same state (see ``acl_llm.runner.checkpoint.RecordingEnv``)."""
+        have rebuilt in the same state (see the runner's
+        ``acl_llm.runner.experiment.checkpoint.RecordingEnv``)."""
 
     @abstractmethod
     def end_episode(self) -> None:

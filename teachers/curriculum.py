@@ -1,7 +1,7 @@
 """The decision core: when a teacher is asked, what it is told, what its answer does.
 
 `CurriculumCore` is the one place that turns a teacher's answers into a curriculum. It
-is shared by the runner's loop (Algorithm 2, ``acl_llm.runner.loop.CurriculumRun``)
+is shared by the runner's loop (Algorithm 2, ``acl_llm.runner.experiment.loop.CurriculumRun``)
 and by `CurriculumEnv` (a gymnasium env any training loop can step), so that the two
 cannot drift. It holds the curriculum so far (one `CurriculumEntry` per environment,
 with the steps spent on it), the metrics rows, the decisions counted, the history the

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from acl_llm.runner.bench import BenchConfig, format_table, run_bench
+from acl_llm.runner.experiment.bench import BenchConfig, format_table, run_bench
 
 
 def test_bench_rows_and_ratios():

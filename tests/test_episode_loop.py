@@ -15,7 +15,7 @@ from pydantic import Field
 from acl_llm.envs import EnvFamily, EnvParams, get_family
 from acl_llm.learners import DoubleDQN, DQNConfig
 from acl_llm.runner import cli
-from acl_llm.runner.loop import CurriculumRun
+from acl_llm.runner.experiment.loop import CurriculumRun
 from acl_llm.teachers import Feedback, Teacher
 
 

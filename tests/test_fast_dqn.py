@@ -16,7 +16,7 @@ from acl_llm.learners import (
     run_episodes_parallel,
 )
 from acl_llm.learners.batch_replay import BatchReplay
-from acl_llm.runner.checkpoint import RecordingEnv
+from acl_llm.runner.experiment.checkpoint import RecordingEnv
 
 B = 64
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from acl_llm.runner import rundir
+from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import main
 
 LLM = ["--teacher", "llm", "--model", "mock/rules"]

@@ -14,12 +14,12 @@ from pathlib import Path
 import pytest
 from wall_time import contents
 
-from acl_llm.runner import lock
+from acl_llm.runner.artifacts import lock
 from acl_llm.runner.cli import main
 
 SMOKE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
 HOLD = (
-    "import sys, time\nfrom acl_llm.runner import lock\nlock.acquire(sys.argv[1])\n"
+    "import sys, time\nfrom acl_llm.runner.artifacts import lock\nlock.acquire(sys.argv[1])\n"
     "print('held', flush=True)\ntime.sleep(600)\n"
 )
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from matplotlib.container import BarContainer, ErrorbarContainer
 
-from acl_llm.runner import plots
-from acl_llm.runner.aggregate import MEASURES
+from acl_llm.runner.artifacts import plots
+from acl_llm.runner.grid.aggregate import MEASURES
 
 CONFIG = {"preset": "paper-50k", "seed": 3, "env": "lunar-lander"}
 LABELS = {"model1": "llm", "model2": "random order"}

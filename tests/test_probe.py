@@ -11,7 +11,7 @@ from llm_server import FakeLLMServer
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
-from acl_llm.runner.probe import probe
+from acl_llm.runner.cli.probe import probe
 from acl_llm.teachers.llm.probe_suite import (
     DECISIONS,
     KINDS,
@@ -142,7 +142,7 @@ def test_bad_input_is_exit_2_before_anything_is_written(tmp_path, capsys):
 
 
 def test_an_interrupted_probe_scores_the_cases_answered_so_far(tmp_path, monkeypatch):
-    import acl_llm.runner.probe as probe_module
+    import acl_llm.runner.cli.probe as probe_module
 
     real, asked = probe_module.ask, []
     stop_at = None

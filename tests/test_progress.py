@@ -4,7 +4,7 @@ import io
 
 import pytest
 
-from acl_llm.runner.progress import CellBar, TeacherWaits, TrainBar
+from acl_llm.runner.experiment.progress import CellBar, TeacherWaits, TrainBar
 
 
 class Clock:

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from wall_time import contents
 
-from acl_llm.runner.checkpoint import RecordingEnv
 from acl_llm.runner.cli import main
+from acl_llm.runner.experiment.checkpoint import RecordingEnv
 
 # Short enough for a test, long enough for several checkpoints and environment switches.
 ARGS = [
@@ -98,18 +98,18 @@ def test_stop_request_checkpoints_and_resume_finishes(uninterrupted, tmp_path, m
     from acl_llm.runner import cli
 
     calls = {"n": 0}
-    original = cli.GracefulStop
+    original = cli.compare.GracefulStop
 
     class StopSoon(original):
         def requested(self) -> bool:
             calls["n"] += 1
             return calls["n"] == 5
 
-    monkeypatch.setattr(cli, "GracefulStop", StopSoon)
+    monkeypatch.setattr(cli.compare, "GracefulStop", StopSoon)
     out = tmp_path / "run"
     assert main([*ARGS, "--out", str(out)]) == 130
     assert (out / "model1" / "checkpoint" / "latest.json").exists()
-    monkeypatch.setattr(cli, "GracefulStop", original)
+    monkeypatch.setattr(cli.compare, "GracefulStop", original)
     assert main(["resume", str(out), "--quiet"]) == 0
     for name in SAME:
         assert contents(out / name) == contents(uninterrupted / name), name

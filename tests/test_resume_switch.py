@@ -16,8 +16,9 @@ from pathlib import Path
 import pytest
 from wall_time import contents
 
-from acl_llm.runner import checkpoint, rundir
+from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import main
+from acl_llm.runner.experiment import checkpoint
 
 BASE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
 TEACHERS = {

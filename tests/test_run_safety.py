@@ -41,7 +41,7 @@ def test_credentials_in_a_url_are_never_echoed(tmp_path, capsys):
 
 
 def test_messages_and_logs_redact_urls(caplog):
-    from acl_llm.runner.errors import redact_logs
+    from acl_llm.runner.cli.errors import redact_logs
     from acl_llm.teachers.llm.transcript import redact
 
     text = f"http://u:{SECRET}@h:1/v1 https://h/x?token={SECRET}&ok=1#sig={SECRET}"
@@ -66,20 +66,20 @@ def test_stop_then_resume_command_is_quoted_and_foreign_pickles_refused(
     tmp_path, capsys, monkeypatch
 ):
     calls = {"n": 0}
-    original = cli.GracefulStop
+    original = cli.compare.GracefulStop
 
     class StopSoon(original):
         def requested(self) -> bool:
             calls["n"] += 1
             return calls["n"] == 2
 
-    monkeypatch.setattr(cli, "GracefulStop", StopSoon)
+    monkeypatch.setattr(cli.compare, "GracefulStop", StopSoon)
     out = tmp_path / "b" / "ctrlc run"
     assert main(["compare", *SMOKE, "--out", str(out)]) == 130
     err = capsys.readouterr().err
     command = err.rsplit("Continue with: ", 1)[1].strip()
     assert shlex.split(command) == ["runner", "resume", str(out)], err
-    monkeypatch.setattr(cli, "GracefulStop", original)
+    monkeypatch.setattr(cli.compare, "GracefulStop", original)
     (ckpt,) = (out / "model1" / "checkpoint").glob("ckpt-*")
     marker = tmp_path / "ran-code"
     torch.save({"state": Evil(marker)}, ckpt / "run.pt")
@@ -135,7 +135,7 @@ def test_run_files_are_written_with_one_mode_honouring_the_umask(tmp_path):
 def test_an_error_during_work_exits_1_and_debug_shows_the_traceback(
     tmp_path, capsys, monkeypatch, error
 ):
-    from acl_llm.runner import compare
+    from acl_llm.runner.experiment import compare
 
     def fail(*args, **kwargs):
         raise error

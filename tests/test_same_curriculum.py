@@ -21,8 +21,8 @@ import pytest
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
-from acl_llm.runner.config import RunConfig
-from acl_llm.runner.registry import make_learners
+from acl_llm.runner.experiment.config import RunConfig
+from acl_llm.runner.experiment.registry import make_learners
 from acl_llm.teachers import CurriculumEnv, build_teacher
 
 

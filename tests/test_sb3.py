@@ -13,7 +13,7 @@ pytest.importorskip("stable_baselines3")
 
 from acl_llm.learners import METRIC_KEYS, DQNConfig
 from acl_llm.learners.sb3 import SB3DQN, SB3PPO, SB3Learner
-from acl_llm.runner.checkpoint import RecordingEnv
+from acl_llm.runner.experiment.checkpoint import RecordingEnv
 
 # Small cycles, so that pieces of training cut through rollouts and train_freq cycles.
 OPTIONS = {

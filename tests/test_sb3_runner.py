@@ -9,7 +9,7 @@ import pytest
 from wall_time import contents
 
 from acl_llm.runner.cli import main
-from acl_llm.runner.config import resolve
+from acl_llm.runner.experiment.config import resolve
 
 pytest.importorskip("stable_baselines3")
 
@@ -161,18 +161,18 @@ def test_a_stopped_sb3_run_resumes_to_the_same_results(dqn_run, tmp_path, monkey
     from acl_llm.runner import cli
 
     calls = {"n": 0}
-    original = cli.GracefulStop
+    original = cli.compare.GracefulStop
 
     class StopSoon(original):
         def requested(self) -> bool:
             calls["n"] += 1
             return calls["n"] == 5
 
-    monkeypatch.setattr(cli, "GracefulStop", StopSoon)
+    monkeypatch.setattr(cli.compare, "GracefulStop", StopSoon)
     out = tmp_path / "run"
     assert main([*DQN_ARGS, "--out", str(out)]) == 130
     assert (out / "model1" / "checkpoint" / "latest.json").exists()
-    monkeypatch.setattr(cli, "GracefulStop", original)
+    monkeypatch.setattr(cli.compare, "GracefulStop", original)
     assert main(["resume", str(out), "--quiet"]) == 0
     for name in SAME:
         assert contents(out / name) == contents(dqn_run / name), name
@@ -236,7 +236,7 @@ def test_learner_options_leave_existing_configs_as_they_were():
     assert "learner_options" not in plain.model_dump(mode="json")
     tuned = resolve("smoke", {"learner_options": {"lr": 5e-4}})
     assert tuned.model_dump()["learner_options"] == {"lr": 5e-4}
-    from acl_llm.runner.registry import learner_config
+    from acl_llm.runner.experiment.registry import learner_config
 
     seed = plain.seeds()["learner"]
     assert learner_config(plain) == plain.dqn.model_copy(update={"seed": seed})

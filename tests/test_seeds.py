@@ -36,7 +36,7 @@ def test_compare_seeds_batched_over_workers(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["compare", *TINY, "--out", str(out), "--seeds", "0-2", "--workers", "2"]) == 0
     printed = capsys.readouterr().out
-    assert "95% CI" in printed and "P(improvement)" in printed
+    assert "P(improvement)" in printed and "study.md" in printed
     for seed in range(3):
         run = out / f"seed-{seed}"
         for name in ("config.json", "summary.json", "report.md", "training_curves.png"):
@@ -53,22 +53,25 @@ def test_compare_seeds_batched_over_workers(tmp_path, capsys):
             assert json.loads((alone / model / name).read_text()) == json.loads(
                 (out / "seed-2" / model / name).read_text()
             )
-    summary = json.loads((out / "summary.json").read_text())
-    per_seed = summary["per_seed"]
-    assert [p["seed"] for p in per_seed] == [0, 1, 2]
-    m1 = np.array([p["model1"] for p in per_seed])
+    result = json.loads((out / "study.json").read_text())
+    assert result["seeds"]["workers"] == 2 and result["cells"] == 3 and result["ran"] == 3
+    (group,) = result["groups"]
+    assert group["seeds"] == [0, 1, 2] and group["runs"] == ["seed-0", "seed-1", "seed-2"]
+    per_seed = [json.loads((out / f"seed-{s}" / "summary.json").read_text()) for s in range(3)]
+    m1 = np.array([s["model1"]["mean_return"] for s in per_seed])
     half = stats.t.ppf(0.975, 2) * m1.std(ddof=1) / np.sqrt(3)
-    assert summary["model1"]["mean_return"] == pytest.approx(m1.mean())
-    assert summary["model1"]["ci95"] == pytest.approx([m1.mean() - half, m1.mean() + half])
-    deltas = [p["model1"] - p["model2"] for p in per_seed]
-    assert summary["delta_mean_return"] == pytest.approx(np.mean(deltas))
-    assert len(summary["delta"]["ci95"]) == 2
-    report = (out / "report.md").read_text()
-    assert "95 %" in report and "seed-1/report.md" in report
-    robust = summary["robust"]  # the robust statistics of runner/stats.py, over the seeds
+    stat = group["model1"]["mean_return"]
+    assert stat["mean"] == pytest.approx(m1.mean())
+    assert stat["ci95"] == pytest.approx([m1.mean() - half, m1.mean() + half])
+    deltas = [s["delta_mean_return"] for s in per_seed]
+    assert group["difference"]["mean_return"]["mean"] == pytest.approx(np.mean(deltas))
+    assert len(group["difference"]["mean_return"]["ci95"]) == 2
+    report = (out / "study.md").read_text()
+    assert "95 %" in report and "seed-1" in report
+    robust = group["robust"]  # the robust statistics of runner/grid/stats.py, over the seeds
     assert robust["p_improvement"]["pairs"] == 3 and robust["per_env"]["envs"] == 2
     assert robust["power"]["n"] == 3
-    assert "IQM" in report and "MDD" in report and (out / "profile.png").exists()
+    assert "IQM" in report and "MDD" in report and (out / "study_profile.png").exists()
 
 
 def test_bad_seeds_exit_2(tmp_path, capsys):

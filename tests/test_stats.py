@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from acl_llm.runner import stats
+from acl_llm.runner.grid import stats
 
 
 def test_iqm_of_known_arrays() -> None:

@@ -11,9 +11,9 @@ import pytest
 from scipy import stats
 
 from acl_llm.runner import cli
-from acl_llm.runner.aggregate import aggregate, find_runs, mean_interval, restat, welch
-from acl_llm.runner.study import parse_seeds
-from acl_llm.runner.studyfiles import RUN_FILES, copy_small_files
+from acl_llm.runner.cli.studyfiles import RUN_FILES, copy_small_files
+from acl_llm.runner.grid.aggregate import aggregate, find_runs, mean_interval, restat, welch
+from acl_llm.runner.grid.plan import parse_seeds
 
 #: The smoke preset made smaller still: 4 comparisons in well under a minute on 2 cores.
 TINY = [
@@ -204,7 +204,7 @@ def test_paired_test_matches_the_textbook() -> None:
 def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """`--teachers llm` (model ``local``) is planned without a server; no extra: a message."""
     from acl_llm.runner import local_llm
-    from acl_llm.runner.study import StudyConfig, plan
+    from acl_llm.runner.grid.study import StudyConfig, study_cells
 
     study = StudyConfig(
         preset="smoke",
@@ -213,12 +213,12 @@ def test_study_plans_the_local_llm_teacher(monkeypatch: pytest.MonkeyPatch, tmp_
         teacher_options={"llm": {"timeout": 600}},
     )
     monkeypatch.setattr(local_llm, "local_model_installed", lambda: True)
-    jobs = plan(study, tmp_path)
+    jobs = study_cells(study, tmp_path)
     assert [(j.teacher, j.seed) for j in jobs] == [("llm", 0), ("llm", 1), ("dr", 0), ("dr", 1)]
     assert jobs[0].config.teacher_options == {"timeout": 600}
     monkeypatch.setattr(local_llm, "local_model_installed", lambda: False)
     with pytest.raises(local_llm.LocalModelError, match=r"\[local\]"):
-        plan(study, tmp_path)
+        study_cells(study, tmp_path)
 
 
 def small(root: Path) -> set[str]:
@@ -262,7 +262,7 @@ def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixt
     copy = copy_small_files(partial, tmp_path / "partial-small")
     assert copy["runs"] == 3  # unfinished runs are not copied
     # the state of the unfinished study: its finished runs aggregated, nothing run
-    from acl_llm.runner import restat as restat_module
+    from acl_llm.runner.grid import restat as restat_module
 
     assert restat_module.main([str(tmp_path / "partial-small")]) == 0
     state = read(tmp_path / "partial-small")
@@ -282,7 +282,7 @@ def test_restat_of_a_study_json_without_its_runs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """docs/results_paper-50k.json predates per-env values: statistics over seeds only."""
-    from acl_llm.runner import restat as restat_module
+    from acl_llm.runner.grid import restat as restat_module
 
     stored = Path(__file__).parents[1] / "docs" / "results_paper-50k.json"
     assert restat_module.main([str(stored), "--json", str(tmp_path / "r.json")]) == 0

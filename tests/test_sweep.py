@@ -19,7 +19,9 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from acl_llm.runner import cli, study, sweep
+from acl_llm.runner import cli
+from acl_llm.runner.cli import flags as cli_flags
+from acl_llm.runner.grid import aggregate, execute, plan, sweep
 
 #: 4 cells (2 teachers x 2 seeds) of the smoke preset made smaller still.
 GRID = [
@@ -88,7 +90,7 @@ def numbers(groups: list[dict]) -> list[dict]:
 def check_complete(out: Path, result: dict) -> None:
     """Every cell finished, and the aggregate holds each cell's own numbers."""
     assert result["failed"] == [] and result["cells"] == 4
-    assert all(sweep.aggregate.is_complete(out / cell) for cell in CELLS)
+    assert all(aggregate.is_complete(out / cell) for cell in CELLS)
     assert [g["label"] for g in result["groups"]] == ["smoke/rules", "smoke/dr"]
     for g in result["groups"]:
         assert g["runs"] == [
@@ -128,14 +130,14 @@ def test_local_sweep_two_workers_restart_and_a_failing_cell(
     # one cell fails: the other pending cell still runs, the failure is listed, exit 1
     for cell in ("runs/smoke/dr/seed-1", "runs/smoke/rules/seed-0"):
         (out / cell / "summary.json").unlink()
-    real = study.run_job
+    real = execute.run_cells
 
-    def run_job(job: study.Job, quiet: bool = True, threads: int = 1) -> None:
-        if job.teacher == "dr" and job.seed == 1:
+    def run_cells(cells: list[plan.Cell], **kwargs: int) -> None:
+        if any(cell.teacher == "dr" and cell.seed == 1 for cell in cells):
             raise RuntimeError("boom")
-        real(job, quiet, threads)
+        real(cells, **kwargs)
 
-    monkeypatch.setattr(study, "run_job", run_job)
+    monkeypatch.setattr(execute, "run_cells", run_cells)
     capsys.readouterr()
     assert cli.main(["sweep", "--spec", str(spec), "--out", str(out), "--quiet"]) == 1
     broken = read(out / "study.json")
@@ -161,29 +163,29 @@ def test_grid_from_flags_equals_grid_from_spec_and_variations_name_cells(tmp_pat
     spec.write_text(SPEC)
     grid, executor = sweep.load_spec(spec)
     assert executor == {"kind": "local", "workers": 1}
-    flags = sweep.SweepGrid.model_validate(
+    flags = plan.Grid.model_validate(
         {
             "teachers": ["rules", "dr"],
             "presets": ["smoke"],
             "seeds": "0-1",
-            "set": cli._options(GRID[7:-1:2], "--set"),
+            "set": cli_flags.options(GRID[7:-1:2], "--set"),
         }
     )
     assert grid == flags
     assert (
-        sorted(j.out.relative_to(tmp_path).as_posix() for j in sweep.plan(grid, tmp_path)) == CELLS
+        sorted(j.out.relative_to(tmp_path).as_posix() for j in plan.plan(grid, tmp_path)) == CELLS
     )
 
-    varied = sweep.SweepGrid.model_validate(
+    varied = plan.Grid.model_validate(
         {
             "teachers": ["rules"],
             "presets": ["smoke", "paper-50k"],
             "seeds": [3],
             "set": {"dqn": {"lr": 0.01}},
-            "vary": cli._vary(["steps_per_env=250,500", "dqn.eps_decay=[0.99]"]),
+            "vary": cli_flags.vary(["steps_per_env=250,500", "dqn.eps_decay=[0.99]"]),
         }
     )
-    jobs = sweep.plan(varied, tmp_path)
+    jobs = plan.plan(varied, tmp_path)
     names = [j.out.relative_to(tmp_path / "runs").as_posix() for j in jobs]
     assert names == [
         f"{preset}/rules/dqn.eps_decay=0.99,steps_per_env={steps}/seed-3"
@@ -196,12 +198,12 @@ def test_grid_from_flags_equals_grid_from_spec_and_variations_name_cells(tmp_pat
     assert jobs[2].config.total_steps == 1_000_000  # each preset keeps its own values
 
     with pytest.raises(ValidationError, match="axis of the sweep"):
-        sweep.SweepGrid.model_validate({"teachers": ["rules"], "set": {"seed": 3}})
+        plan.Grid.model_validate({"teachers": ["rules"], "set": {"seed": 3}})
     with pytest.raises(ValidationError, match="non-empty list"):
-        sweep.SweepGrid.model_validate({"teachers": ["rules"], "vary": {"n_envs": []}})
+        plan.Grid.model_validate({"teachers": ["rules"], "vary": {"n_envs": []}})
     with pytest.raises(ValidationError, match="no_such_field"):
-        sweep.plan(
-            sweep.SweepGrid.model_validate({"teachers": ["rules"], "set": {"no_such_field": 1}}),
+        plan.plan(
+            plan.Grid.model_validate({"teachers": ["rules"], "set": {"no_such_field": 1}}),
             tmp_path,
         )
 
@@ -223,7 +225,7 @@ def test_sweep_refuses_bad_input(
         assert message in capsys.readouterr().err
     # Ray missing: one message naming the extra, and nothing written
     monkeypatch.setitem(sys.modules, "ray", None)
-    monkeypatch.delitem(sys.modules, "acl_llm.runner.sweep_ray", raising=False)
+    monkeypatch.delitem(sys.modules, "acl_llm.runner.grid.sweep_ray", raising=False)
     assert cli.main(["sweep", *GRID, "--executor", "ray", "--out", str(tmp_path / "r")]) == 2
     assert "acl-llm[ray]" in capsys.readouterr().err
     assert not any((tmp_path / f"o{i}").exists() for i in range(len(cases)))

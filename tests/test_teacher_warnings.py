@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from acl_llm.runner import cli
-from acl_llm.runner.teacher_warnings import SAME_RUN, run_notes, warnings
+from acl_llm.runner.artifacts.teacher_warnings import SAME_RUN, run_notes, warnings
 
 A = {"gravity": -10.0, "wind_power": 0.0, "turbulence_power": 0.0}
 B = {"gravity": -6.0, "wind_power": 10.0, "turbulence_power": 1.0}

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from tensorboardX import SummaryWriter
 
-from acl_llm.runner import tensorboard
+from acl_llm.runner.artifacts import tensorboard
 from acl_llm.runner.cli import main
 
 accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
@@ -128,14 +128,14 @@ def test_a_resumed_run_appends_without_repeating_a_step(whole, tmp_path, monkeyp
     from acl_llm.runner import cli
 
     calls = {"n": 0}
-    original = cli.GracefulStop
+    original = cli.compare.GracefulStop
 
     class StopSoon(original):  # Ctrl-C in the middle of model 1 (as in test_resume)
         def requested(self) -> bool:
             calls["n"] += 1
             return calls["n"] == 3
 
-    monkeypatch.setattr(cli, "GracefulStop", StopSoon)
+    monkeypatch.setattr(cli.compare, "GracefulStop", StopSoon)
     out = tmp_path / "run"
     assert main([*ARGS, "--out", str(out)]) == 130
     first = events(out / "tb" / "model1")
@@ -144,7 +144,7 @@ def test_a_resumed_run_appends_without_repeating_a_step(whole, tmp_path, monkeyp
     killed = f".{time.time_ns():020d}.killed"  # named to sort after the stopped run's file
     with SummaryWriter(str(out / "tb" / "model1"), filename_suffix=killed) as writer:
         writer.add_scalar("metrics/eval_return_mean", 12345.0, 2000)
-    monkeypatch.setattr(cli, "GracefulStop", original)
+    monkeypatch.setattr(cli.compare, "GracefulStop", original)
     assert main(["resume", str(out), "--quiet"]) == 0
     assert len(list((out / "tb" / "model1").glob("events.out.tfevents.*"))) == 4  # appended
     for model in ("model1", "model2"):

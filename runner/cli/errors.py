@@ -26,19 +26,13 @@ from pydantic import ValidationError
 
 from acl_llm.envs import UnknownNameError
 from acl_llm.learners.sb3_config import MissingExtraError
+from acl_llm.runner.artifacts import lock
+from acl_llm.runner.artifacts.rundir import RunDirError
+from acl_llm.runner.experiment.config import LearnerOptionError, UnknownPresetError, UsageError
+from acl_llm.runner.experiment.loop import RunInterrupted
+from acl_llm.runner.local_llm import LocalModelError
 from acl_llm.teachers import TeacherError
 from acl_llm.teachers.llm.transcript import redact
-
-from . import lock
-from .config import LearnerOptionError, UnknownPresetError
-from .local_llm import LocalModelError
-from .loop import RunInterrupted
-from .rundir import RunDirError
-
-
-class UsageError(ValueError):
-    """Input refused before any work started (exit code 2)."""
-
 
 #: Errors that mean "bad input, refused before work started": one line, exit code 2.
 USAGE_ERRORS = (

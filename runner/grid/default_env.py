@@ -21,10 +21,10 @@ from typing import Any
 
 from scipy import stats
 
-from . import teacher_warnings
-from .report import MODELS
-from .rundir import read_json
-from .stats import compare_arms, mean_interval, welch
+from acl_llm.runner.artifacts import teacher_warnings
+from acl_llm.runner.artifacts.report import MODELS
+from acl_llm.runner.artifacts.rundir import read_json
+from acl_llm.runner.grid.stats import compare_arms, mean_interval, welch
 
 #: Level of the tests whose adjusted p-values count as resolved differences.
 ALPHA = 0.05

@@ -24,8 +24,7 @@ from typing import Any
 import gymnasium as gym
 
 from acl_llm.learners import serial
-
-from .rundir import write_json
+from acl_llm.runner.artifacts.rundir import write_json
 
 POINTER = "latest.json"
 

@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from .rundir import read_json
+from acl_llm.runner.artifacts.rundir import read_json
 
 #: Share of decision points on one environment from which a teacher counts as constant.
 SAME_SHARE = 0.9

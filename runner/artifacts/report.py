@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 
 from acl_llm.envs import get_family
-
-from . import plots, teacher_warnings
-from .rundir import read_json, read_jsonl, write_json
+from acl_llm.runner.artifacts import plots, teacher_warnings
+from acl_llm.runner.artifacts.rundir import read_json, read_jsonl, write_json
 
 MODELS = ("model1", "model2")
 #: A model's record on its family's default environment (`RunConfig.default_env_episodes`).

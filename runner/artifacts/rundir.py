@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from . import lock
+from acl_llm.runner.artifacts import lock
 
 
 class RunDirError(ValueError):

@@ -25,10 +25,10 @@ from typing import Any
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from . import rundir, tensorboard
-from .lockstep import run_together
-from .loop import CurriculumRun, Plan, ProgressHook, TeacherCall
-from .tensorboard import RunLog
+from acl_llm.runner.artifacts import rundir, tensorboard
+from acl_llm.runner.artifacts.tensorboard import RunLog
+from acl_llm.runner.experiment.lockstep import run_together
+from acl_llm.runner.experiment.loop import CurriculumRun, Plan, ProgressHook, TeacherCall
 
 Clock = Callable[[], float]
 

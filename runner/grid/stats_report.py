@@ -15,8 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from .stats import MAX_SEEDS
-from .teacher_warnings import SAME_RUN, params_text
+from acl_llm.runner.artifacts.teacher_warnings import SAME_RUN, params_text
+from acl_llm.runner.grid.stats import MAX_SEEDS
 
 #: (teacher label, baseline label, `stats.compare_arms` result)
 Row = tuple[str, str, dict[str, Any]]

@@ -23,7 +23,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from .aggregate import find_runs
+from acl_llm.runner.grid.aggregate import find_runs
 
 #: Per finished run: the files kept (relative to the run directory).
 RUN_FILES = (
@@ -78,7 +78,7 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     return {"runs": len(runs), "files": len(files), "bytes": size}
 
 
-def add_parser(sub: Any) -> None:
+def add_parsers(sub: Any) -> None:
     """The ``study-files`` subcommand of ``runner``."""
     p = sub.add_parser(
         "study-files",
@@ -87,6 +87,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("src", type=Path, help="a study's or sweep's --out")
     p.add_argument("dst", type=Path, help="where to copy them (e.g. docs/studies/NAME)")
     p.add_argument("--quiet", action="store_true")
+    p.set_defaults(run=cmd_study_files)
 
 
 #: What a study's small files may take in the repository (docs/studies/NAME).

@@ -29,12 +29,12 @@ import numpy as np
 import torch
 
 from acl_llm.envs import get_family
-
-from . import default_env, plots, stats_report, teacher_warnings
-from .config import RunConfig, load_run_config
-from .report import MODELS
-from .rundir import read_json, write_json
-from .stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
+from acl_llm.runner.artifacts import plots, teacher_warnings
+from acl_llm.runner.artifacts.report import MODELS
+from acl_llm.runner.artifacts.rundir import read_json, write_json
+from acl_llm.runner.experiment.config import RunConfig, load_run_config
+from acl_llm.runner.grid import default_env, stats_report
+from acl_llm.runner.grid.stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
 
 #: The measures compared, per model of a run: key -> heading.
 MEASURES = {

@@ -30,9 +30,9 @@ from typing import Any
 import ray
 from ray.exceptions import RayError
 
-from . import study
-from .study import Job
-from .sweep import ExecutorSpec, Progress, is_loopback
+from acl_llm.runner.grid.execute import ExecutorSpec, Progress, is_loopback
+from acl_llm.runner.grid.execute import run_cell as run_here
+from acl_llm.runner.grid.plan import Cell
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,7 @@ class Tracker:
         return self.attempts
 
 
-def run_cell(job: Job, name: str, threads: int, tracker: Any) -> dict[str, bytes]:
+def run_cell(job: Cell, name: str, threads: int, tracker: Any) -> dict[str, bytes]:
     """The Ray task: train ``job`` in a temporary directory, return its files by path."""
     tracker.started.remote(
         name,
@@ -68,7 +68,7 @@ def run_cell(job: Job, name: str, threads: int, tracker: Any) -> dict[str, bytes
     )
     with tempfile.TemporaryDirectory(prefix="acl-llm-cell-") as tmp:
         local = replace(job, out=Path(tmp) / "run")
-        study.run_job(local, True, threads)
+        run_here(local, threads)
         return {
             path.relative_to(local.out).as_posix(): path.read_bytes()
             for path in sorted(local.out.rglob("*"))
@@ -93,7 +93,7 @@ def write_run(out: Path, files: dict[str, bytes]) -> None:
 def connect(spec: ExecutorSpec) -> None:
     """Join the cluster at ``spec.address``, or start a Ray on this machine's loopback.
 
-    For both on this machine, `sweep.ray_executor` sets ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``
+    For both on this machine, `execute.ray_executor` sets ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``
     before Ray is imported: without it Ray binds its node to the machine's network address.
     """
     if spec.address:
@@ -112,7 +112,7 @@ def connect(spec: ExecutorSpec) -> None:
     log.info("ray: %s CPUs in the cluster", ray.cluster_resources().get("CPU"))
 
 
-def run(jobs: Sequence[Job], spec: ExecutorSpec, progress: Progress) -> None:
+def run(jobs: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> None:
     """Submit every cell, write each one's files as it returns, report failures."""
     connect(spec)
     try:

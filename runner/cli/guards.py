@@ -6,11 +6,12 @@ import json
 from pathlib import Path
 from typing import Any
 
-from . import aggregate
-from .compare import DONE
-from .errors import UsageError, resume_command
-from .report import MODELS
-from .rundir import RunDirError
+from acl_llm.runner.artifacts.report import MODELS
+from acl_llm.runner.artifacts.rundir import RunDirError
+from acl_llm.runner.cli.errors import resume_command
+from acl_llm.runner.experiment.compare import DONE
+from acl_llm.runner.experiment.config import UsageError
+from acl_llm.runner.grid import aggregate
 
 
 def say_if_finished(run_dir: Path) -> bool:

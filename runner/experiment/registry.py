@@ -8,8 +8,7 @@ import gymnasium as gym
 
 from acl_llm.envs import Registry
 from acl_llm.learners import Learner
-
-from .config import RunConfig
+from acl_llm.runner.experiment.config import RunConfig
 
 LEARNERS: Registry[type[Learner]] = Registry("learner", "acl_llm.learners")
 

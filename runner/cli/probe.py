@@ -19,6 +19,11 @@ from pathlib import Path
 from typing import Any
 
 from acl_llm.envs import EnvFamily, get_family
+from acl_llm.runner import local_llm
+from acl_llm.runner.artifacts import rundir
+from acl_llm.runner.cli import flags
+from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
+from acl_llm.runner.experiment.compare import build_teacher, check_teacher, uses_local_model
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.probe_suite import (
     DECISIONS,
@@ -30,38 +35,27 @@ from acl_llm.teachers.llm.probe_suite import (
     score,
 )
 
-from . import local_llm, rundir
-from .compare import build_teacher, check_teacher, uses_local_model
-from .llm_flags import add_llm_flags, llm_options
-
 log = logging.getLogger(__name__)
 
 
-def add_parser(sub: Any) -> None:
+def add_parsers(sub: Any) -> None:
     p = sub.add_parser(
         "probe",
         help="can a model teach? its decisions on a fixed suite of "
         "training reports with a known right answer (minutes, no training)",
     )
-    p.add_argument(
-        "--teacher-option",
-        action="append",
-        default=[],
-        metavar="KEY=JSON",
-        help="an LLM teacher setting, e.g. timeout=600 (repeatable)",
-    )
+    flags.add_option_flag(p, "--teacher-option", "an LLM teacher setting, e.g. timeout=600")
     p.add_argument("--env", default="lunar-lander", help="env family (default %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="suite and teacher seed (default 0)")
     p.add_argument("--out", type=Path, help="directory to write (default probe-MODEL-ANSWER)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--quiet", action="store_true", help="warnings only")
     add_llm_flags(p, replay=False)  # --model, --answer, --gguf, ...: as compare's
+    p.set_defaults(run=cmd_probe)
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
-    from .cli import _options
-
-    options = {**_options(args.teacher_option), **llm_options(args)}
+    options = {**flags.options(args.teacher_option), **llm_options(args)}
     family = get_family(args.env)
     check_teacher(family, "llm", options)  # bad options: exit 2 before anything is written
     cfg = LLMConfig.model_validate(options)

@@ -1,6 +1,6 @@
 """The robust statistics of studies whose run directories are gone, from their study.json.
 
-``python -m acl_llm.runner.restat STUDY.json ... [--json OUT.json]`` recomputes each
+``python -m acl_llm.runner.grid.restat STUDY.json ... [--json OUT.json]`` recomputes each
 group's ``robust`` statistics (`aggregate.robust`) from what the study.json stores, and
 prints, per preset, the Markdown section `runner study` writes today. A study.json
 written before the per-test-env values were stored (``per_env_mean_return``) gives the
@@ -22,11 +22,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import stats_report
-from .aggregate import aggregate, find_runs, is_complete, machine, restat, write_study
-from .default_env import ADJUSTMENT, ALPHA
-from .rundir import read_json, write_json
-from .study import STUDY_CONFIG, StudyConfig, plan
+from acl_llm.runner.artifacts.rundir import read_json, write_json
+from acl_llm.runner.grid import stats_report
+from acl_llm.runner.grid.aggregate import (
+    aggregate,
+    find_runs,
+    machine,
+    restat,
+    write_study,
+)
+from acl_llm.runner.grid.default_env import ADJUSTMENT, ALPHA
+from acl_llm.runner.grid.run import planned_cells
 
 
 def recompute(paths: Sequence[Path]) -> dict[str, dict[str, Any]]:
@@ -50,10 +56,9 @@ def recompute(paths: Sequence[Path]) -> dict[str, dict[str, Any]]:
 def _result(path: Path) -> dict[str, Any]:
     if not path.is_dir():
         return restat(read_json(path))
-    runs = find_runs(path / "runs")
-    if (path / STUDY_CONFIG).exists():  # in the order `runner study` aggregates them
-        jobs = plan(StudyConfig.model_validate(read_json(path / STUDY_CONFIG)), path)
-        runs = [job.out for job in jobs if is_complete(job.out)]
+    runs = planned_cells(path)  # in the order the grid aggregates them
+    if runs is None:
+        runs = find_runs(path)
     result = {"finished_runs": len(runs), "machine": machine(), **aggregate(runs, root=path)}
     return write_study(path, result)
 
@@ -78,7 +83,7 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m acl_llm.runner.restat", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m acl_llm.runner.grid.restat", description=__doc__)
     ap.add_argument(
         "studies", nargs="+", type=Path, help="study.json files, or study directories to aggregate"
     )

@@ -177,6 +177,10 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+class UsageError(ValueError):
+    """Input refused before any work started (exit code 2)."""
+
+
 class UnknownPresetError(ValueError):
     pass
 
@@ -196,7 +200,9 @@ def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
         elif value is not None:
             values[key] = value
     config = RunConfig.model_validate(values)
-    from .registry import learner_config  # the registry imports this module
+    from acl_llm.runner.experiment.registry import (
+        learner_config,  # the registry imports this module
+    )
 
     try:
         learner_config(config)  # an unknown learner or a bad learner option fails here

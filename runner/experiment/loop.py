@@ -35,10 +35,9 @@ import numpy as np
 
 from acl_llm.envs import EnvFamily, EnvParams
 from acl_llm.learners import Learner, TrainJob
+from acl_llm.runner.experiment.checkpoint import RecordingEnv, generator_state, set_generator_state
 from acl_llm.teachers import Teacher
 from acl_llm.teachers.curriculum import CurriculumCore, CurriculumEntry
-
-from .checkpoint import RecordingEnv, generator_state, set_generator_state
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from acl_llm.learners import TrainJob, TrainLog
-
-from .loop import Plan, TeacherCall
+from acl_llm.runner.experiment.loop import Plan, TeacherCall
 
 
 @dataclass

@@ -42,8 +42,7 @@ from tensorboardX import SummaryWriter  # type: ignore[import-untyped]
 
 if TYPE_CHECKING:
     from acl_llm.envs import EnvParams
-
-    from .loop import CurriculumRun
+    from acl_llm.runner.experiment.loop import CurriculumRun
 
 #: Set to 0 (or false, no, off) to write no TensorBoard logs.
 ENV_VAR = "ACL_LLM_TENSORBOARD"

@@ -14,15 +14,15 @@ import numpy as np
 
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
+from acl_llm.runner import local_llm
+from acl_llm.runner.artifacts import lock, report, rundir, teacher_warnings, tensorboard
+from acl_llm.runner.experiment import checkpoint, progress
+from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
+from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set, validation_set
+from acl_llm.runner.experiment.loop import CurriculumRun
+from acl_llm.runner.experiment.registry import make_learner, make_learners
 from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
-
-from . import checkpoint, local_llm, lock, progress, report, rundir, teacher_warnings, tensorboard
-from .config import RESOLVED, RunConfig
-from .errors import UsageError
-from .evaluation import default_env_seed, evaluate_test_set, validation_set
-from .loop import CurriculumRun
-from .registry import make_learner, make_learners
 
 #: Written last when a model has finished training: its presence means "done".
 DONE = "done.json"

@@ -1,0 +1,1 @@
+"""What a run leaves: its directory, lock, summary, report, plots, TensorBoard logs."""

@@ -1,0 +1,54 @@
+"""The ``runner`` command: one module per command, the shared flags in `flags`.
+
+Only this package turns errors into messages and exit codes (`errors`): 2 for input
+refused before work starts, 1 for a failure during the work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Sequence
+
+import torch
+
+from acl_llm.runner.artifacts import tensorboard
+from acl_llm.runner.cli import bench, compare, grid, listing, probe, studyfiles, train
+from acl_llm.runner.cli.errors import run_command
+from acl_llm.runner.cli.llm_flags import DefaultsFormatter
+
+log = logging.getLogger("acl_llm")
+
+#: The command modules, in the order ``runner --help`` lists their commands.
+MODULES = (compare, train, grid, studyfiles, bench, probe, listing)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="runner", description="Automatic curriculum learning runs.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    for module in MODULES:
+        module.add_parsers(sub)
+    for command in sub.choices.values():
+        command.formatter_class = DefaultsFormatter
+        command.add_argument("--debug", action="store_true", help="tracebacks of errors")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(
+        level=logging.WARNING if args.quiet else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if getattr(args, "threads", None):
+        torch.set_num_threads(args.threads)
+    started = time.perf_counter()
+    with tensorboard.turned_off(getattr(args, "no_tensorboard", False)):
+        code = run_command(args, lambda: args.run(args))
+    if code:
+        return code
+    log.info("%s finished in %.1f s", args.command, time.perf_counter() - started)
+    return code

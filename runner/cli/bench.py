@@ -1,0 +1,69 @@
+"""``runner bench``: training and evaluation speed of the learners, side by side."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+from acl_llm.runner.artifacts import rundir
+from acl_llm.runner.cli.flags import family_names
+
+log = logging.getLogger("acl_llm")
+
+
+def add_parsers(sub: Any) -> None:
+    b = sub.add_parser("bench", help="training and evaluation speed, side by side")
+    b.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
+    b.add_argument("--env", help=f"env family: {family_names()} (default lunar-lander)")
+    b.add_argument("--steps", type=int, help="measured steps of each single-run row")
+    b.add_argument("--runs", type=int, help="K: runs trained together")
+    b.add_argument("--batched-steps", type=int, help="measured steps of each batched run")
+    b.add_argument("--workers", type=int, help="processes of the batched rows (default 2)")
+    b.add_argument("--eval-envs", type=int)
+    b.add_argument("--eval-episodes", type=int)
+    b.add_argument("--no-sb3", action="store_true", help="leave Stable-Baselines3 out")
+    b.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(run=cmd_bench)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from acl_llm.learners.batch_replay import BatchReplay
+    from acl_llm.runner.experiment.bench import (
+        QUICK,
+        BenchConfig,
+        format_table,
+        rows_json,
+        run_bench,
+    )
+
+    values: dict[str, Any] = dict(QUICK) if args.quick else {}
+    for key in ("env", "steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes"):
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    if args.no_sb3:
+        values["sb3"] = False
+    config = BenchConfig.model_validate(values)
+    load = os.getloadavg()
+    rows = run_bench(config, progress=lambda what: log.info("measuring %s", what))
+    print(format_table(rows))
+    memory = BatchReplay(1, 1_000_000, 8).nbytes / 1e6
+    print(f"\nreplay memory, 1M LunarLander transitions preallocated: {memory:.0f} MB")
+    print(
+        f"{os.cpu_count()} CPUs; load average before / after: {load[0]:.2f} / "
+        f"{os.getloadavg()[0]:.2f}"
+    )
+    if args.json is not None:
+        rundir.write_json(
+            args.json,
+            {
+                **rows_json(rows, config),
+                "replay_1m_mb": memory,
+                "load_before": load[0],
+                "load_after": os.getloadavg()[0],
+            },
+        )
+    return 0

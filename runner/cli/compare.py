@@ -1,0 +1,145 @@
+"""``runner compare`` (one run, or ``--seeds``: a grid of one teacher) and ``runner resume``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+from pathlib import Path
+from typing import Any
+
+from acl_llm.runner.artifacts import report, rundir, teacher_warnings
+from acl_llm.runner.cli import flags
+from acl_llm.runner.cli.guards import say_if_finished
+from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
+from acl_llm.runner.experiment.compare import compare
+from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config, resolve
+from acl_llm.runner.grid import aggregate
+from acl_llm.teachers import TEACHERS
+
+#: Kept as an attribute of this module so tests can stand in for Ctrl-C.
+GracefulStop = flags.GracefulStop
+
+
+def add_parsers(sub: Any) -> None:
+    c = sub.add_parser("compare", help="Model 1 (teacher) against Model 2 (baseline)")
+    flags.add_run_flags(c)
+    c.add_argument(
+        "--teacher", default="rules", help=f"teacher of Model 1: {flags.names(TEACHERS)}"
+    )
+    flags.add_option_flag(c, "--teacher-option", "a teacher setting, e.g. harder_step=0.2")
+    c.add_argument(
+        "--baseline",
+        default="random",
+        help="Model 2: random (Model 1's environments in random order) or a teacher",
+    )
+    c.add_argument("--baseline-budget", choices=["same", "fixed"])
+    flags.add_option_flag(c, "--baseline-option", "a setting of a teacher used as --baseline")
+    c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
+    add_llm_flags(c)
+    c.add_argument(
+        "--seeds",
+        help="several seeds trained together, e.g. 0-4 or 1,3,7: "
+        "OUT/seed-S/ per seed, OUT/study.json and study.md with 95 %% intervals",
+    )
+    c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
+    c.set_defaults(run=cmd_compare)
+    r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
+    r.add_argument("run_dir", type=Path)
+    flags.add_process_flags(r)
+    r.set_defaults(run=cmd_resume)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    overrides = flags.run_overrides(args)
+    options = flags.options(args.teacher_option)
+    if args.curriculum is not None:
+        options["curriculum"] = str(args.curriculum)
+    options.update(llm_options(args))
+    overrides.update(
+        teacher=args.teacher,
+        teacher_options=options,
+        baseline=args.baseline,
+        baseline_budget=args.baseline_budget,
+        baseline_options=flags.options(args.baseline_option, "--baseline-option"),
+    )
+    config = resolve(args.preset, overrides)
+    if args.seeds is not None:
+        return _compare_seeds(args, overrides)
+    out = rundir.prepare(args.out, force=args.force)
+    with GracefulStop() as stop:
+        summary = compare(
+            config,
+            out,
+            quiet=args.quiet,
+            stop_requested=stop.requested,
+            eval_workers=os.cpu_count() or 1,
+        )
+    print_summary(config, summary, out)
+    return 0
+
+
+def print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
+    m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
+    print(
+        f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
+        f"{teacher_warnings.delta_text(summary)}",
+        *filter(None, map(report.llm_line, (summary["model1"], summary["model2"]))),
+        sep="  ",
+    )
+    print(
+        "teacher wait: "
+        + ", ".join(f"{m} {summary[m].get('teacher_wait_s', 0):.1f} s" for m in report.MODELS)
+    )
+    print(f"report: {out / 'report.md'}")
+    teacher_warnings.print_warnings(summary)
+
+
+def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
+    from acl_llm.runner.grid.plan import parse_seeds
+    from acl_llm.runner.grid.seeds import compare_seeds
+
+    seeds = parse_seeds(args.seeds)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be at least 1 (got {args.workers})")
+    out = rundir.prepare(args.out, force=args.force)
+    result = compare_seeds(
+        args.preset,
+        overrides,
+        seeds,
+        out,
+        workers=args.workers,
+        quiet=args.quiet,
+        command="runner " + shlex.join(args.argv),
+    )
+    for group in result["groups"]:
+        print(aggregate.group_line(group))
+    print(f"report: {out / 'study.md'}")
+    return 0
+
+
+def run_config(run_dir: Path) -> RunConfig:
+    """The configuration a run directory was written with."""
+    try:
+        return load_run_config(rundir.read_json(run_dir / "config.json"))
+    except FileNotFoundError:
+        raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    run_dir: Path = args.run_dir
+    config = run_config(run_dir)
+    if say_if_finished(run_dir):  # nothing is changed
+        return 0
+    rundir.prepare(run_dir, force=True)  # writable, before any training
+    with GracefulStop() as stop:
+        summary = compare(
+            config,
+            run_dir,
+            quiet=args.quiet,
+            resume=True,
+            stop_requested=stop.requested,
+            eval_workers=os.cpu_count() or 1,
+        )
+    print_summary(config, summary, run_dir)
+    return 0

@@ -1,0 +1,136 @@
+"""``runner train`` (one model on one fixed environment) and ``runner evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from acl_llm.envs import get_family
+from acl_llm.runner.artifacts import lock, report, rundir
+from acl_llm.runner.cli import flags
+from acl_llm.runner.cli.compare import run_config
+from acl_llm.runner.cli.guards import params_file, refuse_unfinished
+from acl_llm.runner.experiment.compare import ModelSpec, build_teacher, evaluate_model, train_model
+from acl_llm.runner.experiment.config import UsageError, resolve
+from acl_llm.runner.experiment.registry import make_learner
+
+#: ``runner train`` flags kept from when LunarLander was the only family.
+LUNAR_FLAGS = ("gravity", "wind_power", "turbulence_power")
+
+
+def add_parsers(sub: Any) -> None:
+    t = sub.add_parser("train", help="train one model on one fixed environment")
+    flags.add_run_flags(t)
+    t.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an environment parameter, e.g. force=0.002 (repeatable; unset "
+        "ones take the family's defaults)",
+    )
+    t.add_argument("--params", type=Path, help="JSON file of environment parameters")
+    for name in LUNAR_FLAGS:
+        t.add_argument(
+            "--" + name.replace("_", "-"),
+            type=float,
+            help=f"lunar-lander: same as --param {name}=VALUE",
+        )
+    t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
+    t.set_defaults(run=cmd_train)
+    e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
+    e.add_argument("run_dir", type=Path)
+    e.add_argument("--out", type=Path, help="where to write (default: the run directory)")
+    e.add_argument("--test-envs", type=int)
+    e.add_argument("--test-episodes", type=int)
+    e.add_argument("--quiet", action="store_true")
+    e.set_defaults(run=cmd_evaluate)
+
+
+def fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
+    """The family's defaults, then ``--params FILE``, the LunarLander flags and ``--param``."""
+    family = get_family(family_name)
+    values: dict[str, Any] = dict(family.default_params)
+    if args.params is not None:
+        values = params_file(args.params)
+    for key in LUNAR_FLAGS:
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    for pair in args.param:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--param {pair!r}: expected KEY=VALUE")
+        try:
+            values[key] = float(value)
+        except ValueError:
+            raise UsageError(f"--param {pair!r}: {value!r} is not a number") from None
+    return family.params(values).as_dict()
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    overrides = flags.run_overrides(args)
+    base = resolve(args.preset, overrides)
+    params = fixed_params(args, base.env)
+    steps = args.steps or base.steps_per_env
+    stage = {"params": params, "steps": steps}
+    config = resolve(
+        args.preset,
+        {
+            **overrides,
+            "teacher": "replay",
+            "baseline": "none",
+            "teacher_options": {"stages": [stage]},
+            "steps_per_env": min(steps, base.steps_per_env),
+            "total_steps": steps,
+            "n_envs": 1,
+        },
+    )
+    out = rundir.prepare(args.out, force=args.force)
+    family = get_family(config.env)
+    teacher = build_teacher(family, "replay", config.teacher_options, config.seeds()["teacher"])
+    lock.acquire(out)  # until the command ends
+    rundir.write_json(out / "config.json", config.model_dump(mode="json"))
+    spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
+    model = train_model(config, family, spec, out, quiet=args.quiet)
+    evaluate_model(config, family, model.learner, out)
+    mean = sum(e["mean_return"] for e in rundir.read_json(out / "eval.json")) / config.test_envs
+    print(f"mean test return: {mean:.2f}  ({out / 'eval.json'})")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    run_dir: Path = args.run_dir
+    config = run_config(run_dir)
+    updates = {
+        k: v
+        for k, v in (("test_envs", args.test_envs), ("test_episodes", args.test_episodes))
+        if v is not None
+    }
+    config = config.model_copy(update=updates)
+    out = args.out or run_dir
+    refuse_unfinished(run_dir)
+    for folder in {run_dir, out}:
+        lock.acquire(folder)
+    family = get_family(config.env)
+    models = [m for m in report.MODELS if (run_dir / m / "model.pt").exists()]
+    if not models and (run_dir / "model.pt").exists():
+        models = ["."]
+    if not models:
+        raise rundir.RunDirError(f"{run_dir} holds no model.pt")
+    sample = family.make(family.params(family.default_params), 0)
+    for name in models:
+        learner = make_learner(config, sample)
+        learner.load(run_dir / name / "model.pt")
+        evaluate_model(config, family, learner, Path(out) / name, os.cpu_count() or 1)
+    if models != ["."]:
+        summary = report.summarize(Path(out))
+        print(
+            json.dumps(
+                {k: v for k, v in summary.items() if k != "model1" and k != "model2"}
+                | {m: summary[m]["mean_return"] for m in models}
+            )
+        )
+    return 0

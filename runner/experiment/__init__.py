@@ -1,0 +1,1 @@
+"""One run: Model 1 and Model 2, the plan, the loop, lock-step, checkpoints."""

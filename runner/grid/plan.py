@@ -1,0 +1,250 @@
+"""The one planner of many runs: seeds x teachers x presets x variations.
+
+A `Grid` names what to run; `plan` turns it into `Cell`s (one ``compare`` run each, with
+its validated `RunConfig` and run directory) before anything runs, so a bad option fails
+at once. The three front ends name their cells differently (`LAYOUTS`):
+
+* ``runner compare --seeds``: ``OUT/seed-<n>/``;
+* ``runner study``: ``OUT/runs/<teacher>/seed-<n>/``;
+* ``runner sweep``: ``OUT/runs/<preset>/<teacher>[/<key>=<value>,...]/seed-<n>/``.
+
+``overrides`` holds fixed `RunConfig` values (dotted keys reach nested ones:
+``dqn.eval_every``); ``vary`` holds lists of values, and every combination of them is
+one more axis of the grid. Reuse: a cell whose ``config.json`` holds the planned
+settings and whose ``summary.json`` is complete is finished (`is_done`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from acl_llm.envs import get_family
+from acl_llm.runner.artifacts import lock, rundir
+from acl_llm.runner.experiment.compare import check_teacher
+from acl_llm.runner.experiment.config import RunConfig, UsageError, resolve, same_settings
+from acl_llm.runner.grid.aggregate import is_complete
+
+#: Set by the grid's own axes, so neither ``set`` nor ``vary`` may name them.
+AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_options", "seed"})
+#: How each front end names its cells' directories.
+Layout = Literal["seeds", "study", "sweep"]
+LAYOUTS: tuple[Layout, ...] = ("seeds", "study", "sweep")
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"0-4"`` -> (0, 1, 2, 3, 4); ``"0,3,7"`` and ``"0-2,9"`` work too."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            first, last = int(lo), int(hi if sep else lo)
+        except ValueError:
+            raise UsageError(f"--seeds {text!r}: expected e.g. 0-4 or 0,3,7") from None
+        if first < 0 or last < first:
+            raise UsageError(f"--seeds {text!r}: {part!r} is not a range of seeds >= 0")
+        seeds.extend(range(first, last + 1))
+    if len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds {text!r} names a seed twice")
+    return tuple(seeds)
+
+
+class Grid(BaseModel):
+    """Every teacher, preset, variation and seed against one baseline."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    teachers: tuple[str, ...] = Field(min_length=1)
+    baseline: str = "random"
+    presets: tuple[str, ...] = Field(("paper-50k",), min_length=1)
+    seeds: tuple[int, ...] = Field((0, 1, 2, 3, 4), min_length=1)
+    overrides: dict[str, Any] = Field(
+        default_factory=dict,
+        alias="set",
+        description="RunConfig values of every cell; dotted keys set nested ones",
+    )
+    vary: dict[str, tuple[Any, ...]] = Field(
+        default_factory=dict, description="dotted RunConfig key -> values, one axis each"
+    )
+    teacher_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    baseline_options: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _seed_text(cls, value: Any) -> Any:
+        return parse_seeds(value) if isinstance(value, str) else value
+
+    @field_validator("overrides", mode="before")
+    @classmethod
+    def _nest_set(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        _refuse_axes("set", flatten(value))
+        return nest(flatten(value))
+
+    @field_validator("vary", mode="before")
+    @classmethod
+    def _flat_vary(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        flat = flatten(value)
+        _refuse_axes("vary", flat)
+        for key, values in flat.items():
+            if not isinstance(values, list | tuple) or not values:
+                raise ValueError(f"vary.{key}: expected a non-empty list of values")
+            if len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
+                raise ValueError(f"vary.{key}: a value is listed twice")
+        return flat
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One comparison of a grid: its config and run directory."""
+
+    teacher: str
+    seed: int
+    config: RunConfig
+    out: Path
+
+    @property
+    def batch_key(self) -> str:
+        """Cells with the same key differ only in their seed (what batching can share)."""
+        return json.dumps(self.config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
+
+
+def _refuse_axes(table: str, flat: dict[str, Any]) -> None:
+    for key in flat:
+        if key.split(".")[0] in AXES:
+            raise ValueError(
+                f"{table}.{key}: {key.split('.')[0]} is an axis of the sweep "
+                f"(use teachers, presets, seeds, teacher_options, baseline...)"
+            )
+
+
+def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"dqn": {"lr": 1}}`` -> ``{"dqn.lr": 1}`` (a list is a leaf)."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def nest(flat: dict[str, Any]) -> dict[str, Any]:
+    """``{"dqn.lr": 1}`` -> ``{"dqn": {"lr": 1}}``."""
+    tree: dict[str, Any] = {}
+    for key, value in flat.items():
+        *parents, leaf = key.split(".")
+        node = tree
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"{key}: {part} is set both as a value and as a table")
+        node[leaf] = value
+    return tree
+
+
+def variants(vary: dict[str, tuple[Any, ...]]) -> list[dict[str, Any]]:
+    """Every combination of the ``vary`` values, as flat dotted-key dicts."""
+    keys = sorted(vary)
+    return [
+        dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(vary[k] for k in keys))
+    ]
+
+
+def _slug(value: Any) -> str:
+    text = value if isinstance(value, str) else json.dumps(value, separators=(",", ":"))
+    return re.sub(r"[^A-Za-z0-9._+-]+", "_", text)
+
+
+def cell_name(layout: Layout, preset: str, teacher: str, variant: dict[str, Any], seed: int) -> str:
+    """A cell's directory below the grid's ``--out`` (see `LAYOUTS`)."""
+    if layout == "seeds":
+        return f"seed-{seed}"
+    parts = ["runs", teacher] if layout == "study" else ["runs", preset, teacher]
+    if variant:
+        parts.append(",".join(f"{k}={_slug(v)}" for k, v in sorted(variant.items())))
+    return "/".join([*parts, f"seed-{seed}"])
+
+
+def plan(grid: Grid, out: Path, layout: Layout = "sweep") -> list[Cell]:
+    """Every cell, validated: a bad option or teacher fails before anything runs."""
+    unknown = set(grid.teacher_options) - set(grid.teachers)
+    cells: list[Cell] = []
+    for preset in grid.presets:
+        for variant in variants(grid.vary):
+            overrides = nest({**flatten(grid.overrides), **variant})
+            for teacher in grid.teachers:
+                for seed in grid.seeds:
+                    config = resolve(
+                        preset,
+                        {
+                            **overrides,
+                            "teacher": teacher,
+                            "teacher_options": grid.teacher_options.get(teacher, {}),
+                            "baseline": grid.baseline,
+                            "baseline_options": grid.baseline_options,
+                            "seed": seed,
+                        },
+                    )
+                    name = cell_name(layout, preset, teacher, variant, seed)
+                    cells.append(Cell(teacher, seed, config, Path(out) / name))
+            if unknown:
+                raise UsageError(
+                    f"options given for teacher(s) not in the study: {sorted(unknown)}"
+                )
+            _check_teachers(cells[-len(grid.teachers) * len(grid.seeds) :], grid.baseline)
+    names = [cell.out for cell in cells]
+    if len(set(names)) != len(names):
+        raise UsageError(
+            "two cells of the sweep get the same directory name: make the "
+            "vary values differ in letters, digits or . _ + -"
+        )
+    return cells
+
+
+def _check_teachers(cells: list[Cell], baseline: str) -> None:
+    """Each teacher's (and the baseline's) options, once per teacher."""
+    family = get_family(cells[0].config.env)
+    for cell in {c.teacher: c for c in cells}.values():
+        check_teacher(family, cell.teacher, cell.config.teacher_options)
+        if baseline != "random":
+            check_teacher(family, baseline, cell.config.baseline_options)
+
+
+def is_done(cell: Cell, *, force: bool = False) -> bool:
+    """True when ``cell``'s run can be reused; a run of other settings raises unless ``force``."""
+    config_path = cell.out / "config.json"
+    if not config_path.exists():
+        return False
+    if not same_settings(rundir.read_json(config_path), cell.config):
+        if not force:
+            raise rundir.RunDirError(
+                f"{cell.out} was run with other settings than this study plans; use another "
+                f"--out, or --force to redo it"
+            )
+        return False
+    return is_complete(cell.out)
+
+
+def unfinished(cells: list[Cell], *, force: bool = False) -> list[Cell]:
+    """The cells whose runs cannot be reused (see `is_done`)."""
+    return [cell for cell in cells if not is_done(cell, force=force)]
+
+
+def check_out(out: Path, marker: str, kind: str, *, force: bool = False) -> None:
+    """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it)."""
+    busy = out.is_dir() and any(p.name != lock.LOCKFILE for p in out.iterdir())
+    if busy and not (out / marker).exists() and not force:
+        raise rundir.RunDirError(
+            f"--out {out} is not empty and holds no {kind} (use --force to write into it)"
+        )

@@ -1,0 +1,117 @@
+"""The one driver of a grid: plan, reuse, execute, aggregate, write ``study.*``.
+
+`run_grid` is what ``runner compare --seeds`` (`seeds`), ``runner study`` (`study`) and
+``runner sweep`` (`sweep`) call: it validates every cell (`plan.plan`) before anything is
+written, keeps the finished cells a restart finds (`plan.unfinished`), holds the
+``--out`` lock from the first write, records the front end's own settings in its marker
+file, runs the rest on the chosen executor (`execute`), and hands the finished cells to
+`aggregate`: every front end writes the same ``study.json``, ``study.md`` and plots.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+from acl_llm.runner.artifacts import lock, rundir
+from acl_llm.runner.grid import aggregate
+from acl_llm.runner.grid.execute import EXECUTORS, ExecutorSpec, Progress
+from acl_llm.runner.grid.plan import Grid, Layout, check_out, plan, unfinished
+
+log = logging.getLogger(__name__)
+
+#: The marker file of each front end (written first; a restart looks for it).
+MARKERS: dict[Layout, str] = {
+    "seeds": "seeds_config.json",
+    "study": "study_config.json",
+    "sweep": "sweep_config.json",
+}
+
+
+def run_grid(
+    grid: Grid,
+    layout: Layout,
+    executor: ExecutorSpec,
+    out: Path,
+    *,
+    settings: dict[str, Any],
+    force: bool = False,
+    reuse: bool = True,
+    quiet: bool = False,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Run the cells not finished yet, then write the aggregate; returns the result.
+
+    ``settings`` is the front end's own record (its marker file and the result's
+    ``layout`` key); ``reuse=False`` runs every cell anew. A sweep records failed cells
+    and goes on; the other front ends stop at the first failure.
+    """
+    started = time.perf_counter()
+    out = Path(out)
+    check_out(out, MARKERS[layout], layout, force=force)
+    cells = plan(grid, out, layout)
+    pending = unfinished(cells, force=force) if reuse else list(cells)
+    log.info(
+        "%s: %d cells, %d finished before, %d to run (%s executor)",
+        layout,
+        len(cells),
+        len(cells) - len(pending),
+        len(pending),
+        executor.kind,
+    )
+    execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now
+    lock.acquire(out)  # validated: held from the first write to the process's end
+    rundir.write_json(out / MARKERS[layout], settings)
+    progress = Progress(
+        out,
+        len(cells),
+        len(cells) - len(pending),
+        quiet=quiet,
+        keep_going=layout == "sweep",
+        status=layout == "sweep",
+        desc=f"{layout} runs",
+    )
+    try:
+        if execute is not None:
+            execute(pending, executor, progress)
+    finally:
+        progress.close()
+    finished = [cell.out for cell in cells if aggregate.is_complete(cell.out)]
+    result = aggregate.aggregate(finished, root=out)
+    if layout == "sweep":  # the cell's directory without the seed names the group
+        for group in result["groups"]:
+            group["label"] = Path(group["runs"][0]).parent.relative_to("runs").as_posix()
+    failed = [{"run": name, **info} for name, info in sorted(progress.failed.items())]
+    result = {
+        layout: settings,
+        "executor": executor.model_dump(mode="json"),
+        "command": command,
+        "machine": aggregate.machine(),
+        "wall_seconds": time.perf_counter() - started,
+        "cells": len(cells),
+        "ran": len(progress.done),
+        "reused": len(cells) - len(pending),
+        "failed": failed,
+        **result,
+    }
+    return aggregate.write_study(out, result)
+
+
+def planned_cells(out: Path) -> list[Path] | None:
+    """The finished cells of the grid whose marker file is in ``out``, in plan order
+    (``None`` when ``out`` holds no marker)."""
+    for layout, marker in MARKERS.items():
+        if (Path(out) / marker).exists():
+            settings = rundir.read_json(Path(out) / marker)
+            values = study_grid(settings) if layout == "study" else settings["grid"]
+            grid = Grid.model_validate(values)
+            return [c.out for c in plan(grid, out, layout) if aggregate.is_complete(c.out)]
+    return None
+
+
+def study_grid(settings: dict[str, Any]) -> dict[str, Any]:
+    """A study_config.json's content as `Grid` values."""
+    values = {k: v for k, v in settings.items() if k not in ("preset", "overrides")}
+    return {**values, "presets": [settings["preset"]], "set": settings.get("overrides", {})}

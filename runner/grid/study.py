@@ -1,0 +1,72 @@
+"""``runner study``: every teacher against one baseline on every seed, a grid of one preset.
+
+Each (teacher, seed) is a normal ``compare`` run directory under
+``OUT/runs/<teacher>/seed-<n>/``; the seeds of one teacher train together
+(`execute.run_batched`). Restarting: the same command again reuses every run whose
+``config.json`` holds the planned settings (once validated: a field added since takes its
+default) and whose ``summary.json`` is complete; an unfinished run is wiped and redone; a
+run made with other settings stops the study unless ``force`` (then redone).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from acl_llm.runner.grid.execute import ExecutorSpec
+from acl_llm.runner.grid.plan import Cell, Grid, plan
+from acl_llm.runner.grid.run import MARKERS, run_grid, study_grid
+
+#: Marks a directory as a study's (written first; a restart looks for it).
+STUDY_CONFIG = MARKERS["study"]
+
+
+class StudyConfig(BaseModel):
+    """What a study runs: every teacher against one baseline, on every seed."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    preset: str
+    teachers: tuple[str, ...] = Field(min_length=1)
+    baseline: str = "random"
+    seeds: tuple[int, ...] = Field(min_length=1)
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description="RunConfig fields set on top of the preset"
+    )
+    teacher_options: dict[str, dict[str, Any]] = Field(
+        default_factory=dict, description="teacher name -> its options"
+    )
+    baseline_options: dict[str, Any] = Field(default_factory=dict)
+
+    def grid(self) -> Grid:
+        """The study as a grid: one preset, no variations."""
+        return Grid.model_validate(study_grid(self.model_dump()))
+
+
+def study_cells(study: StudyConfig, out: Path) -> list[Cell]:
+    """Every (teacher, seed) cell of ``study``, validated."""
+    return plan(study.grid(), out, "study")
+
+
+def run_study(
+    study: StudyConfig,
+    out: Path,
+    *,
+    workers: int = 1,
+    force: bool = False,
+    quiet: bool = False,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Run what is missing, then write study.json, study.md and the plots."""
+    return run_grid(
+        study.grid(),
+        "study",
+        ExecutorSpec(kind="batched", workers=workers),
+        out,
+        settings=study.model_dump(mode="json"),
+        force=force,
+        quiet=quiet,
+        command=command,
+    )

@@ -1,0 +1,57 @@
+"""``runner sweep``: teachers x presets x variations x seeds, locally or on Ray.
+
+Every cell is one ``compare`` run in
+``OUT/runs/<preset>/<teacher>[/<key>=<value>,...]/seed-<n>/`` (`plan.plan`). The grid
+comes from flags or from a TOML file (`load_spec`): its tables are `plan.Grid`'s fields
+and an ``[executor]`` table (`execute.ExecutorSpec`). A failing cell is recorded and the
+others go on; the failures are listed in ``study.json``, ``study.md``, the status file
+``sweep_status.json`` and on the command line.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from acl_llm.runner.experiment.config import UsageError
+from acl_llm.runner.grid.execute import STATUS, ExecutorSpec
+from acl_llm.runner.grid.plan import Grid
+from acl_llm.runner.grid.run import MARKERS, run_grid
+
+__all__ = ["STATUS", "SWEEP_CONFIG", "load_spec", "run_sweep"]
+
+#: Marks a directory as a sweep's: the grid and executor of the last invocation.
+SWEEP_CONFIG = MARKERS["sweep"]
+
+
+def load_spec(path: Path) -> tuple[Grid, dict[str, Any]]:
+    """The grid and the ``[executor]`` table of a TOML sweep file."""
+    try:
+        with Path(path).open("rb") as fh:
+            data = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"--spec {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    executor = data.pop("executor", {})
+    if not isinstance(executor, dict):
+        raise UsageError(f"{path}: executor must be a table")
+    return Grid.model_validate(data), executor
+
+
+def run_sweep(
+    grid: Grid,
+    executor: ExecutorSpec,
+    out: Path,
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Run the cells not finished yet, then write the aggregate; returns the result."""
+    settings = {
+        "grid": grid.model_dump(mode="json", by_alias=True),
+        "executor": executor.model_dump(mode="json"),
+    }
+    return run_grid(
+        grid, "sweep", executor, out, settings=settings, force=force, quiet=quiet, command=command
+    )

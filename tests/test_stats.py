@@ -1,4 +1,4 @@
-"""runner/stats.py against known values: IQM, bootstrap coverage, P(improvement), power."""
+"""runner/grid/stats.py against known values: IQM, bootstrap coverage, P(improvement), power."""
 
 from __future__ import annotations
 

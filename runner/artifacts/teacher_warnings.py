@@ -25,10 +25,7 @@ import math
 import sys
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import IO, Any
-
-from acl_llm.runner.artifacts.rundir import read_json
 
 #: Share of decision points on one environment from which a teacher counts as constant.
 SAME_SHARE = 0.9
@@ -174,9 +171,9 @@ def warning_lines(summary: Mapping[str, Any]) -> list[str]:
 # -- studies ------------------------------------------------------------------------------
 
 
-def group_notes(run_dirs: Sequence[Path]) -> dict[str, Any]:
-    """Per seed of a study group: its warnings and whether Model 2 was Model 1."""
-    summaries = [read_json(Path(d) / "summary.json") for d in run_dirs]
+def group_notes(summaries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Per seed of a study group (its runs' summaries): its warnings and whether Model 2
+    was Model 1."""
     return {
         "teacher_warnings": [s.get("teacher_warnings", []) for s in summaries],
         "model2_is_model1": [bool(s.get("model2_is_model1")) for s in summaries],

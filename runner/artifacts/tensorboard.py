@@ -36,13 +36,42 @@ import os
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from tensorboardX import SummaryWriter  # type: ignore[import-untyped]
 
-if TYPE_CHECKING:
-    from acl_llm.envs import EnvParams
-    from acl_llm.runner.experiment.loop import CurriculumRun
+from acl_llm.envs import EnvParams
+
+
+class _Entry(Protocol):
+    @property
+    def params(self) -> EnvParams: ...
+    @property
+    def steps(self) -> int: ...
+
+
+class _Learner(Protocol):
+    @property
+    def step(self) -> int: ...
+
+
+class _Teacher(Protocol):
+    def summary(self) -> dict[str, Any]: ...
+
+
+class LoggedRun(Protocol):
+    """What `RunLog` reads of a run (the experiment room's ``CurriculumRun``): artifacts
+    import nothing of the experiment."""
+
+    @property
+    def curriculum(self) -> Sequence[_Entry]: ...
+    @property
+    def learner(self) -> _Learner: ...
+    @property
+    def steps_done(self) -> int: ...
+    @property
+    def teacher(self) -> _Teacher: ...
+
 
 #: Set to 0 (or false, no, off) to write no TensorBoard logs.
 ENV_VAR = "ACL_LLM_TENSORBOARD"
@@ -97,7 +126,7 @@ class RunLog:
     """The event file writer of one model's training (see the module docstring)."""
 
     def __init__(
-        self, logdir: Path, run: CurriculumRun, config: Mapping[str, Any] | None, *, resumed: bool
+        self, logdir: Path, run: LoggedRun, config: Mapping[str, Any] | None, *, resumed: bool
     ) -> None:
         purge = None
         if resumed and run.curriculum:
@@ -181,7 +210,7 @@ class RunLog:
 
 
 def open_log(
-    out: Path, name: str, run: CurriculumRun, config: Mapping[str, Any] | None, *, resumed: bool
+    out: Path, name: str, run: LoggedRun, config: Mapping[str, Any] | None, *, resumed: bool
 ) -> RunLog | None:
     """The log of model ``name`` writing into ``out``; None when logs are turned off."""
     if not enabled():

@@ -81,7 +81,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         {
             **overrides,
             "teacher": "replay",
-            "baseline": "none",
+            "baseline": "none",  # one model: no Model 2 (see RunConfig.baseline)
             "teacher_options": {"stages": [stage]},
             "steps_per_env": min(steps, base.steps_per_env),
             "total_steps": steps,

@@ -28,7 +28,11 @@ class RunConfig(BaseModel):
     env: str = Field("lunar-lander", description="env family name")
     teacher: str = Field("rules", description="teacher of Model 1")
     teacher_options: dict[str, Any] = Field(default_factory=dict)
-    baseline: str = Field("random", description="'random' (Model 1's envs shuffled) or a teacher")
+    baseline: str = Field(
+        "random",
+        description="'random' (Model 1's envs shuffled), a teacher, or 'none' (runner train: "
+        "one model, no Model 2)",
+    )
     baseline_options: dict[str, Any] = Field(default_factory=dict)
     baseline_budget: Literal["same", "fixed"] = Field(
         "same", description="random baseline: steps Model 1 spent on each env, or P_feedback each"
@@ -120,43 +124,31 @@ _PAPER = {
     "test_episodes": 100,
 }
 
+#: The smoke presets' sizes: seconds per run, for tests and trying things.
+_SMOKE: dict[str, Any] = {
+    "steps_per_env": 1_500,
+    "n_envs": 3,
+    "total_steps": 4_500,
+    "eval_episodes": 2,
+    "test_envs": 3,
+    "test_episodes": 4,
+    "dqn": {
+        "learning_starts": 500,
+        "eval_every": 500,
+        "eps_decay": 0.999,
+        "buffer_size": 10_000,
+        "target_update_every": 250,
+    },
+}
+
 #: Named starting points; flags override single values. ``paper-*`` follow Table I.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper-50k": {**_PAPER, "steps_per_env": 50_000},
     "paper-100k": {**_PAPER, "steps_per_env": 100_000},
     "paper-300k": {**_PAPER, "steps_per_env": 300_000},
-    "smoke": {
-        "steps_per_env": 1_500,
-        "n_envs": 3,
-        "total_steps": 4_500,
-        "eval_episodes": 2,
-        "test_envs": 3,
-        "test_episodes": 4,
-        "dqn": {
-            "learning_starts": 500,
-            "eval_every": 500,
-            "eps_decay": 0.999,
-            "buffer_size": 10_000,
-            "target_update_every": 250,
-        },
-    },
+    "smoke": _SMOKE,
     # MountainCar-v0 with force and gravity (README, "Environment families": calibration).
-    "mountain-car-smoke": {
-        "env": "mountain-car",
-        "steps_per_env": 1_500,
-        "n_envs": 3,
-        "total_steps": 4_500,
-        "eval_episodes": 2,
-        "test_envs": 3,
-        "test_episodes": 4,
-        "dqn": {
-            "learning_starts": 500,
-            "eval_every": 500,
-            "eps_decay": 0.999,
-            "buffer_size": 10_000,
-            "target_update_every": 250,
-        },
-    },
+    "mountain-car-smoke": {**_SMOKE, "env": "mountain-car"},
     "mountain-car": {
         "env": "mountain-car",
         "steps_per_env": 10_000,

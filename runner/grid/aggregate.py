@@ -22,6 +22,7 @@ import json
 import os
 import platform
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,15 +50,35 @@ PAPER_DELTAS = PAPER_EFFECTS
 PROFILE_PNG = "study_profile.png"
 
 
-def is_complete(run_dir: Path) -> bool:
-    """True when ``run_dir`` holds a valid config.json and a summary.json with both
-    models (and their default-environment results when the config asks for them)."""
+@dataclass(frozen=True)
+class RunFiles:
+    """The small files of one finished run, each read once."""
+
+    path: Path
+    config: RunConfig
+    summary: dict[str, Any]
+
+    @property
+    def wall_seconds(self) -> float | None:
+        timing = self.path / "timing.json"
+        return float(read_json(timing)["wall_seconds"]) if timing.exists() else None
+
+    def train_steps(self, model: str) -> int | None:
+        """Steps a model trained (chunk teachers may stop at N_envs before T)."""
+        path = self.path / model / "curriculum.json"
+        return sum(int(c["steps"]) for c in read_json(path)) if path.exists() else None
+
+
+def read_run(run_dir: Path) -> RunFiles | None:
+    """``run_dir``'s config and summary when it is a finished run (a valid config.json and
+    a summary.json with both models, and their default-environment results when the
+    config asks for them); else None."""
     try:
         summary = read_json(run_dir / "summary.json")
         config = load_run_config(read_json(run_dir / "config.json"))
     except (OSError, ValueError, AttributeError):
-        return False
-    return (
+        return None
+    complete = (
         isinstance(summary, dict)
         and "delta_mean_return" in summary
         and all(
@@ -67,6 +88,12 @@ def is_complete(run_dir: Path) -> bool:
         )
         and (not config.default_env_episodes or default_env.complete(summary))
     )
+    return RunFiles(Path(run_dir), config, summary) if complete else None
+
+
+def is_complete(run_dir: Path) -> bool:
+    """True when ``run_dir`` is a finished run (see `read_run`)."""
+    return read_run(run_dir) is not None
 
 
 def find_runs(root: Path) -> list[Path]:
@@ -74,10 +101,9 @@ def find_runs(root: Path) -> list[Path]:
     return sorted(p.parent for p in Path(root).rglob("summary.json") if is_complete(p.parent))
 
 
-def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, Any]]:
+def run_measures(summary: dict[str, Any], solved_return: float) -> dict[str, dict[str, Any]]:
     """Per model: mean and max test return, the share of test envs mastered, and the mean
     return on each test env (``per_env``)."""
-    summary = read_json(run_dir / "summary.json")
     out = {}
     for model in MODELS:
         s = summary[model]
@@ -91,35 +117,36 @@ def run_measures(run_dir: Path, solved_return: float) -> dict[str, dict[str, Any
     return out
 
 
-def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, Any]:
+def aggregate(run_dirs: Iterable[Path | RunFiles], root: Path | None = None) -> dict[str, Any]:
     """Group finished runs by config (all but the seed) and compute the statistics.
 
     Run paths in the result are relative to ``root`` when given. Unfinished runs raise
     ValueError: callers pick finished ones (`is_complete`, `find_runs`).
     """
-    groups: dict[str, list[tuple[RunConfig, Path]]] = {}
+    groups: dict[str, list[RunFiles]] = {}
     for run_dir in run_dirs:
-        if not is_complete(run_dir):
+        run = run_dir if isinstance(run_dir, RunFiles) else read_run(run_dir)
+        if run is None:
             raise ValueError(f"{run_dir} is not a finished run (no complete summary.json)")
-        config = load_run_config(read_json(run_dir / "config.json"))
-        key = json.dumps(config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
-        groups.setdefault(key, []).append((config, run_dir))
+        key = json.dumps(run.config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
+        groups.setdefault(key, []).append(run)
     result = []
     for members in groups.values():
-        members.sort(key=lambda m: m[0].seed)
-        config = members[0][0]
+        members.sort(key=lambda m: m.config.seed)
+        config = members[0].config
         solved = get_family(config.env).solved_return
-        measures = [run_measures(d, solved) for _, d in members]
+        summaries = [m.summary for m in members]
+        measures = [run_measures(s, solved) for s in summaries]
         group: dict[str, Any] = {
             "teacher": config.teacher,
             "baseline": "random order" if config.baseline == "random" else config.baseline,
             "config": config.model_dump(mode="json", exclude={"seed"}),
             "mastered_at": solved,
-            "seeds": [c.seed for c, _ in members],
-            "runs": [os.path.relpath(d, root) if root else str(d) for _, d in members],
-            "wall_seconds": [_wall_seconds(d) for _, d in members],
-            "train_steps": {m: [_train_steps(d / m) for _, d in members] for m in MODELS},
-            **teacher_warnings.group_notes([d for _, d in members]),
+            "seeds": [m.config.seed for m in members],
+            "runs": [os.path.relpath(m.path, root) if root else str(m.path) for m in members],
+            "wall_seconds": [m.wall_seconds for m in members],
+            "train_steps": {model: [m.train_steps(model) for m in members] for model in MODELS},
+            **teacher_warnings.group_notes(summaries),
         }
         for model in MODELS:
             group[model] = {k: mean_interval([m[model][k] for m in measures]) for k in MEASURES}
@@ -128,7 +155,7 @@ def aggregate(run_dirs: Iterable[Path], root: Path | None = None) -> dict[str, A
             for k in MEASURES
         }
         group["per_env_mean_return"] = {m: [x[m]["per_env"] for x in measures] for m in MODELS}
-        group.update(default_env.group_values([d for _, d in members]))
+        group.update(default_env.group_values(summaries))
         group["robust"] = robust(group)
         result.append(group)
     _label(result)
@@ -179,17 +206,6 @@ def _label(groups: list[dict[str, Any]]) -> None:
     for i, g in enumerate(groups):
         same = [j for j, n in enumerate(names) if n == g["teacher"]]
         g["label"] = g["teacher"] if len(same) == 1 else f"{g['teacher']} #{same.index(i) + 1}"
-
-
-def _train_steps(model_dir: Path) -> int | None:
-    """Steps a model trained (chunk teachers may stop at N_envs before T)."""
-    path = model_dir / "curriculum.json"
-    return sum(int(c["steps"]) for c in read_json(path)) if path.exists() else None
-
-
-def _wall_seconds(run_dir: Path) -> float | None:
-    path = run_dir / "timing.json"
-    return float(read_json(path)["wall_seconds"]) if path.exists() else None
 
 
 def machine() -> dict[str, Any]:

@@ -16,14 +16,12 @@ study.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 from scipy import stats
 
 from acl_llm.runner.artifacts import teacher_warnings
 from acl_llm.runner.artifacts.report import MODELS
-from acl_llm.runner.artifacts.rundir import read_json
 from acl_llm.runner.grid.stats import compare_arms, mean_interval, welch
 
 #: Level of the tests whose adjusted p-values count as resolved differences.
@@ -38,11 +36,10 @@ def complete(summary: Mapping[str, Any]) -> bool:
     return isinstance(default, dict) and "delta_mean_return" in default
 
 
-def group_values(run_dirs: Sequence[Path]) -> dict[str, Any]:
-    """``{"default_env": ...}`` of a group (runs sorted by seed) whose summaries all hold
+def group_values(summaries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """``{"default_env": ...}`` of a group (summaries sorted by seed) that all hold
     default-environment results: its parameters, episodes and each model's per-seed mean
     return with `mean_interval`; ``{}`` when a run has none."""
-    summaries = [read_json(d / "summary.json") for d in run_dirs]
     if not summaries or not all(complete(s) for s in summaries):
         return {}
     found = [s["default_env"] for s in summaries]

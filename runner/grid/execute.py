@@ -8,7 +8,7 @@ cell to. Every cell ends as a normal ``compare`` run directory with a ``timing.j
 * ``batched``: cells that differ only in their seed (`Cell.batch_key`) train together
   (`experiment.compare.compare_many`), the groups cut into pieces over ``workers``
   processes (``runner compare --seeds`` and ``runner study``);
-* ``ray``: each cell a Ray task (`sweep_ray`, imported only then).
+* ``ray``: each cell a Ray task (`sweep_ray`, imported by `run.EXECUTORS` only then).
 
 A `Progress` built with ``keep_going`` records a failed cell and lets the others go on
 (``runner sweep``); without it the first failure cancels what has not started and is
@@ -20,7 +20,6 @@ from __future__ import annotations
 import ipaddress
 import logging
 import multiprocessing
-import os
 import shutil
 import time
 import traceback
@@ -32,7 +31,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import compare_many
 from acl_llm.runner.experiment.progress import CellBar
@@ -163,10 +161,14 @@ def run_cells(cells: Sequence[Cell], threads: int = 1, eval_workers: int = 1) ->
     compare_many([c.config for c in cells], outs, quiet=True, eval_workers=eval_workers)
     wall = time.perf_counter() - started
     for cell in cells:
-        timing: dict[str, Any] = {"wall_seconds": wall / len(cells)}
-        if len(cells) > 1:
-            timing.update(batch_wall_seconds=wall, runs_in_batch=len(cells))
-        rundir.write_json(cell.out / "timing.json", timing)
+        rundir.write_json(
+            cell.out / "timing.json",
+            {
+                "wall_seconds": wall / len(cells),
+                "batch_wall_seconds": wall,
+                "runs_in_batch": len(cells),
+            },
+        )
 
 
 def run_cell(cell: Cell, threads: int = 1) -> None:
@@ -235,25 +237,6 @@ def run_batched(cells: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -
         _in_pool(pieces, spec.workers, progress, run_cells)
 
 
-def ray_executor(spec: ExecutorSpec) -> Executor:
-    """`sweep_ray.run`: each cell a Ray task. Raises `MissingExtraError` without Ray."""
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    if not spec.address or is_loopback(spec.address):
-        # Read when Ray is imported: a Ray on this machine only (started for the sweep, or
-        # joined on the loopback) then stays on the loopback, not the network address.
-        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-    try:
-        from acl_llm.runner.grid import sweep_ray
-    except ImportError as exc:
-        if exc.name is None or exc.name.split(".")[0] != "ray":
-            raise
-        raise MissingExtraError(
-            "--executor ray needs Ray, which is not installed: "
-            "pip install 'acl-llm[ray]' (or pip install -e '.[ray]' in a checkout)"
-        ) from None
-    return sweep_ray.run
-
-
 def is_loopback(address: str) -> bool:
     """True for a Ray address on this machine's loopback (127.x, ::1, localhost)."""
     host = address.removeprefix("ray://").rsplit(":", 1)[0].strip("[]")
@@ -263,11 +246,3 @@ def is_loopback(address: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
-
-
-#: Executor kind -> a function giving the executor (importing what it needs).
-EXECUTORS: dict[str, Callable[[ExecutorSpec], Executor]] = {
-    "local": lambda _: run_local,
-    "batched": lambda _: run_batched,
-    "ray": ray_executor,
-}

@@ -11,13 +11,23 @@ file, runs the rest on the chosen executor (`execute`), and hands the finished c
 from __future__ import annotations
 
 import logging
+import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.grid import aggregate
-from acl_llm.runner.grid.execute import EXECUTORS, ExecutorSpec, Progress
+from acl_llm.runner.grid.execute import (
+    Executor,
+    ExecutorSpec,
+    Progress,
+    is_loopback,
+    run_batched,
+    run_local,
+)
 from acl_llm.runner.grid.plan import Grid, Layout, check_out, plan, unfinished
 
 log = logging.getLogger(__name__)
@@ -27,6 +37,33 @@ MARKERS: dict[Layout, str] = {
     "seeds": "seeds_config.json",
     "study": "study_config.json",
     "sweep": "sweep_config.json",
+}
+
+
+def ray_executor(spec: ExecutorSpec) -> Executor:
+    """`sweep_ray.run`: each cell a Ray task. Raises `MissingExtraError` without Ray."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    if not spec.address or is_loopback(spec.address):
+        # Read when Ray is imported: a Ray on this machine only (started for the sweep, or
+        # joined on the loopback) then stays on the loopback, not the network address.
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    try:
+        from acl_llm.runner.grid import sweep_ray
+    except ImportError as exc:
+        if exc.name is None or exc.name.split(".")[0] != "ray":
+            raise
+        raise MissingExtraError(
+            "--executor ray needs Ray, which is not installed: "
+            "pip install 'acl-llm[ray]' (or pip install -e '.[ray]' in a checkout)"
+        ) from None
+    return sweep_ray.run
+
+
+#: Executor kind -> a function giving the executor (importing what it needs).
+EXECUTORS: dict[str, Callable[[ExecutorSpec], Executor]] = {
+    "local": lambda _: run_local,
+    "batched": lambda _: run_batched,
+    "ray": ray_executor,
 }
 
 
@@ -78,7 +115,7 @@ def run_grid(
             execute(pending, executor, progress)
     finally:
         progress.close()
-    finished = [cell.out for cell in cells if aggregate.is_complete(cell.out)]
+    finished = [run for cell in cells if (run := aggregate.read_run(cell.out))]
     result = aggregate.aggregate(finished, root=out)
     if layout == "sweep":  # the cell's directory without the seed names the group
         for group in result["groups"]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, SupportsFloat, cast
 
 import annotated_types
 import numpy as np
@@ -110,7 +110,8 @@ class ParamSpace:
         low, high = self.bounds()
         pos = (self.to_array(params) - low) / (high - low)
         flip = np.array([s.harder == "down" for s in self.specs])
-        return np.where(flip, 1.0 - pos, pos)
+        levels: np.ndarray = np.where(flip, 1.0 - pos, pos)
+        return levels
 
     def from_difficulty(self, level: np.ndarray) -> BaseModel:
         """Parameters at the given per-parameter difficulty in [0, 1] (clipped)."""
@@ -126,13 +127,13 @@ def _spec(name: str, field: Any) -> ParamSpec:
     low_open = high_open = False
     for item in field.metadata:
         if isinstance(item, annotated_types.Gt):
-            low, low_open = float(item.gt), True
+            low, low_open = float(cast(SupportsFloat, item.gt)), True
         elif isinstance(item, annotated_types.Ge):
-            low, low_open = float(item.ge), False
+            low, low_open = float(cast(SupportsFloat, item.ge)), False
         elif isinstance(item, annotated_types.Lt):
-            high, high_open = float(item.lt), True
+            high, high_open = float(cast(SupportsFloat, item.lt)), True
         elif isinstance(item, annotated_types.Le):
-            high, high_open = float(item.le), False
+            high, high_open = float(cast(SupportsFloat, item.le)), False
     if not (math.isfinite(low) and math.isfinite(high)):
         raise TypeError(f"parameter {name!r} needs finite lower and upper bounds")
     extra = field.json_schema_extra or {}

@@ -62,7 +62,7 @@ class EnvFamily:
     def space(self) -> ParamSpace:
         return ParamSpace(self.params_model)
 
-    def params(self, values: dict[str, Any] | EnvParams) -> EnvParams:
+    def params(self, values: dict[str, Any] | BaseModel) -> EnvParams:
         """Validated parameters of this family."""
         if isinstance(values, self.params_model):
             return values

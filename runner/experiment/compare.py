@@ -366,7 +366,7 @@ def compare_many(
                 rundir.create(out)
                 rundir.write_json(out / "config.json", _config_record(config, server))
         server.settle(outs[0])
-        opts = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
+        opts: dict[str, Any] = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
         specs1 = [
             ModelSpec("model1", c.teacher, t, c.n_envs, c.total_steps)
             for c, t in zip(configs, teachers1, strict=True)

@@ -98,7 +98,8 @@ def connect(spec: ExecutorSpec) -> None:
     """
     if spec.address:
         # a cluster on this machine's loopback: the driver's node is that address too
-        extra = {"_node_ip_address": "127.0.0.1"} if is_loopback(spec.address) else {}
+        loopback = is_loopback(spec.address)
+        extra: dict[str, Any] = {"_node_ip_address": "127.0.0.1"} if loopback else {}
         ray.init(address=spec.address, logging_level=logging.WARNING, **extra)
     else:
         # "local": a new Ray of our own, never one that happens to run on this machine
@@ -116,7 +117,7 @@ def run(jobs: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> None:
     """Submit every cell, write each one's files as it returns, report failures."""
     connect(spec)
     try:
-        tracker = Tracker.remote()
+        tracker = Tracker.remote()  # type: ignore[attr-defined]  # ray.remote's actor class
         task = ray.remote(run_cell).options(
             num_cpus=spec.num_cpus, max_retries=spec.max_retries, retry_exceptions=False
         )

@@ -208,7 +208,8 @@ def test_compare_over_seeds_lists_each_seed_s_warnings(
     err = capsys.readouterr().err
     for seed in (0, 1):
         assert f"warning: seed {seed}: model1 (replay): the curriculum holds one" in err
-    summary = json.loads((out / "summary.json").read_text())
-    assert [p["model2_is_model1"] for p in summary["per_seed"]] == [True, True]
-    report = (out / "report.md").read_text()
-    assert report.count(f"| {SAME_RUN} |") == 2 and "Teacher warnings" in report
+    (group,) = json.loads((out / "study.json").read_text())["groups"]
+    assert group["model2_is_model1"] == [True, True]
+    report = (out / "study.md").read_text()
+    per_seed = report[report.index("## Per seed") :]
+    assert per_seed.count(f"| {SAME_RUN} |") == 2 and "Teacher warnings" in report

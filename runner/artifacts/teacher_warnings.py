@@ -124,11 +124,16 @@ def delta_text(summary: Mapping[str, Any]) -> str:
 
 
 def messages(summary: Mapping[str, Any]) -> list[str]:
-    """Every warning of a summary.json: one comparison's, or each seed's (``--seeds``)."""
-    per_seed = summary.get("per_seed") or []
-    return [w["message"] for w in summary.get("teacher_warnings", [])] + [
-        f"seed {p['seed']}: {w['message']}" for p in per_seed for w in p.get("teacher_warnings", [])
-    ]
+    """Every warning of one comparison's summary.json, or of a grid's group (study.json:
+    one list per seed)."""
+    found = summary.get("teacher_warnings") or []
+    if "seeds" in summary:
+        return [
+            f"seed {seed}: {w['message']}"
+            for seed, per_seed in zip(summary["seeds"], found, strict=False)
+            for w in per_seed
+        ]
+    return [w["message"] for w in found]
 
 
 def print_warnings(summary: Mapping[str, Any], file: IO[str] | None = None) -> None:

@@ -14,7 +14,6 @@ from acl_llm.runner.cli.guards import say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.runner.experiment.compare import compare
 from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config, resolve
-from acl_llm.runner.grid import aggregate
 from acl_llm.teachers import TEACHERS
 
 #: Kept as an attribute of this module so tests can stand in for Ctrl-C.
@@ -96,6 +95,7 @@ def print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None
 
 
 def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
+    from acl_llm.runner.cli.grid import print_result
     from acl_llm.runner.grid.plan import parse_seeds
     from acl_llm.runner.grid.seeds import compare_seeds
 
@@ -112,9 +112,7 @@ def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
         quiet=args.quiet,
         command="runner " + shlex.join(args.argv),
     )
-    for group in result["groups"]:
-        print(aggregate.group_line(group))
-    print(f"report: {out / 'study.md'}")
+    print_result(result, f"{len(seeds)} seeds", out)
     return 0
 
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
+from acl_llm.runner.artifacts import teacher_warnings
 from acl_llm.runner.cli import flags
 from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.grid import aggregate
@@ -63,6 +65,17 @@ def _grid_options(p: Any) -> None:
     flags.add_option_flag(p, "--baseline-option", "a setting of a teacher used as --baseline")
 
 
+def print_result(result: dict[str, Any], counts: str, out: Path) -> None:
+    """A grid's end: a line per group, the counts and the report, each seed's warnings."""
+    for group in result["groups"]:
+        print(aggregate.group_line(group))
+    print(f"{counts}; report: {out / 'study.md'}")
+    for group in result["groups"]:
+        label = f"{group['label']}, " if len(result["groups"]) > 1 else ""
+        for text in teacher_warnings.messages(group):
+            print(f"warning: {label}{text}", file=sys.stderr)
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from acl_llm.runner.grid.plan import parse_seeds
     from acl_llm.runner.grid.study import StudyConfig, run_study
@@ -93,9 +106,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         command="runner " + shlex.join(args.argv),
     )
-    for g in result["groups"]:
-        print(aggregate.group_line(g))
-    print(f"ran {result['ran']}, reused {result['reused']}; report: {args.out / 'study.md'}")
+    print_result(result, f"ran {result['ran']}, reused {result['reused']}", args.out)
     return 0
 
 
@@ -160,12 +171,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         command="runner " + shlex.join(args.argv),
     )
-    for g in result["groups"]:
-        print(aggregate.group_line(g))
-    print(
+    counts = (
         f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
-        f"failed {len(result['failed'])}; report: {args.out / 'study.md'}"
+        f"failed {len(result['failed'])}"
     )
+    print_result(result, counts, args.out)
     for failure in result["failed"]:
         print(f"failed: {failure['run']}: {failure['error']}")
     return 1 if result["failed"] else 0

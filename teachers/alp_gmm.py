@@ -48,13 +48,13 @@ class AlpGmmConfig(TeacherConfig):
         return self
 
 
-class AlpGmmTeacher(Teacher):
+class AlpGmmTeacher(Teacher[AlpGmmConfig]):
     """Absolute learning progress with Gaussian mixtures; decides at every episode."""
 
-    Config = AlpGmmConfig
     decides = "episode"
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         self._low, self._high = self.family.space.bounds()
         dim = len(self._low)
         self._tasks = np.empty((0, dim))  # every task played, scaled to the unit cube
@@ -74,7 +74,7 @@ class AlpGmmTeacher(Teacher):
 
     def observe(self, params: EnvParams, episode_return: float) -> float:
         """Record one episode; returns its ALP and refits when one is due."""
-        cfg = self._cfg
+        cfg = self.config
         task = self._unit(params)
         alp = 0.0
         if len(self._tasks):
@@ -89,7 +89,7 @@ class AlpGmmTeacher(Teacher):
         return alp
 
     def _fit(self) -> None:
-        cfg = self._cfg
+        cfg = self.config
         x = self._points.copy()
         if len(x) < cfg.k_min * gmm.points_per_component(x.shape[1], cfg.diagonal):
             log.debug(
@@ -112,7 +112,7 @@ class AlpGmmTeacher(Teacher):
     def _draw(self) -> EnvParams:
         dim = len(self._low)
         model = self._gmm
-        if model is None or self.rng.random() < self._cfg.random_share:
+        if model is None or self.rng.random() < self.config.random_share:
             task = self.rng.uniform(0.0, 1.0, size=dim)
         else:
             alp = np.clip(model.means[:, -1], 0.0, None)
@@ -151,8 +151,3 @@ class AlpGmmTeacher(Teacher):
         self._points = np.asarray(state["points"], dtype=np.float64).reshape(-1, dim + 1)
         self._gmm = gmm.GaussianMixture.from_dict(state["gmm"]) if state["gmm"] else None
         self._fits = int(state["fits"])
-
-    @property
-    def _cfg(self) -> AlpGmmConfig:
-        assert isinstance(self.config, AlpGmmConfig)
-        return self.config

@@ -20,7 +20,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Generic, Literal, TypeVar, get_args, get_origin
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -83,29 +83,58 @@ class TeacherConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+#: The settings model of a teacher: `Teacher`'s generic parameter.
+ConfigT = TypeVar("ConfigT", bound=TeacherConfig)
+
+
+def _no_settings() -> Any:
+    """The default ``config``: no settings (a teacher whose `Config` has fields is given
+    one, `Teacher.__post_init__` checks that)."""
+    return TeacherConfig()
+
+
 @dataclass
-class Teacher(ABC):
+class Teacher(ABC, Generic[ConfigT]):
     """Base class of every teacher.
 
-    Subclasses set `Config` (their pydantic settings) and implement `initial` and
-    `next`. They are built as ``Teacher(family, config, rng)`` by the runner.
+    A subclass names its pydantic settings once, as the generic parameter
+    (``class RuleTeacher(Teacher[RuleConfig])``): that sets `Config`, which the registry
+    validates options with, and types ``config``. It implements `initial` and `next`.
+    Teachers are built as ``Teacher(family, config, rng)`` by the runner.
 
     ``run_dir`` is where the teacher may write files of its own (e.g. the LLM teacher's
     transcript): the runner sets it to the model's run directory before calling
     `initial`; it stays None when nothing should be written.
     """
 
+    #: The settings model, taken from the generic parameter (see `__init_subclass__`).
     Config: ClassVar[type[TeacherConfig]] = TeacherConfig
     #: Which decision points the teacher wants: ``"chunk"`` or ``"episode"``.
     decides: ClassVar[Literal["chunk", "episode"]] = "chunk"
 
     family: EnvFamily
-    config: TeacherConfig = field(default_factory=TeacherConfig)
+    config: ConfigT = field(default_factory=_no_settings)
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     run_dir: Path | None = None
 
-    def __post_init__(self) -> None:  # noqa: B027 - optional hook, not abstract
-        """Validate settings or set up state; called after the dataclass fields are set."""
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """``Config`` from the class's own generic parameter: ``Teacher[RuleConfig]``
+        gives `RuleConfig`; a type variable (a generic subclass) gives its bound."""
+        super().__init_subclass__(**kwargs)
+        for base in cls.__dict__.get("__orig_bases__", ()):
+            origin = get_origin(base)
+            if isinstance(origin, type) and issubclass(origin, Teacher):
+                (arg,) = get_args(base)
+                cls.Config = arg.__bound__ if isinstance(arg, TypeVar) else arg
+
+    def __post_init__(self) -> None:
+        """Check that ``config`` is the teacher's `Config`; subclasses that set up state
+        here call ``super().__post_init__()`` first."""
+        if not isinstance(self.config, self.Config):
+            raise TypeError(
+                f"{type(self).__name__} takes a {self.Config.__name__}, "
+                f"not a {type(self.config).__name__}"
+            )
 
     @abstractmethod
     def initial(self) -> EnvParams:

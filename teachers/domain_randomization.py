@@ -23,15 +23,14 @@ class DomainRandomizationConfig(TeacherConfig):
     )
 
 
-class DomainRandomizationTeacher(Teacher):
+class DomainRandomizationTeacher(Teacher[DomainRandomizationConfig]):
     """Uniform parameters within the space (or ``box``) at every episode."""
 
-    Config = DomainRandomizationConfig
     decides = "episode"
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         cfg = self.config
-        assert isinstance(cfg, DomainRandomizationConfig)
         space = self.family.space
         unknown = sorted(set(cfg.box) - set(space.names))
         if unknown:

@@ -29,14 +29,12 @@ class EasyToHardConfig(TeacherConfig):
         return self
 
 
-class EasyToHardTeacher(Teacher):
+class EasyToHardTeacher(Teacher[EasyToHardConfig]):
     """Plays ``levels`` environments of rising difficulty, one per decision point."""
 
-    Config = EasyToHardConfig
-
     def __post_init__(self) -> None:
+        super().__post_init__()
         cfg = self.config
-        assert isinstance(cfg, EasyToHardConfig)
         space = self.family.space
         width = len(space.names)
         self._plan: list[EnvParams] = [

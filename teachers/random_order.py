@@ -15,16 +15,13 @@ class RandomOrderConfig(ScheduleConfig):
     )
 
 
-class RandomOrderTeacher(ScheduleTeacher):
+class RandomOrderTeacher(ScheduleTeacher[RandomOrderConfig]):
     """Shuffles the given stages with its own generator; optionally a fixed budget each."""
-
-    Config = RandomOrderConfig
 
     def stages(self) -> list[tuple[EnvParams, int]]:
         plan = super().stages()
-        cfg = self.config
-        assert isinstance(cfg, RandomOrderConfig)
-        if cfg.steps_per_env is not None:
-            plan = [(p, cfg.steps_per_env) for p, _ in plan]
+        steps = self.config.steps_per_env
+        if steps is not None:
+            plan = [(p, steps) for p, _ in plan]
         order = self.rng.permutation(len(plan))
         return [plan[i] for i in order]

@@ -13,7 +13,7 @@ from pydantic import Field
 
 from acl_llm.envs import EnvParams
 
-from .base import Feedback, TeacherError
+from .base import Feedback, Teacher, TeacherError
 from .schedule import ScheduleConfig, ScheduleTeacher, Stage
 
 
@@ -38,17 +38,15 @@ def load_curriculum(path: Path) -> tuple[Stage, ...]:
         raise TeacherError(f"cannot read curriculum {path}: {exc}") from exc
 
 
-class ReplayTeacher(ScheduleTeacher):
+class ReplayTeacher(ScheduleTeacher[ReplayConfig]):
     """Plays back a recorded curriculum in order; asking past its end raises TeacherError.
 
     With ``transcript`` it decides like the recorded LLM teacher did: every P_feedback
     steps, answering each decision with the recorded parameters.
     """
 
-    Config = ReplayConfig
-
     def __post_init__(self) -> None:
-        cfg = self._replay_cfg
+        cfg = self.config
         self._player = None
         if cfg.transcript is None:
             if cfg.strict:
@@ -57,12 +55,13 @@ class ReplayTeacher(ScheduleTeacher):
             return
         if cfg.curriculum is not None or cfg.stages:
             raise TeacherError("replay either a transcript or a curriculum, not both")
+        Teacher.__post_init__(self)  # the settings' check; no schedule to load
         from .llm.replay import TranscriptPlayer
 
         self._player = TranscriptPlayer(cfg.transcript, self.family, strict=cfg.strict)
 
     def stages(self) -> list[tuple[EnvParams, int]]:
-        cfg = self._replay_cfg
+        cfg = self.config
         stages = load_curriculum(cfg.curriculum) if cfg.curriculum else cfg.stages
         return [(self.family.params(s.params), s.steps) for s in stages]
 
@@ -96,8 +95,3 @@ class ReplayTeacher(ScheduleTeacher):
             self._player.pos = int(state["pos"])
             return
         super().load_state_dict(state)
-
-    @property
-    def _replay_cfg(self) -> ReplayConfig:
-        assert isinstance(self.config, ReplayConfig)
-        return self.config

@@ -34,14 +34,18 @@ class RuleConfig(TeacherConfig):
     converge_tol: float = Field(10.0, ge=0, description="recent std and rise below this: converged")
 
 
-class RuleTeacher(Teacher):
+class RuleTeacher(Teacher[RuleConfig]):
     """The paper's rules, written as code."""
 
-    Config = RuleConfig
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        #: The settings, with the family's thresholds where none were given.
+        self.rules = with_family_thresholds(
+            self.config, self.family.solved_return, self.family.low_return
+        )
 
     def initial(self) -> EnvParams:
-        cfg = self._cfg
-        level = np.full(len(self.family.space.specs), cfg.start_level)
+        level = np.full(len(self.family.space.specs), self.rules.start_level)
         return self.family.space.from_difficulty(level)  # type: ignore[return-value]
 
     def next(self, feedback: Feedback) -> EnvParams:
@@ -49,9 +53,9 @@ class RuleTeacher(Teacher):
         space = self.family.space
         level = space.difficulty(feedback.params)
         if verdict == "harder":
-            level = level + self._cfg.harder_step
+            level = level + self.rules.harder_step
         elif verdict == "easier":
-            level = level - self._cfg.easier_step
+            level = level - self.rules.easier_step
         else:
             return feedback.params
         proposal = space.from_difficulty(level)
@@ -59,15 +63,7 @@ class RuleTeacher(Teacher):
 
     def judge(self, returns: list[float]) -> str:
         """``"harder"``, ``"easier"`` or ``"keep"`` for a series of evaluation returns."""
-        return judge_returns(returns, self._cfg)
-
-    @property
-    def _cfg(self) -> RuleConfig:
-        """The settings, with the family's thresholds where none were given."""
-        assert isinstance(self.config, RuleConfig)
-        return with_family_thresholds(
-            self.config, self.family.solved_return, self.family.low_return
-        )
+        return judge_returns(returns, self.rules)
 
 
 def with_family_thresholds(cfg: RuleConfig, high: float, low: float) -> RuleConfig:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -24,12 +24,15 @@ class ScheduleConfig(TeacherConfig):
     stages: tuple[Stage, ...] = Field(default=(), description="the curriculum to play")
 
 
-class ScheduleTeacher(Teacher):
+#: The settings of a schedule teacher: `ScheduleConfig` or a subclass.
+ScheduleConfigT = TypeVar("ScheduleConfigT", bound=ScheduleConfig)
+
+
+class ScheduleTeacher(Teacher[ScheduleConfigT]):
     """Plays ``stages()`` in order: each for its steps, then the next; `done` after the last."""
 
-    Config = ScheduleConfig
-
     def __post_init__(self) -> None:
+        super().__post_init__()
         self._plan = self.stages()
         if not self._plan:
             raise TeacherError(f"{type(self).__name__} was given no environments to play")
@@ -37,9 +40,7 @@ class ScheduleTeacher(Teacher):
 
     def stages(self) -> list[tuple[EnvParams, int]]:
         """The (params, steps) list to play; subclasses reorder or load it."""
-        cfg = self.config
-        assert isinstance(cfg, ScheduleConfig)
-        return [(self.family.params(s.params), s.steps) for s in cfg.stages]
+        return [(self.family.params(s.params), s.steps) for s in self.config.stages]
 
     def initial(self) -> EnvParams:
         self._pos = 0

@@ -37,6 +37,26 @@ def test_registry_holds_the_builtin_teachers():
         get_teacher("oracle")
 
 
+def test_each_teacher_takes_the_settings_of_its_generic_parameter(family):
+    """``class T(Teacher[C])`` names C once: the registry validates options with it, and
+    a teacher given other settings refuses them at once."""
+    expected = {
+        "rules": "RuleConfig",
+        "random": "RandomOrderConfig",
+        "replay": "ReplayConfig",
+        "alp-gmm": "AlpGmmConfig",
+        "dr": "DomainRandomizationConfig",
+        "easy-to-hard": "EasyToHardConfig",
+        "llm": "LLMConfig",
+    }
+    assert {name: get_teacher(name).Config.__name__ for name in expected} == expected
+    assert RuleTeacher(family=family, config=RuleConfig()).config == RuleConfig()
+    with pytest.raises(TypeError, match="RuleTeacher takes a RuleConfig, not a TeacherConfig"):
+        RuleTeacher(family=family)
+    with pytest.raises(TypeError, match="RandomOrderTeacher takes a RandomOrderConfig"):
+        RandomOrderTeacher(family=family, config=RuleConfig())
+
+
 def test_rules_start_easy_and_valid(rules, family):
     p = rules.initial()
     assert np.allclose(family.space.difficulty(p), 0.2)

@@ -168,13 +168,12 @@ class LLMConfig(TeacherConfig):
         return value
 
 
-class LLMTeacher(Teacher):
+class LLMTeacher(Teacher[LLMConfig]):
     """Asks an LLM through litellm; see the module docstring."""
 
-    Config = LLMConfig
-
     def __post_init__(self) -> None:
-        cfg = self._cfg
+        super().__post_init__()
+        cfg = self.config
         if cfg.model == LOCAL_MODEL:
             raise TeacherError(
                 "model 'local' is served by the runner (runner compare --teacher llm "
@@ -256,7 +255,7 @@ class LLMTeacher(Teacher):
     def _decide(
         self, kind: str, messages: list[dict[str, str]], feedback: Feedback | None
     ) -> EnvParams:
-        cfg = self._cfg
+        cfg = self.config
         decision = self._decision
         self._decision += 1
         where = {
@@ -357,11 +356,11 @@ class LLMTeacher(Teacher):
         }
         moved: dict[str, Any] = {}
         try:
-            if self._cfg.answer == "moves":
+            if self.config.answer == "moves":
                 move = parse_move(done.text)
                 here = feedback.params if feedback else start_params(self.family)
                 params = apply_move(
-                    self.family, here, move, self._cfg.move_small, self._cfg.move_large
+                    self.family, here, move, self.config.move_small, self.config.move_large
                 )
                 moved = {"move": move.as_dict()}
             else:
@@ -466,7 +465,9 @@ class LLMTeacher(Teacher):
         space = self.family.space
         gap = np.abs(space.to_array(params) - space.to_array(feedback.params))
         spans = np.array([s.span for s in space.specs])
-        return feedback.params if bool(np.all(gap <= self._cfg.keep_tolerance * spans)) else params
+        return (
+            feedback.params if bool(np.all(gap <= self.config.keep_tolerance * spans)) else params
+        )
 
     def _records(self) -> Transcript:
         """The transcript, opened on first use in ``run_dir`` (memory only without one);
@@ -481,7 +482,7 @@ class LLMTeacher(Teacher):
                     self._call,
                     self.transcript.path,
                 )
-            cfg = self._cfg
+            cfg = self.config
             self.transcript.append(
                 {
                     "type": "header",
@@ -503,11 +504,6 @@ class LLMTeacher(Teacher):
                 }
             )
         return self.transcript
-
-    @property
-    def _cfg(self) -> LLMConfig:
-        assert isinstance(self.config, LLMConfig)
-        return self.config
 
 
 def make_builder(

@@ -19,6 +19,9 @@ from pydantic import BaseModel
 #: For an open bound, how far inside (as a share of the range) clipping and sampling stay.
 OPEN_MARGIN = 1e-3
 
+#: A box of the parameter space: the lowest and the highest value of every parameter.
+Box = tuple[np.ndarray, np.ndarray]
+
 
 @dataclass(frozen=True)
 class ParamSpec:
@@ -92,7 +95,7 @@ class ParamSpace:
         clipped = {s.name: s.clip(float(v)) for s, v in zip(self.specs, values, strict=True)}
         return self.model(**clipped)
 
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def bounds(self) -> Box:
         """Lowest and highest valid values (open bounds pulled inside by `OPEN_MARGIN`)."""
         return (
             np.array([s.inner_low for s in self.specs]),
@@ -105,21 +108,30 @@ class ParamSpace:
         draws = rng.uniform(low, high, size=(1 if n is None else n, len(self.specs)))
         return [self.from_array(row) for row in draws]
 
+    def to_unit(self, params: BaseModel, box: Box | None = None) -> np.ndarray:
+        """Each parameter's position in ``box`` (default: `bounds`) as a point of the
+        unit cube: 0 at the box's low end, 1 at its high end (not clipped)."""
+        low, high = self.bounds() if box is None else box
+        return (self.to_array(params) - low) / (high - low)
+
+    def from_unit(self, unit: np.ndarray, box: Box | None = None) -> BaseModel:
+        """The parameters at the point ``unit`` of the unit cube mapped onto ``box``
+        (default: `bounds`), the inverse of `to_unit`; clipped like `from_array`."""
+        low, high = self.bounds() if box is None else box
+        return self.from_array(low + np.asarray(unit, dtype=np.float64) * (high - low))
+
     def difficulty(self, params: BaseModel) -> np.ndarray:
         """Each parameter's position from easiest (0) to hardest (1)."""
-        low, high = self.bounds()
-        pos = (self.to_array(params) - low) / (high - low)
+        pos = self.to_unit(params)
         flip = np.array([s.harder == "down" for s in self.specs])
         levels: np.ndarray = np.where(flip, 1.0 - pos, pos)
         return levels
 
     def from_difficulty(self, level: np.ndarray) -> BaseModel:
         """Parameters at the given per-parameter difficulty in [0, 1] (clipped)."""
-        low, high = self.bounds()
         level = np.clip(np.asarray(level, dtype=np.float64), 0.0, 1.0)
         flip = np.array([s.harder == "down" for s in self.specs])
-        pos = np.where(flip, 1.0 - level, level)
-        return self.from_array(low + pos * (high - low))
+        return self.from_unit(np.where(flip, 1.0 - level, level))
 
 
 def _spec(name: str, field: Any) -> ParamSpec:

@@ -55,8 +55,7 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self._low, self._high = self.family.space.bounds()
-        dim = len(self._low)
+        dim = len(self.family.space.specs)
         self._tasks = np.empty((0, dim))  # every task played, scaled to the unit cube
         self._returns = np.empty(0)  # and its episode return
         self._points = np.empty((0, dim + 1))  # latest (task, ALP) points, at most `window`
@@ -110,7 +109,7 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
         self._fits += 1
 
     def _draw(self) -> EnvParams:
-        dim = len(self._low)
+        dim = len(self.family.space.specs)
         model = self._gmm
         if model is None or self.rng.random() < self.config.random_share:
             task = self.rng.uniform(0.0, 1.0, size=dim)
@@ -119,12 +118,10 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
             probs = alp / alp.sum() if alp.sum() > 0 else model.weights
             j = int(self.rng.choice(model.k, p=probs))
             task = self.rng.multivariate_normal(model.means[j, :dim], model.covs[j, :dim, :dim])
-        task = np.clip(task, 0.0, 1.0)
-        return self.family.space.from_array(self._low + task * (self._high - self._low))  # type: ignore[return-value]
+        return self.family.space.from_unit(np.clip(task, 0.0, 1.0))  # type: ignore[return-value]
 
     def _unit(self, params: EnvParams) -> np.ndarray:
-        values = self.family.space.to_array(params)
-        return np.clip((values - self._low) / (self._high - self._low), 0.0, 1.0)
+        return np.clip(self.family.space.to_unit(params), 0.0, 1.0)
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -145,7 +142,7 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
-        dim = len(self._low)
+        dim = len(self.family.space.specs)
         self._tasks = np.asarray(state["tasks"], dtype=np.float64).reshape(-1, dim)
         self._returns = np.asarray(state["returns"], dtype=np.float64)
         self._points = np.asarray(state["points"], dtype=np.float64).reshape(-1, dim + 1)

@@ -58,8 +58,8 @@ class DomainRandomizationTeacher(Teacher[DomainRandomizationConfig]):
         return self._draw()
 
     def _draw(self) -> EnvParams:
-        values = self.rng.uniform(self._low, self._high)
-        return self.family.space.from_array(values)  # type: ignore[return-value]
+        unit = self.rng.uniform(0.0, 1.0, size=len(self._low))
+        return self.family.space.from_unit(unit, (self._low, self._high))  # type: ignore[return-value]
 
     def summary(self) -> dict[str, Any]:
         return {

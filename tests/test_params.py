@@ -108,6 +108,25 @@ def test_test_set_is_uniform_seeded_and_valid(family):
     assert np.allclose(np.quantile(pos, 0.25, axis=0), 0.25, atol=0.04)
 
 
+def test_unit_cube_maps_onto_the_bounds_or_a_box_and_back(family):
+    space = family.space
+    low, high = space.bounds()
+    assert np.array_equal(space.to_unit(space.from_array(low)), np.zeros(3))
+    assert np.array_equal(space.to_unit(space.from_array(high)), np.ones(3))
+    for p in family.test_set(20, seed=2):
+        assert np.allclose(space.to_array(space.from_unit(space.to_unit(p))), space.to_array(p))
+    box = (np.array([-8.0, 0.0, 0.5]), np.array([-4.0, 10.0, 1.5]))
+    middle = space.from_unit(np.full(3, 0.5), box)
+    assert space.to_array(middle).tolist() == [-6.0, 5.0, 1.0]
+    assert np.allclose(space.to_unit(middle, box), 0.5)
+    # outside the bounds, the point is clipped inside them like from_array
+    assert space.to_array(space.from_unit(np.array([2.0, -1.0, 0.5]))).tolist() == [
+        high[0],
+        0.0,
+        1.0,
+    ]
+
+
 def test_factory_builds_a_seeded_windy_lander(family):
     p = params()
     env1, env2 = family.make(p, seed=3), family.make(p, seed=3)

@@ -72,6 +72,21 @@ def test_registered_and_mock_answers_like_the_rules(tmp_path):
     )
 
 
+def test_client_settings_are_the_teachers_fields_declared_once():
+    """LLMConfig extends ClientSettings: the client is handed the teacher's own values
+    (and, for a mock without a seed, the seed drawn from the teacher's generator)."""
+    assert set(ClientSettings.model_fields) < set(LLMConfig.model_fields)
+    cfg = LLMConfig(model="mock/rules", temperature=0.7, timeout=5.0, retry_attempts=1, seed=11)
+    t = LLMTeacher(family=LUNAR, config=cfg, rng=np.random.default_rng(0))
+    for name in ClientSettings.model_fields:
+        assert getattr(t.client.settings, name) == getattr(cfg, name), name
+    drawn = teacher(seed=0).client.settings.seed
+    assert drawn is not None and drawn == teacher(seed=0).client.settings.seed
+    assert teacher(model="gpt-4o-mini", api_key_env="HOME").client.settings.seed is None
+    with pytest.raises(ValueError, match="must not hold credentials"):
+        ClientSettings(model="openai/x", api_base="http://user:secret@127.0.0.1:8080/v1")
+
+
 def test_mock_is_seeded():
     def first_answer(seed):
         t = teacher(seed=seed)

@@ -11,6 +11,7 @@ import os
 
 os.environ.setdefault("LITELLM_LOCAL_MODEL_COST_MAP", "True")
 
-from .teacher import LOCAL_MODEL, LOCAL_SETTINGS, TOKEN_BUDGET, LLMConfig, LLMTeacher
+from .config import LOCAL_MODEL, LOCAL_SETTINGS, TOKEN_BUDGET, LLMConfig
+from .teacher import LLMTeacher
 
 __all__ = ["LOCAL_MODEL", "LOCAL_SETTINGS", "TOKEN_BUDGET", "LLMConfig", "LLMTeacher"]

@@ -50,16 +50,11 @@ class RuleTeacher(Teacher[RuleConfig]):
 
     def next(self, feedback: Feedback) -> EnvParams:
         verdict = self.judge([r["eval_return_mean"] for r in feedback.current_rows()])
-        space = self.family.space
-        level = space.difficulty(feedback.params)
-        if verdict == "harder":
-            level = level + self.rules.harder_step
-        elif verdict == "easier":
-            level = level - self.rules.easier_step
-        else:
+        if verdict == "keep":
             return feedback.params
-        proposal = space.from_difficulty(level)
-        return proposal  # type: ignore[return-value]
+        space = self.family.space
+        level = step_level(space.difficulty(feedback.params), verdict, self.rules)
+        return space.from_difficulty(level)  # type: ignore[return-value]
 
     def judge(self, returns: list[float]) -> str:
         """``"harder"``, ``"easier"`` or ``"keep"`` for a series of evaluation returns."""
@@ -74,6 +69,16 @@ def with_family_thresholds(cfg: RuleConfig, high: float, low: float) -> RuleConf
             "low_return": low if cfg.low_return is None else cfg.low_return,
         }
     )
+
+
+def step_level(level: np.ndarray, verdict: str, cfg: RuleConfig) -> np.ndarray:
+    """Difficulty ``level`` moved as ``verdict`` says: up by ``harder_step`` for
+    ``"harder"``, down by ``easier_step`` for ``"easier"``, unchanged for ``"keep"``."""
+    if verdict == "harder":
+        return level + cfg.harder_step
+    if verdict == "easier":
+        return level - cfg.easier_step
+    return level
 
 
 def judge_returns(returns: list[float], cfg: RuleConfig) -> str:

@@ -24,6 +24,7 @@ from acl_llm.teachers.llm.client import (
     load_litellm,
     retry_after,
 )
+from acl_llm.teachers.llm.datablock import has_blocks, strip_blocks
 from acl_llm.teachers.llm.mock import FAILURES
 from acl_llm.teachers.llm.replay import TranscriptPlayer
 from acl_llm.teachers.llm.transcript import redact, summarize
@@ -320,3 +321,24 @@ def test_transcript_replay_is_exact_and_strict_catches_a_different_prompt(tmp_pa
     with pytest.raises(TeacherError, match="not an LLM transcript"):
         (tmp_path / "bad.jsonl").write_text('{"type": "exchange"}\n')
         replay(family=LUNAR, config=replay.Config(transcript=tmp_path / "bad.jsonl"))
+
+
+def test_strict_replay_of_a_transcript_recorded_before_the_data_blocks(tmp_path):
+    """Prompts recorded without data blocks are compared with the rebuilt prose."""
+    t = teacher(run_dir=tmp_path)
+    first = t.initial()
+    fb = feedback(first, [-300.0, -200.0, -100.0])
+    recorded = [first, t.next(fb)]
+    records = read(tmp_path / "transcript.jsonl")
+    for record in records:
+        for message in record.get("messages", []):
+            assert has_blocks(message["content"]) == (message["role"] != "assistant")
+            message["content"] = strip_blocks(message["content"])
+    old = tmp_path / "old.jsonl"
+    old.write_text("".join(json.dumps(r) + "\n" for r in records))
+    player = TranscriptPlayer(old, LUNAR, strict=True)
+    assert [player.initial(), player.next(fb)] == recorded
+    player = TranscriptPlayer(old, LUNAR, strict=True)
+    player.initial()
+    with pytest.raises(TeacherError, match=r"prompt of decision 1 differs.*line \d+: recorded"):
+        player.next(feedback(first, [-300.0, -200.0, -101.0]))

@@ -71,6 +71,20 @@ def fmt(value: float | None) -> str:
     return f"{value:.3g}"
 
 
+def shown_number(value: float | None) -> float | None:
+    """A number as the report shows it (`fmt`), as a number; None where it shows n/a."""
+    text = fmt(value)
+    return None if text == "n/a" else float(text)
+
+
+def shown_rows(
+    rows: Sequence[dict[str, float]], options: FeedbackOptions
+) -> list[dict[str, float]]:
+    """The rows the report's table shows: downsampled as ``options`` say."""
+    keep = downsample_indices(len(rows), options.share, options.min_points, options.max_points)
+    return [rows[i] for i in keep]
+
+
 def stats(values: Sequence[float]) -> tuple[float, float, float] | None:
     """(mean, max, min) of the finite values, or None when there are none."""
     finite = [v for v in values if v is not None and math.isfinite(v)]
@@ -96,16 +110,15 @@ def metrics_text(rows: Sequence[dict[str, float]], options: FeedbackOptions) -> 
     """A markdown table of the downsampled series and a line of statistics per series."""
     if not rows:
         return "No evaluation point has been logged on this environment yet."
-    keep = downsample_indices(len(rows), options.share, options.min_points, options.max_points)
+    shown = shown_rows(rows, options)
     header = "| step | " + " | ".join(title for title, _ in SERIES) + " |"
     lines = [
-        f"{len(keep)} of {len(rows)} evaluation points shown:",
+        f"{len(shown)} of {len(rows)} evaluation points shown:",
         "",
         header,
         "|" + "---:|" * (len(SERIES) + 1),
     ]
-    for i in keep:
-        row = rows[i]
+    for row in shown:
         cells = " | ".join(fmt(row.get(key)) for _, key in SERIES)
         lines.append(f"| {int(row['step'])} | {cells} |")
     lines += ["", f"Over all {len(rows)} points:"]

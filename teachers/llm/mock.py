@@ -8,15 +8,18 @@ call path, retries included, is exercised without a network.
 in the ``moves`` answer mode ``easier``): the probe's example of a model that
 does not read the report.
 
-``mock/rules`` reads the prompt as a model would: the parameter lines of the system
-message (name, range, direction of difficulty, as `prompts.parameter_line` writes them),
-the ``Current parameters: {...}`` JSON and the ``eval return`` column of the metrics table
-in the first user message. It applies the paper's rules (`rules.judge_returns`): keep
-(answering the current parameters exactly), harder or easier (moving the difficulty of
-every parameter), and a gentle first environment; asked for a move (the ``moves``
-answer mode's tips), it answers the verdict as a move. Its answers are JSON, sometimes in a
-code fence or wrapped in prose, drawn from a generator seeded by the ``seed`` argument
-(or ``seed=`` in the model string), the messages and the retry number.
+``mock/rules`` reads the request's data blocks (`datablock`: the answer mode and the
+parameter space; the current parameters and the evaluation returns the report shows),
+never the prose of the templates, which users may reword. It applies the paper's rules
+with the rules teacher's settings (`rules.RuleConfig`'s defaults, and LunarLander's
+return thresholds: the request does not name its family): keep (answering the current
+parameters exactly), harder or easier (moving the difficulty of every parameter by the
+rules' steps), and a gentle first environment; asked for a move (the ``moves`` answer
+mode), it answers the verdict as a move. A request without valid data blocks is
+answered with a sentence saying what is wrong with it (`mock_answer` raises
+`DataBlockError`). Its answers are JSON, sometimes in a code fence or wrapped in prose,
+drawn from a generator seeded by the ``seed`` argument (or ``seed=`` in the model
+string), the messages (without their data blocks) and the retry number.
 
 Failures are switched on in the model string, e.g.
 ``mock/rules?fail=invalid_json,timeout&rate=0.3&times=1&retry_after=0``:
@@ -36,7 +39,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import parse_qs
@@ -45,16 +47,20 @@ import httpx
 import litellm
 import numpy as np
 from litellm import CustomLLM
-from pydantic import Field, create_model
 
-from acl_llm.envs import EnvParams, ParamSpace
+from acl_llm.envs import ParamSpace
+from acl_llm.envs.lunar_lander import FAMILY as LUNAR_LANDER
 
-from ..rules import RuleConfig, judge_returns
+from ..rules import RuleConfig, judge_returns, step_level, with_family_thresholds
+from .datablock import B, DataBlockError, ReportBlock, TaskBlock, read_block, strip_blocks
 
 PROVIDER = "mock"
 BEHAVIOURS = ("rules", "constant")
-#: The rules' thresholds the mock applies (LunarLander's: it reads no family).
-MOCK_RULES = RuleConfig(high_return=200.0, low_return=0.0)
+#: The rules the mock applies: the rules teacher's defaults, with LunarLander's return
+#: thresholds (a request does not name its family).
+MOCK_RULES = with_family_thresholds(
+    RuleConfig(), LUNAR_LANDER.solved_return, LUNAR_LANDER.low_return
+)
 FAILURES = (
     "invalid_json",
     "out_of_bounds",
@@ -65,8 +71,6 @@ FAILURES = (
     "connection",
     "auth",
 )
-#: Difficulty of the first environment and the steps of harder / easier moves.
-START_LEVEL, HARDER_STEP, EASIER_STEP = 0.2, 0.15, 0.1
 
 
 @dataclass(frozen=True)
@@ -109,100 +113,60 @@ def parse_model(model: str) -> MockSpec:
     return spec
 
 
-# -- reading the prompt -----------------------------------------------------------------
-
-_PARAM_LINE = re.compile(
-    r"^- (?P<name>[A-Za-z_]\w*): .*; range (?P<lb>[\[(])(?P<lo>[^,\s]+), (?P<hi>[^\])\s]+)"
-    r"(?P<hb>[\])]).*; harder when (?P<dir>higher|lower)\.$",
-    re.MULTILINE,
-)
-_CURRENT = re.compile(r"current parameters:\s*(\{[^{}]*\})", re.IGNORECASE)
+# -- reading the request --------------------------------------------------------------
 
 
-def read_space(system: str) -> ParamSpace | None:
-    """The parameter space described by the system message, or None if it holds none."""
-    fields: dict[str, Any] = {}
-    for m in _PARAM_LINE.finditer(system):
-        low = {"gt" if m["lb"] == "(" else "ge": float(m["lo"])}
-        high = {"lt" if m["hb"] == ")" else "le": float(m["hi"])}
-        extra = {"harder": "up" if m["dir"] == "higher" else "down"}
-        fields[m["name"]] = (float, Field(**low, **high, json_schema_extra=extra))
-    if not fields:
-        return None
-    return ParamSpace(create_model("MockParams", __base__=EnvParams, **fields))
+def request_of(messages: list[dict[str, Any]]) -> tuple[TaskBlock, ReportBlock]:
+    """The data blocks of the conversation's first request: the task's (in the system
+    message) and the report's (in the first user message). `DataBlockError` when one is
+    missing or not valid."""
+    return _block(messages, "system", TaskBlock), _block(messages, "user", ReportBlock)
 
 
-def read_current(user: str) -> dict[str, float] | None:
-    m = _CURRENT.search(user)
-    return json.loads(m.group(1)) if m else None
-
-
-def read_returns(user: str) -> list[float]:
-    """The ``eval return`` column of the first markdown table in ``user``."""
-    lines = [line.strip() for line in user.splitlines()]
-    for i, line in enumerate(lines):
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if line.startswith("|") and "eval return" in cells:
-            col = cells.index("eval return")
-            values = []
-            for row in lines[i + 2 :]:
-                if not row.startswith("|"):
-                    break
-                cell = [c.strip() for c in row.strip("|").split("|")][col]
-                if cell != "n/a":
-                    values.append(float(cell))
-            return values
-    return []
+def _block(messages: list[dict[str, Any]], role: str, kind: type[B]) -> B:
+    text = next((m["content"] for m in messages if m["role"] == role), None)
+    if not isinstance(text, str):
+        raise DataBlockError(f"the conversation holds no {role} message")
+    try:
+        return read_block(text, kind)
+    except DataBlockError as exc:
+        raise DataBlockError(f"the {role} message: {exc}") from None
 
 
 # -- answering --------------------------------------------------------------------------
 
 
-def rules_answer(messages: list[dict[str, Any]]) -> tuple[dict[str, float] | None, str]:
-    """(parameters, verdict) the rules give for the conversation's first request."""
-    system = next((m["content"] for m in messages if m["role"] == "system"), "")
-    user = next((m["content"] for m in messages if m["role"] == "user"), "")
-    space = read_space(system)
-    if space is None:
-        return None, "lost"
-    current = read_current(user)
+def rules_answer(task: TaskBlock, report: ReportBlock) -> tuple[dict[str, float], str]:
+    """(parameters, verdict) the rules give for a request."""
+    space = task.param_space()
+    current = report.current
     if current is None:
-        level = np.full(len(space.specs), START_LEVEL)
+        level = np.full(len(space.specs), MOCK_RULES.start_level)
         return _rounded(space, level), "initial"
-    verdict = judge_returns(read_returns(user), MOCK_RULES)
+    returns = [r for r in report.eval_return if r is not None]
+    verdict = judge_returns(returns, MOCK_RULES)
     if verdict == "keep":
         return current, verdict
-    level = space.difficulty(space.model(**current))
-    level = level + (HARDER_STEP if verdict == "harder" else -EASIER_STEP)
+    level = step_level(space.difficulty(space.model(**current)), verdict, MOCK_RULES)
     return _rounded(space, level), verdict
-
-
-_MOVES_ASKED = re.compile(r'"move": one of')
-
-
-def asks_moves(messages: list[dict[str, Any]]) -> bool:
-    """True when the request's output tips ask for a move (the ``moves`` answer mode)."""
-    user = next((m["content"] for m in messages if m["role"] == "user"), "")
-    return bool(_MOVES_ASKED.search(user))
 
 
 def mock_answer(
     messages: list[dict[str, Any]], behaviour: str = "rules"
-) -> tuple[dict[str, Any] | None, str]:
+) -> tuple[dict[str, Any], str]:
     """(answer object, verdict) of a mock for the conversation, in the mode it asks for:
     parameters, or a move. ``constant`` always gives the same answer (the easiest
-    environment, or a small move easier), whatever the report says."""
-    moves = asks_moves(messages)
+    environment, or a small move easier), whatever the report says. Raises
+    `DataBlockError` when a data block of the request is missing or not valid."""
+    task, report = request_of(messages)
+    moves = task.answer == "moves"
     if behaviour == "constant":
-        system = next((m["content"] for m in messages if m["role"] == "system"), "")
-        space = read_space(system)
-        if space is None:
-            return None, "lost"
         if moves:
             return {"move": "easier"}, "easier"
+        space = task.param_space()
         return _rounded(space, np.zeros(len(space.specs))), "easier"
-    params, verdict = rules_answer(messages)
-    if params is None or not moves:
+    params, verdict = rules_answer(task, report)
+    if not moves:
         return params, verdict
     if verdict == "initial":  # moves start from the middle: a beginner wants it easier
         return {"move": "much easier"}, verdict
@@ -275,8 +239,11 @@ def _failure(mode: str, model: str, answer: dict[str, Any] | None, spec: MockSpe
 
 
 def _digest(messages: list[dict[str, Any]]) -> int:
-    blob = json.dumps([(m["role"], m["content"]) for m in messages]).encode()
-    return int.from_bytes(hashlib.sha256(blob).digest()[:8], "little")
+    """The messages' share of the answer's seed. Their data blocks are left out: they
+    say what the prose says, and the answers do not change with their format."""
+    texts = [(m["role"], m["content"]) for m in messages]
+    blob = json.dumps([(r, strip_blocks(c) if isinstance(c, str) else c) for r, c in texts])
+    return int.from_bytes(hashlib.sha256(blob.encode()).digest()[:8], "little")
 
 
 class MockLLM(CustomLLM):
@@ -305,7 +272,12 @@ class MockLLM(CustomLLM):
         seed = spec.seed if spec.seed is not None else int(optional_params.get("seed") or 0)
         retry = int(((litellm_params or {}).get("metadata") or {}).get("retry", 0))
         rng = np.random.default_rng([seed, _digest(messages), retry])
-        answer, verdict = mock_answer(messages, spec.behaviour)
+        answer: dict[str, Any] | None
+        try:
+            answer, verdict = mock_answer(messages, spec.behaviour)
+            unreadable = ""
+        except DataBlockError as exc:  # said in words, as a model that cannot read it
+            answer, verdict, unreadable = None, "lost", f"I cannot read this request: {exc}."
         repairs = sum(m["role"] == "assistant" for m in messages)
         failing = (
             bool(spec.fail)
@@ -315,7 +287,7 @@ class MockLLM(CustomLLM):
         if failing:
             text = _failure(str(rng.choice(spec.fail)), model, answer, spec)
         elif answer is None:
-            text = "I could not find the environment's parameters in your message."
+            text = unreadable
         else:
             text = styled(answer, verdict, rng)
         model_response.choices[0].message.content = text

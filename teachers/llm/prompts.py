@@ -15,6 +15,8 @@ the set is loaded, before any training.
 
 `PromptBuilder` is the one place where messages are put together; the LLM teacher and
 the strict transcript replay both use it, so a replay rebuilds byte-identical prompts.
+It also writes the data blocks (`datablock`) into every request, whatever the templates
+say: the task's at the end of the system message, the report's before the output tips.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import numpy as np
 from acl_llm.envs import EnvFamily, ParamSpace, ParamSpec
 
 from ..base import Feedback, TeacherError
+from .datablock import ReportBlock, render_block, report_block, task_block
 from .feedback import (
     FeedbackOptions,
     downsample_indices,
@@ -39,6 +42,8 @@ from .feedback import (
     metrics_text,
     params_text,
     rows_note,
+    shown_number,
+    shown_rows,
 )
 from .moves import MOVES, start_params
 
@@ -186,11 +191,7 @@ def _ends(spec: ParamSpec) -> str:
 
 
 def parameter_line(spec: ParamSpec) -> str:
-    """One parameter: name, meaning, unit, range and direction of difficulty.
-
-    The offline mock LLM reads these lines back (name, range, direction), so their shape
-    is part of the mock's contract.
-    """
+    """One parameter: name, meaning, unit, range and direction of difficulty."""
     unit = f"; unit {spec.unit}" if spec.unit else ""
     harder = "higher" if spec.harder == "up" else "lower"
     return (
@@ -299,10 +300,11 @@ class PromptBuilder:
             raise PromptError(f"unknown answer mode {self.answer!r} (known: {', '.join(TIPS)})")
         self._tips = TIPS[self.answer]
         self._static = static_values(self.family, self.move_steps)
-        self._system = self.prompts.render("initial_system", self._static)
+        task = render_block(task_block(self.family.space, self.answer))
+        self._system = self.prompts.render("initial_system", self._static) + "\n\n" + task
 
     def initial_messages(self) -> list[Message]:
-        user = self._join("initial_user", self._tips, values=self._static)
+        user = self._user(("initial_user",), self._static, report_block())
         return [{"role": "system", "content": self._system}, {"role": "user", "content": user}]
 
     def next_messages(self, feedback: Feedback) -> list[Message]:
@@ -311,8 +313,9 @@ class PromptBuilder:
             values = {**self._static, **self._dynamic(feedback, options)}
             # The rules first: the system prompt and the rules are the same in every
             # request, so a server's prompt cache (llama.cpp's) reuses them; the report
-            # after them, then the answer's shape last.
-            user = self._join("code_feedback", "policy_feedback", self._tips, values=values)
+            # after them, then its data block and the answer's shape last.
+            data = self._data(feedback, options)
+            user = self._user(("code_feedback", "policy_feedback"), values, data)
             messages = [
                 {"role": "system", "content": self._system},
                 {"role": "user", "content": user},
@@ -336,8 +339,17 @@ class PromptBuilder:
             {"role": "user", "content": REPAIR_INTRO.format(error=error) + "\n\n" + tips},
         ]
 
-    def _join(self, *names: str, values: dict[str, str]) -> str:
-        return "\n\n".join(self.prompts.render(n, values) for n in names)
+    def _user(self, names: tuple[str, ...], values: dict[str, str], data: ReportBlock) -> str:
+        """The templates ``names``, the report's data block, then the output tips."""
+        parts = [self.prompts.render(n, values) for n in names]
+        tips = self.prompts.render(self._tips, values)
+        return "\n\n".join([*parts, render_block(data), tips])
+
+    def _data(self, feedback: Feedback, options: FeedbackOptions) -> ReportBlock:
+        """The report block of a feedback request: the returns its table shows."""
+        shown = shown_rows(feedback.current_rows(), options)
+        returns = [shown_number(row.get("eval_return_mean")) for row in shown]
+        return report_block(feedback.params, returns)
 
     def _dynamic(self, feedback: Feedback, options: FeedbackOptions) -> dict[str, str]:
         return {

@@ -4,7 +4,9 @@ The player answers each decision with the recorded parameters, so a run with the
 settings and seed trains the same curriculum and ends with the same results. In strict
 mode it rebuilds every prompt from the feedback with the recorded templates and
 settings (the same `PromptBuilder` as the teacher) and raises `TeacherError` at the
-first one that differs from the prompt recorded for that decision.
+first one that differs from the prompt recorded for that decision. A transcript
+recorded before prompts held data blocks (`datablock`) is compared with the rebuilt
+prompts' prose, their blocks left out.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 from acl_llm.envs import EnvFamily, EnvParams
 
 from ..base import Feedback, TeacherError
+from .datablock import has_blocks, strip_blocks
 from .prompts import MOVE_STEPS, Message, PromptBuilder, PromptSet
 from .transcript import read_transcript, summarize
 
@@ -95,6 +98,8 @@ class TranscriptPlayer:
         recorded = self._first.get(index)
         if recorded is None:
             return  # the decision made no call (nothing to compare)
+        if not any(has_blocks(m["content"]) for m in recorded):  # recorded before them
+            messages = [{**m, "content": strip_blocks(m["content"])} for m in messages]
         problem = first_difference(recorded, messages)
         if problem:
             raise TeacherError(

@@ -38,9 +38,8 @@ class Reply:
 
 def rules_text(messages: Messages) -> str:
     """The answer of the offline mock's rules to the conversation (parameters, or a move
-    when the tips ask for one), as bare JSON."""
-    params, _ = mock_answer(messages)
-    return json.dumps(params) if params is not None else "I see no parameters."
+    when the request asks for one), as bare JSON."""
+    return json.dumps(mock_answer(messages)[0])
 
 
 def answer(messages: Messages) -> Reply:

@@ -112,7 +112,8 @@ class ParamSpace:
         """Each parameter's position in ``box`` (default: `bounds`) as a point of the
         unit cube: 0 at the box's low end, 1 at its high end (not clipped)."""
         low, high = self.bounds() if box is None else box
-        return (self.to_array(params) - low) / (high - low)
+        unit: np.ndarray = (self.to_array(params) - low) / (high - low)
+        return unit
 
     def from_unit(self, unit: np.ndarray, box: Box | None = None) -> BaseModel:
         """The parameters at the point ``unit`` of the unit cube mapped onto ``box``

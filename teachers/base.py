@@ -125,7 +125,10 @@ class Teacher(ABC, Generic[ConfigT]):
             origin = get_origin(base)
             if isinstance(origin, type) and issubclass(origin, Teacher):
                 (arg,) = get_args(base)
-                cls.Config = arg.__bound__ if isinstance(arg, TypeVar) else arg
+                found = arg.__bound__ if isinstance(arg, TypeVar) else arg
+                if not (isinstance(found, type) and issubclass(found, TeacherConfig)):
+                    raise TypeError(f"{cls.__name__}: {found!r} is not a TeacherConfig")
+                cls.Config = found
 
     def __post_init__(self) -> None:
         """Check that ``config`` is the teacher's `Config`; subclasses that set up state

@@ -75,9 +75,9 @@ class TaskBlock(Block):
         """The parameter space the block describes (names, bounds, directions)."""
         fields: dict[str, Any] = {}
         for name, (lo, hi, ends, harder) in self.space.items():
-            low = {"gt" if ends[0] == "(" else "ge": lo}
-            high = {"lt" if ends[1] == ")" else "le": hi}
-            extra = {"harder": harder}
+            low: dict[str, Any] = {"gt" if ends[0] == "(" else "ge": lo}
+            high: dict[str, Any] = {"lt" if ends[1] == ")" else "le": hi}
+            extra: dict[str, Any] = {"harder": harder}
             fields[name] = (float, Field(**low, **high, json_schema_extra=extra))
         return ParamSpace(create_model("BlockParams", __base__=EnvParams, **fields))
 

@@ -6,10 +6,13 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+import torch
+
+from . import serial
 
 #: Called at the end of every training episode with (episode return, episode length).
 #: Returning an environment switches training to it from the next episode on.
@@ -143,20 +146,44 @@ class Learner(ABC):
         """Greedy actions for a batch of observations ``(B, obs_dim)`` -> ``(B,)`` ints."""
 
     @abstractmethod
-    def save(self, path: Path, *, include_memory: bool = False) -> None:
-        """Write the learner to ``path`` (weights, optimizer, exploration, counters).
+    def state_dict(self, *, include_memory: bool = True) -> dict[str, Any]:
+        """The learner's state, as `save` writes it: weights, optimizer, exploration,
+        counters, generators.
 
         ``include_memory`` makes it a full checkpoint: also the replay memory and the
         running episode (its observation and return so far), so that training can go on
-        exactly as if never stopped.
+        exactly as if never stopped. Unless the class has `pickled_files`, it holds only
+        tensors, numpy arrays and plain data (`save` stores the arrays as tensors).
         """
 
     @abstractmethod
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what `state_dict` gave, or `load` read back from a file (its numpy
+        arrays then tensors). After a full checkpoint, the next `train` call carries on
+        the saved episode on the env it is given, which the caller must have rebuilt in
+        the same state (see the runner's ``acl_llm.runner.experiment.checkpoint.RecordingEnv``).
+        """
+
+    #: The learner's state holds pickled objects (SB3's own formats): its files are
+    #: written and read back as they are, with ``torch.load(weights_only=False)``,
+    #: trusted as the library's own ``load`` trusts them. Otherwise they go through
+    #: `serial`, which refuses a file holding anything but tensors and plain data.
+    pickled_files: ClassVar[bool] = False
+
+    def save(self, path: Path, *, include_memory: bool = False) -> None:
+        """Write `state_dict` to ``path`` (a full checkpoint with ``include_memory``)."""
+        state = self.state_dict(include_memory=include_memory)
+        if self.pickled_files:
+            torch.save(state, path)
+        else:
+            serial.save(state, path)
+
     def load(self, path: Path) -> None:
-        """Restore what `save` wrote. After loading a full checkpoint, the next `train`
-        call carries on the saved episode on the env it is given, which the caller must
-        have rebuilt in the same state (see the runner's
-        ``acl_llm.runner.experiment.checkpoint.RecordingEnv``)."""
+        """Restore what `save` wrote (see `load_state_dict`)."""
+        if self.pickled_files:
+            self.load_state_dict(torch.load(path, weights_only=False))
+        else:
+            self.load_state_dict(serial.load(path))
 
     @abstractmethod
     def end_episode(self) -> None:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -249,6 +248,10 @@ class DoubleDQN(Learner):
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        for key in ("memory", "episode"):  # numpy parts, stored as tensors
+            if key in state:
+                state[key] = serial.to_numpy(state[key])
         self.q.load_state_dict(state["q"])
         self.target.load_state_dict(state["target"])
         self.optimizer.load_state_dict(state["optimizer"])
@@ -260,13 +263,3 @@ class DoubleDQN(Learner):
             self.memory.load_state_dict(state["memory"])
         self._env, self._obs = None, None
         self._saved_episode = state.get("episode")
-
-    def save(self, path: Path, *, include_memory: bool = False) -> None:
-        serial.save(self.state_dict(include_memory=include_memory), path)
-
-    def load(self, path: Path) -> None:
-        state = serial.load(path)
-        for key in ("memory", "episode"):  # numpy parts, stored as tensors
-            if key in state:
-                state[key] = serial.to_numpy(state[key])
-        self.load_state_dict(state)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -429,6 +428,7 @@ class FastDQN(Learner):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         b, k = self.batch, self.row
+        state = serial.to_numpy(state)
         if state["params"].shape != b.params[k].shape:
             raise ValueError(
                 f"saved network has {state['params'].shape[0]} parameters, "
@@ -448,9 +448,3 @@ class FastDQN(Learner):
         b.saved_episodes.pop(k, None)
         if "episode" in state:
             b.saved_episodes[k] = state["episode"]
-
-    def save(self, path: Path, *, include_memory: bool = False) -> None:
-        serial.save(self.state_dict(include_memory=include_memory), path)
-
-    def load(self, path: Path) -> None:
-        self.load_state_dict(serial.to_numpy(serial.load(path)))

@@ -29,7 +29,6 @@ import random
 from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -86,6 +85,9 @@ class SB3Learner(Learner):
     """An SB3 algorithm behind the `Learner` contract (see the module docstring)."""
 
     name: ClassVar[str]
+    # SB3's own formats (its model zip, replay buffer, rollout) are pickles: an SB3
+    # learner's files are trusted like SB3's own `load` trusts them (README, Faults).
+    pickled_files = True
     Config: ClassVar[type[SB3DQNConfig] | type[SB3PPOConfig]]
 
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: Any) -> None:
@@ -239,14 +241,6 @@ class SB3Learner(Learner):
         self._saved_episode = state.get("episode")
         if self._saved_episode is None:
             model._last_obs = None  # no running episode saved: the next train starts one
-
-    def save(self, path: Path, *, include_memory: bool = False) -> None:
-        torch.save(self.state_dict(include_memory=include_memory), path)
-
-    def load(self, path: Path) -> None:
-        # SB3's own formats (its model zip, replay buffer, rollout) are pickles: an SB3
-        # learner's files are trusted like SB3's own `load` trusts them (README, Faults).
-        self.load_state_dict(torch.load(path, weights_only=False))
 
 
 class SB3DQN(SB3Learner):

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from . import serial
+from .evaluate import Policy, run_episodes
 
 #: Called at the end of every training episode with (episode return, episode length).
 #: Returning an environment switches training to it from the next episode on.
@@ -49,6 +50,54 @@ METRIC_KEYS = (
     "q_min",
     "epsilon",
 )
+
+
+NAN = float("nan")
+
+#: Training statistics since the previous metrics row: the mean critic loss and the
+#: mean, max and min Q value of the sampled batches (NaN where there were none).
+TrainStats = tuple[float, float, float, float]
+
+
+def metrics_row(
+    step: float, returns: Any, lengths: Any, stats: TrainStats, epsilon: float
+) -> dict[str, float]:
+    """A row of `METRIC_KEYS`: the learner's ``step``, the evaluation episodes' ``returns``
+    and ``lengths`` (arrays of any shape; NaN when empty), the training ``stats`` and the
+    exploration rate ``epsilon``."""
+    r, n = np.asarray(returns, dtype=float), np.asarray(lengths, dtype=float)
+    some = r.size > 0
+    loss, q_mean, q_max, q_min = stats
+    return {
+        "step": float(step),
+        "eval_return_mean": float(r.mean()) if some else NAN,
+        "eval_return_max": float(r.max()) if some else NAN,
+        "eval_return_min": float(r.min()) if some else NAN,
+        "eval_length_mean": float(n.mean()) if some else NAN,
+        "loss": float(loss),
+        "q_mean": float(q_mean),
+        "q_max": float(q_max),
+        "q_min": float(q_min),
+        "epsilon": float(epsilon),
+    }
+
+
+def evaluation_row(
+    policy: Policy, eval_envs: Sequence[gym.Env], step: float, stats: TrainStats, epsilon: float
+) -> dict[str, float]:
+    """The metrics row of an evaluation point: ``policy`` plays one greedy episode on each
+    of ``eval_envs`` (`run_episodes`); the other values as in `metrics_row`."""
+    returns, lengths = run_episodes(policy, eval_envs, episodes=1)
+    return metrics_row(step, returns, lengths, stats, epsilon)
+
+
+def box_discrete_sizes(env: gym.Env, learner: str) -> tuple[int, int]:
+    """``env``'s observation size and number of actions; TypeError (naming ``learner``)
+    unless its observation space is a Box and its action space Discrete."""
+    obs_space, act_space = env.observation_space, env.action_space
+    if not isinstance(obs_space, gym.spaces.Box) or not isinstance(act_space, gym.spaces.Discrete):
+        raise TypeError(f"{learner} needs a Box observation and a Discrete action space")
+    return int(np.prod(obs_space.shape)), int(act_space.n)
 
 
 #: Config keys a run sets itself (the flag that sets each): never a ``--learner-option``.

@@ -22,8 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from . import serial
-from .base import EpisodeHook, Learner, TrainLog
-from .evaluate import run_episodes
+from .base import EpisodeHook, Learner, TrainLog, box_discrete_sizes, evaluation_row
 from .replay import ReplayMemory
 
 
@@ -102,12 +101,7 @@ class DoubleDQN(Learner):
     @classmethod
     def for_env(cls, env: gym.Env, config: DQNConfig | None = None) -> DoubleDQN:
         """A learner sized for ``env``'s observation and action spaces."""
-        obs_space, act_space = env.observation_space, env.action_space
-        if not isinstance(obs_space, gym.spaces.Box) or not isinstance(
-            act_space, gym.spaces.Discrete
-        ):
-            raise TypeError("DoubleDQN needs a Box observation and a Discrete action space")
-        return cls(int(np.prod(obs_space.shape)), int(act_space.n), config)
+        return cls(*box_discrete_sizes(env, "DoubleDQN"), config)
 
     @property
     def step(self) -> int:
@@ -207,22 +201,10 @@ class DoubleDQN(Learner):
         return float(loss.detach()), float(qd.mean()), float(qd.max()), float(qd.min())
 
     def _evaluate(self, eval_envs: Sequence[gym.Env]) -> dict[str, float]:
-        returns, lengths = run_episodes(self.act, eval_envs, episodes=1)
         stats = np.array(self._stats) if self._stats else np.full((1, 4), np.nan)
         self._stats = []
-        row = {
-            "step": float(self._step),
-            "eval_return_mean": float(returns.mean()),
-            "eval_return_max": float(returns.max()),
-            "eval_return_min": float(returns.min()),
-            "eval_length_mean": float(lengths.mean()),
-            "loss": float(stats[:, 0].mean()),
-            "q_mean": float(stats[:, 1].mean()),
-            "q_max": float(stats[:, 2].max()),
-            "q_min": float(stats[:, 3].min()),
-            "epsilon": float(self.epsilon),
-        }
-        return row
+        summary = (stats[:, 0].mean(), stats[:, 1].mean(), stats[:, 2].max(), stats[:, 3].min())
+        return evaluation_row(self.act, eval_envs, self._step, summary, self.epsilon)
 
     # -- persistence -------------------------------------------------------------------
     def state_dict(self, *, include_memory: bool = True) -> dict[str, Any]:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -27,10 +28,9 @@ import numpy as np
 import torch
 
 from . import flat_mlp, serial
-from .base import EpisodeHook, Learner, TrainJob, TrainLog
+from .base import EpisodeHook, Learner, TrainJob, TrainLog, box_discrete_sizes, evaluation_row
 from .batch_replay import BatchReplay
 from .dqn import DQNConfig, QNetwork
-from .evaluate import run_episodes
 
 F32 = np.float32
 
@@ -304,7 +304,6 @@ class DQNBatch:
         self.q_min[sel] = np.minimum(self.q_min[sel], qa.min(axis=1))
 
     def _evaluate(self, row: int, eval_envs: Sequence[gym.Env]) -> dict[str, float]:
-        returns, lengths = run_episodes(lambda x: self.act(row, x), eval_envs, episodes=1)
         n = self.n_updates[row]
         stats = (
             (self.loss_sum[row] / n, self.q_sum[row] / n, self.q_max[row], self.q_min[row])
@@ -313,18 +312,8 @@ class DQNBatch:
         )
         self.n_updates[row], self.loss_sum[row], self.q_sum[row] = 0, 0.0, 0.0
         self.q_max[row], self.q_min[row] = -np.inf, np.inf
-        return {
-            "step": float(self.steps[row]),
-            "eval_return_mean": float(returns.mean()),
-            "eval_return_max": float(returns.max()),
-            "eval_return_min": float(returns.min()),
-            "eval_length_mean": float(lengths.mean()),
-            "loss": float(stats[0]),
-            "q_mean": float(stats[1]),
-            "q_max": float(stats[2]),
-            "q_min": float(stats[3]),
-            "epsilon": float(self.epsilon[row]),
-        }
+        policy = partial(self.act, row)
+        return evaluation_row(policy, eval_envs, self.steps[row], stats, self.epsilon[row])
 
 
 class FastDQN(Learner):
@@ -343,14 +332,8 @@ class FastDQN(Learner):
     @classmethod
     def for_envs(cls, env: gym.Env, configs: Sequence[DQNConfig | None]) -> list[FastDQN]:
         """K runs sized for ``env``, sharing one batch (configs may differ only by seed)."""
-        obs_space, act_space = env.observation_space, env.action_space
-        if not isinstance(obs_space, gym.spaces.Box) or not isinstance(
-            act_space, gym.spaces.Discrete
-        ):
-            raise TypeError("FastDQN needs a Box observation and a Discrete action space")
-        batch = DQNBatch(
-            int(np.prod(obs_space.shape)), int(act_space.n), [c or DQNConfig() for c in configs]
-        )
+        obs_dim, n_actions = box_discrete_sizes(env, "FastDQN")
+        batch = DQNBatch(obs_dim, n_actions, [c or DQNConfig() for c in configs])
         return [cls(batch, k) for k in range(batch.k)]
 
     @staticmethod

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from .base import NAN, metrics_row
 from .evaluate import run_episodes
 from .sb3_config import EXTRA_HINT, MissingExtraError
 
@@ -35,8 +36,6 @@ try:
     from stable_baselines3.common.evaluation import evaluate_policy
 except ImportError as exc:  # pragma: no cover - exercised with SB3 hidden
     raise MissingExtraError(EXTRA_HINT) from exc
-
-NAN = float("nan")
 
 
 class LossTracker:
@@ -74,23 +73,10 @@ class LossTracker:
         self.seen, self.total, self.count = int(state[0]), float(state[1]), int(state[2])
 
 
-def metrics_row(model: BaseAlgorithm, returns: Any, lengths: Any, loss: float) -> dict[str, float]:
-    """A row with every key of `METRIC_KEYS`; what SB3 cannot give is NaN."""
-    r, n = np.asarray(returns, dtype=float), np.asarray(lengths, dtype=float)
-    some = r.size > 0
-    row = {
-        "step": float(model.num_timesteps),
-        "eval_return_mean": float(r.mean()) if some else NAN,
-        "eval_return_max": float(r.max()) if some else NAN,
-        "eval_return_min": float(r.min()) if some else NAN,
-        "eval_length_mean": float(n.mean()) if some else NAN,
-        "loss": loss,
-        "q_mean": NAN,
-        "q_max": NAN,
-        "q_min": NAN,
-        "epsilon": float(getattr(model, "exploration_rate", NAN)),
-    }
-    return row
+def sb3_row(model: BaseAlgorithm, returns: Any, lengths: Any, loss: float) -> dict[str, float]:
+    """A row with every key of `METRIC_KEYS`; what SB3 cannot give (Q values) is NaN."""
+    epsilon = getattr(model, "exploration_rate", NAN)
+    return metrics_row(model.num_timesteps, returns, lengths, (loss, NAN, NAN, NAN), epsilon)
 
 
 class CurriculumCallback(BaseCallback):
@@ -171,7 +157,7 @@ class CurriculumCallback(BaseCallback):
             returns = [r for r, _ in self._episodes]
             lengths = [n for _, n in self._episodes]
         self._episodes = []
-        return metrics_row(self.model, returns, lengths, self._losses.take())
+        return sb3_row(self.model, returns, lengths, self._losses.take())
 
     def report(self, row: dict[str, float]) -> None:
         """Hand ``row`` to ``report`` of each training env (an env without one: an error)."""
@@ -202,7 +188,5 @@ class RunnerCallback(BaseCallback):
         self.losses.poll(self.model)
         if self.eval_envs and self.model.num_timesteps % self.eval_every == 0:
             returns, lengths = run_episodes(self.policy, self.eval_envs, episodes=1)
-            self.rows.append(
-                metrics_row(self.model, returns.ravel(), lengths.ravel(), self.losses.take())
-            )
+            self.rows.append(sb3_row(self.model, returns, lengths, self.losses.take()))
         return True

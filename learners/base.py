@@ -6,11 +6,12 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
 import torch
+from pydantic import BaseModel
 
 from . import serial
 from .evaluate import Policy, run_episodes
@@ -128,35 +129,59 @@ class TrainJob:
         )
 
 
-class Learner(ABC):
+#: A learner's config class: a frozen pydantic model with a ``seed`` field.
+ConfigT = TypeVar("ConfigT", bound=BaseModel)
+
+
+class Learner(ABC, Generic[ConfigT]):
     """An RL agent whose state (weights, memory, exploration) persists across `train` calls.
 
     Environments are gymnasium envs with a Box observation space and a Discrete action
     space; the learner never builds or seeds them: it is handed them, already seeded.
+    Each learner class names its config class, `Config` (``Learner[ConfigT]`` types
+    ``config``); its ``--learner-option`` pairs are that class's fields.
     """
+
+    #: The config class `make_config` builds and `for_env` takes.
+    Config: ClassVar[type[BaseModel]]
+    config: ConfigT
 
     @classmethod
     @abstractmethod
-    def for_env(cls, env: gym.Env, config: Any = None) -> Learner:
-        """A learner sized for ``env``'s observation and action spaces."""
+    def for_env(cls, env: gym.Env, config: ConfigT | None = None) -> Learner[ConfigT]:
+        """A learner sized for ``env``'s observation and action spaces (``config``: None
+        for the defaults of `Config`)."""
 
     @classmethod
-    def make_config(cls, defaults: Any, options: Mapping[str, Any], seed: int) -> Any:
-        """The config `for_env` takes, from the run's: ``defaults`` (its `DQNConfig`, the
-        paper's settings with the preset's overrides), ``options`` (its
-        ``--learner-option`` pairs) and the learner's ``seed``.
+    def config_values(cls, defaults: BaseModel) -> dict[str, Any]:
+        """The values `Config` takes from the run's learner settings ``defaults`` (the
+        runner's `DQNConfig`: the paper's settings with the preset's overrides).
 
-        A bad option raises (pydantic's ValidationError, or ValueError). The default
-        suits learners configured by a `DQNConfig`: options are its fields, on top of
-        ``defaults``; a learner configured otherwise overrides this.
+        The default suits a learner configured by that very class: all of them. A
+        learner configured otherwise overrides this to map the ones it has a use for.
+        """
+        if not isinstance(defaults, cls.Config):
+            raise TypeError(
+                f"{cls.__name__} is configured by {cls.Config.__name__}, not by "
+                f"{type(defaults).__name__}: override config_values to map it"
+            )
+        return defaults.model_dump()
+
+    @classmethod
+    def make_config(cls, defaults: BaseModel, options: Mapping[str, Any], seed: int) -> ConfigT:
+        """The `Config` that `for_env` takes, from the run's: ``defaults`` (through
+        `config_values`), ``options`` (its ``--learner-option`` pairs, fields of `Config`,
+        on top) and the learner's ``seed``.
+
+        A bad option raises (pydantic's ValidationError, or ValueError for a key the run
+        sets itself).
         """
         refuse_run_keys(options)
-        if not options:
-            return defaults.model_copy(update={"seed": seed})
-        return type(defaults).model_validate({**defaults.model_dump(), **options, "seed": seed})
+        values = {**cls.config_values(defaults), **options, "seed": seed}
+        return cast(ConfigT, cls.Config.model_validate(values))
 
     @classmethod
-    def for_envs(cls, env: gym.Env, configs: Sequence[Any]) -> list[Learner]:
+    def for_envs(cls, env: gym.Env, configs: Sequence[ConfigT | None]) -> list[Learner[ConfigT]]:
         """One learner per config, built so that `train_together` can step them together.
 
         The default builds independent learners; a learner class that batches its

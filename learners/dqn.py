@@ -72,7 +72,7 @@ class QNetwork(nn.Module):
         return self.net(x)
 
 
-class DoubleDQN(Learner):
+class DoubleDQN(Learner[DQNConfig]):
     """Double DQN for Box observations and Discrete actions."""
 
     Config = DQNConfig

@@ -316,7 +316,7 @@ class DQNBatch:
         return evaluation_row(policy, eval_envs, self.steps[row], stats, self.epsilon[row])
 
 
-class FastDQN(Learner):
+class FastDQN(Learner[DQNConfig]):
     """One run of a `DQNBatch`: Double DQN as `DoubleDQN`, computed without autograd."""
 
     Config = DQNConfig

@@ -29,14 +29,15 @@ import random
 from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
 import torch
+from pydantic import BaseModel
 
 from .base import EpisodeHook, Learner, TrainLog
-from .sb3_config import SB3DQNConfig, SB3PPOConfig, build_config, require_sb3
+from .sb3_config import SB3DQNConfig, SB3PPOConfig, require_sb3
 
 
 class _Slot(gym.Env):
@@ -81,7 +82,10 @@ def _seeded_states(seed: int) -> tuple[Any, Any, torch.Tensor]:
     return py, np_state, torch_state
 
 
-class SB3Learner(Learner):
+SB3ConfigT = TypeVar("SB3ConfigT", SB3DQNConfig, SB3PPOConfig)
+
+
+class SB3Learner(Learner[SB3ConfigT]):
     """An SB3 algorithm behind the `Learner` contract (see the module docstring)."""
 
     name: ClassVar[str]
@@ -90,7 +94,9 @@ class SB3Learner(Learner):
     pickled_files = True
     Config: ClassVar[type[SB3DQNConfig] | type[SB3PPOConfig]]
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: Any) -> None:
+    def __init__(
+        self, observation_space: gym.Space, action_space: gym.Space, config: SB3ConfigT
+    ) -> None:
         require_sb3()
         from stable_baselines3.common.logger import Logger
         from stable_baselines3.common.vec_env import DummyVecEnv
@@ -129,13 +135,19 @@ class SB3Learner(Learner):
 
     # -- the contract --------------------------------------------------------------------
     @classmethod
-    def make_config(cls, defaults: Any, options: Mapping[str, Any], seed: int) -> Any:
-        require_sb3()
-        return build_config(cls.Config, defaults, options, seed)
+    def config_values(cls, defaults: BaseModel) -> dict[str, Any]:
+        """The run's `DQNConfig` under SB3's names (`SB3DQNConfig.from_dqn`)."""
+        return cls.Config.from_dqn(defaults)
 
     @classmethod
-    def for_env(cls, env: gym.Env, config: Any = None) -> SB3Learner:
-        return cls(env.observation_space, env.action_space, config or cls.Config())
+    def make_config(cls, defaults: BaseModel, options: Mapping[str, Any], seed: int) -> SB3ConfigT:
+        require_sb3()  # a missing extra fails when the run is configured, not later
+        return super().make_config(defaults, options, seed)
+
+    @classmethod
+    def for_env(cls, env: gym.Env, config: SB3ConfigT | None = None) -> SB3Learner[SB3ConfigT]:
+        config = config or cast(SB3ConfigT, cls.Config())
+        return cls(env.observation_space, env.action_space, config)
 
     @property
     def step(self) -> int:
@@ -243,7 +255,7 @@ class SB3Learner(Learner):
             model._last_obs = None  # no running episode saved: the next train starts one
 
 
-class SB3DQN(SB3Learner):
+class SB3DQN(SB3Learner[SB3DQNConfig]):
     """``sb3-dqn``: Stable-Baselines3 DQN with `SB3DQNConfig` (near the paper's DQN)."""
 
     name = "sb3-dqn"
@@ -291,7 +303,7 @@ class SB3DQN(SB3Learner):
         self.model.load_replay_buffer(io.BytesIO(data))
 
 
-class SB3PPO(SB3Learner):
+class SB3PPO(SB3Learner[SB3PPOConfig]):
     """``sb3-ppo``: Stable-Baselines3 PPO with `SB3PPOConfig` (SB3 defaults, 16x16)."""
 
     name = "sb3-ppo"

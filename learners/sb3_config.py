@@ -9,12 +9,9 @@ linear over one ``learn`` call, which the runner makes many of).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-
-from .base import refuse_run_keys
 
 #: Shown when Stable-Baselines3 is missing.
 EXTRA_HINT = (
@@ -114,13 +111,3 @@ class SB3PPOConfig(BaseModel):
     def from_dqn(cls, dqn: Any) -> dict[str, Any]:
         """Only the evaluation period carries over from the run's `DQNConfig`."""
         return {"eval_every": dqn.eval_every}
-
-
-def build_config(
-    config_cls: type[BaseModel], dqn: Any, options: Mapping[str, Any], seed: int
-) -> Any:
-    """``config_cls`` from the run's `DQNConfig`, its ``--learner-option`` pairs and the seed
-    (a bad option raises pydantic's ValidationError naming it)."""
-    refuse_run_keys(options)
-    values = {**config_cls.from_dqn(dqn), **options, "seed": seed}  # type: ignore[attr-defined]
-    return config_cls.model_validate(values)

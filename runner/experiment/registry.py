@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import gymnasium as gym
+from pydantic import BaseModel
 
 from acl_llm.envs import Registry
 from acl_llm.learners import Learner
@@ -13,9 +12,10 @@ from acl_llm.runner.experiment.config import RunConfig
 LEARNERS: Registry[type[Learner]] = Registry("learner", "acl_llm.learners")
 
 
-def learner_config(config: RunConfig, seed: int | None = None) -> Any:
-    """The configured learner's own config: the run's ``dqn`` settings and
-    ``learner_options`` through `Learner.make_config` (seeded from the run's seed)."""
+def learner_config(config: RunConfig, seed: int | None = None) -> BaseModel:
+    """The configured learner's own config, of its class's `Learner.Config`: the run's
+    ``dqn`` settings (mapped by `Learner.config_values`) and ``learner_options`` through
+    `Learner.make_config`, seeded from the run's seed."""
     cls = LEARNERS.get(config.learner)
     seed = config.seeds()["learner"] if seed is None else seed
     return cls.make_config(config.dqn, config.learner_options, seed)

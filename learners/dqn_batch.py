@@ -1,0 +1,312 @@
+"""K Double DQN runs stacked in flat arrays, stepped in lock-step: `FastDQN`'s engine.
+
+The algorithm is `DoubleDQN`'s (learners/dqn.py) step for step: epsilon-greedy with
+multiplicative decay, one update per environment step after ``learning_starts`` on a
+uniform batch, Double-DQN target (online network picks, target network scores), MSE or
+Huber loss, gradient-norm clipping, Adam, a target copy every ``target_update_every``
+steps. For the same seed it starts from the same initial weights and makes the same
+exploration draws (batch indices come from the same generator, drawn another way).
+What differs is how the arithmetic runs: the K networks of a `DQNBatch` are rows of
+flat arrays (learners/flat_mlp.py), their K environments step in one Python loop, and
+each update is one batched pass for all of them, without autograd, so per-operation
+overhead is paid once per step of all K runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from . import flat_mlp
+from .base import EpisodeHook, TrainLog, evaluation_row
+from .batch_replay import BatchReplay
+from .dqn import DQNConfig, QNetwork
+
+F32 = np.float32
+
+
+@dataclass
+class _Job:
+    """A `train` call of run ``row`` in progress."""
+
+    row: int
+    env: gym.Env
+    steps: int
+    eval_envs: Sequence[gym.Env]
+    hook: EpisodeHook | None
+    log: TrainLog = field(default_factory=TrainLog)
+
+
+class DQNBatch:
+    """The whole state of K Double DQN runs, stacked: row ``k`` is run ``k``.
+
+    All runs share one config except for ``seed``; each has its own generator, memory
+    row, exploration rate, step counter, Adam counters, environment and episode.
+    """
+
+    def __init__(self, obs_dim: int, n_actions: int, configs: Sequence[DQNConfig]) -> None:
+        if not configs:
+            raise ValueError("a DQNBatch needs at least one config")
+        shared = {k: v for k, v in configs[0].model_dump().items() if k != "seed"}
+        for c in configs[1:]:
+            other = {k: v for k, v in c.model_dump().items() if k != "seed"}
+            if other != shared:
+                diff = sorted(k for k in shared if shared[k] != other[k])
+                raise ValueError(f"batched runs must share their config except seed: {diff}")
+        self.configs = list(configs)
+        self.config = cfg = configs[0]
+        self.k, self.obs_dim, self.n_actions = len(configs), obs_dim, n_actions
+        self.mlp = flat_mlp.StackedMLP((obs_dim, *cfg.hidden, n_actions))
+        self.rngs: list[np.random.Generator] = []
+        rows = []
+        for c in configs:  # the same generators and initial weights as DoubleDQN
+            seeds = np.random.SeedSequence(c.seed).generate_state(2)
+            self.rngs.append(np.random.default_rng(int(seeds[0])))
+            net = QNetwork(obs_dim, n_actions, cfg.hidden)
+            net.reset_parameters(torch.Generator().manual_seed(int(seeds[1])))
+            rows.append(flat_mlp.from_module(net, self.mlp))
+        self.params = np.stack(rows)
+        self.target = self.params.copy()
+        self._views, self._target_views = self.mlp.views(self.params), self.mlp.views(self.target)
+        self.adam = flat_mlp.Adam.zeros(self.k, self.mlp.n_params, cfg.lr)
+        self.memory = BatchReplay(self.k, cfg.buffer_size, obs_dim)
+        self.epsilon = np.full(self.k, cfg.eps_start)
+        self.steps = np.zeros(self.k, dtype=np.int64)
+        self.envs: list[gym.Env | None] = [None] * self.k
+        self.obs_aug = np.ones((self.k, obs_dim + 1), dtype=F32)  # current obs, then a 1
+        self.obs = self.obs_aug[:, :obs_dim]
+        self.ep_return = np.zeros(self.k)
+        self.ep_length = np.zeros(self.k, dtype=np.int64)
+        self._all = np.arange(self.k)
+        # After loading a full checkpoint: the running episode to carry on, per row.
+        self.saved_episodes: dict[int, dict[str, Any]] = {}
+        self._index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # Training statistics since the last metrics row: updates, sum of losses,
+        # sum of batch-mean Q, max Q, min Q.
+        self.n_updates = np.zeros(self.k, dtype=np.int64)
+        self.loss_sum = np.zeros(self.k)
+        self.q_sum = np.zeros(self.k)
+        self.q_max = np.full(self.k, -np.inf)
+        self.q_min = np.full(self.k, np.inf)
+
+    def _sel(self, rows: np.ndarray) -> np.ndarray | slice:
+        """``rows`` as an index: a plain slice (views, no copies) when it is every row."""
+        if rows.size == self.k and (rows == self._all).all():
+            return slice(None)
+        return rows
+
+    def _net(
+        self, sel: np.ndarray | slice, target: bool = False
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Parameters of the rows ``sel`` (online or target) and their layer views."""
+        flat = self.target if target else self.params
+        if isinstance(sel, slice):
+            return flat, self._target_views if target else self._views
+        sub = flat[sel]
+        return sub, self.mlp.views(sub)
+
+    def _flat_index(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Offsets of each sample's first Q value in ``(n, B, A)`` and ``(n, 2B, A)``."""
+        if n not in self._index:
+            b, a = self.config.batch_size, self.n_actions
+            rows = np.arange(n)[:, None]
+            self._index[n] = ((rows * b + np.arange(b)) * a, (rows * 2 * b + np.arange(b)) * a)
+        return self._index[n]
+
+    def act(self, row: int, obs: np.ndarray) -> np.ndarray:
+        """Greedy actions of run ``row`` for ``obs`` ``(B, obs_dim)``."""
+        x = self.mlp.augment(np.asarray(obs, dtype=F32))
+        q, _ = self.mlp.forward(self.mlp.views(self.params[row]), x)
+        return q.argmax(axis=1)
+
+    # -- training ------------------------------------------------------------------------
+    def train(self, jobs: Sequence[_Job]) -> None:
+        """Advance every job's run by its steps, all runs together, one step at a time."""
+        if len({j.row for j in jobs}) != len(jobs):
+            raise ValueError("one train job per run at a time")
+        for j in jobs:
+            if j.row in self.saved_episodes:
+                self._continue_episode(j.row, j.env)
+            elif j.env is not self.envs[j.row]:
+                self._start_episode(j.row, j.env)
+        left = np.array([j.steps for j in jobs], dtype=np.int64)
+        active = np.flatnonzero(left > 0)
+        while active.size:
+            group = [jobs[i] for i in active]
+            rows = np.array([j.row for j in group])
+            sel = self._sel(rows)
+            for _ in range(int(left[active].min())):
+                self._step(group, rows, sel)
+            left[active] -= left[active].min()
+            active = active[left[active] > 0]
+        for j in jobs:
+            j.log.steps = j.steps
+
+    def _start_episode(self, row: int, env: gym.Env) -> None:
+        self.envs[row] = env
+        obs, _ = env.reset()
+        self.obs[row] = obs
+        self.ep_return[row], self.ep_length[row] = 0.0, 0
+
+    def _continue_episode(self, row: int, env: gym.Env) -> None:
+        """After a full load: the saved episode goes on on ``env``, rebuilt in its state."""
+        saved = self.saved_episodes.pop(row)
+        self.envs[row] = env
+        self.obs[row] = saved["obs"]
+        self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
+        (
+            self.n_updates[row],
+            self.loss_sum[row],
+            self.q_sum[row],
+            self.q_max[row],
+            self.q_min[row],
+        ) = saved["stats"]
+
+    def end_episode(self, row: int) -> None:
+        """Run ``row``'s next train starts a fresh episode; its statistics carry on."""
+        saved = self.saved_episodes.pop(row, None)
+        if saved is not None:
+            (
+                self.n_updates[row],
+                self.loss_sum[row],
+                self.q_sum[row],
+                self.q_max[row],
+                self.q_min[row],
+            ) = saved["stats"]
+        self.envs[row] = None
+
+    def episode_state(self, row: int) -> dict[str, Any] | None:
+        """Run ``row``'s running episode and training statistics, or None before any."""
+        if self.envs[row] is None:
+            return self.saved_episodes.get(row)
+        stats = (
+            int(self.n_updates[row]),
+            float(self.loss_sum[row]),
+            float(self.q_sum[row]),
+            float(self.q_max[row]),
+            float(self.q_min[row]),
+        )
+        return {
+            "obs": self.obs[row].copy(),
+            "return": float(self.ep_return[row]),
+            "length": int(self.ep_length[row]),
+            "stats": stats,
+        }
+
+    def _step(self, jobs: list[_Job], rows: np.ndarray, sel: np.ndarray | slice) -> None:
+        """One environment step (and update) of the runs ``rows`` (``sel`` indexes them)."""
+        cfg = self.config
+        x = self.obs_aug[sel]
+        q, _ = self.mlp.forward(self._net(sel)[1], x[:, None, :])
+        actions = q[:, 0].argmax(axis=1)
+        epsilon = self.epsilon[sel]
+        for i, k in enumerate(rows.tolist()):
+            rng = self.rngs[k]
+            if rng.random() < epsilon[i]:
+                actions[i] = rng.integers(self.n_actions)
+        results = [
+            self.envs[k].step(a)  # type: ignore[union-attr]
+            for k, a in zip(rows.tolist(), actions.tolist(), strict=True)
+        ]
+        next_obs = np.array([r[0] for r in results], dtype=F32)
+        reward = np.array([r[1] for r in results], dtype=np.float64)
+        term = np.array([r[2] for r in results], dtype=bool)
+        done = [r[2] or r[3] for r in results]
+        self.memory.add(rows, x, actions, reward, next_obs, term)
+        self.ep_return[sel] += reward
+        self.ep_length[sel] += 1
+        self.obs[sel] = next_obs
+        self.steps[sel] += 1
+        steps = self.steps[rows]
+        learn = (steps > cfg.learning_starts) & (self.memory.size[rows] >= cfg.batch_size)
+        if learn.all():
+            self._update(rows, sel)
+        elif learn.any():
+            self._update(rows[learn], rows[learn])
+        copy = steps % cfg.target_update_every == 0
+        if copy.any():
+            self.target[rows[copy]] = self.params[rows[copy]]
+        self.epsilon[sel] = np.maximum(cfg.eps_min, epsilon * cfg.eps_decay)
+        if any(done):
+            for i in np.flatnonzero(done):
+                job, k = jobs[i], int(rows[i])
+                ret, length = float(self.ep_return[k]), int(self.ep_length[k])
+                job.log.episodes.append((ret, length))
+                switch = job.hook(ret, length) if job.hook is not None else None
+                self._start_episode(k, switch if switch is not None else self.envs[k])
+        due = steps % cfg.eval_every == 0
+        if due.any():
+            for i in np.flatnonzero(due):
+                if jobs[i].eval_envs:
+                    jobs[i].log.rows.append(self._evaluate(int(rows[i]), jobs[i].eval_envs))
+
+    def _update(self, rows: np.ndarray, sel: np.ndarray | slice) -> None:
+        """One gradient step of the runs ``rows`` on a batch from each one's memory."""
+        b = self.config.batch_size
+        # Uniform indices floor(u * size), u drawn from each run's own generator (this
+        # is cheaper than Generator.integers, which DoubleDQN calls).
+        u = np.empty((len(rows), b))
+        for i, k in enumerate(rows.tolist()):
+            self.rngs[k].random(out=u[i])
+        idx = (u * self.memory.size[rows, None]).astype(np.int64)
+        self._learn(rows, sel, *self.memory.sample(rows, idx))
+
+    def _learn(
+        self,
+        rows: np.ndarray,
+        sel: np.ndarray | slice,
+        pair: np.ndarray,
+        a: np.ndarray,
+        r: np.ndarray,
+        d: np.ndarray,
+    ) -> None:
+        """The gradient step on given batches: ``pair`` ``(n, 2B, obs_dim + 1)`` holds the
+        B observations (with their bias column) and then the B next observations."""
+        cfg, b = self.config, self.config.batch_size
+        params, views = self._net(sel)
+        q_both, inputs = self.mlp.forward(views, pair)
+        best = q_both[:, b:].argmax(axis=2)
+        q_target, _ = self.mlp.forward(self._net(sel, target=True)[1], pair[:, b:])
+        base, base_both = self._flat_index(len(rows))
+        next_q = np.take(q_target, base + best)
+        y = r + F32(cfg.gamma) * (F32(1.0) - d) * next_q
+        qa = np.take(q_both, base_both + a)
+        diff = qa - y
+        if cfg.loss == "mse":
+            loss = (diff * diff).mean(axis=1)
+            g = diff * F32(2.0 / b)
+        else:  # smooth L1 with beta 1, as torch's smooth_l1_loss
+            ad = np.abs(diff)
+            loss = np.where(ad < 1, F32(0.5) * diff * diff, ad - F32(0.5)).mean(axis=1)
+            g = np.clip(diff, F32(-1.0), F32(1.0)) * F32(1.0 / b)
+        grad_q = np.zeros((len(rows), b, self.n_actions), dtype=F32)
+        np.put(grad_q, base + a, g)
+        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q)
+        if cfg.max_grad_norm is not None:
+            flat_mlp.clip_grad_norm(grad, cfg.max_grad_norm)
+        self.adam.step(sel, params, grad)
+        if not isinstance(sel, slice):
+            self.params[sel] = params
+        self.n_updates[sel] += 1
+        self.loss_sum[sel] += loss
+        self.q_sum[sel] += qa.mean(axis=1)
+        self.q_max[sel] = np.maximum(self.q_max[sel], qa.max(axis=1))
+        self.q_min[sel] = np.minimum(self.q_min[sel], qa.min(axis=1))
+
+    def _evaluate(self, row: int, eval_envs: Sequence[gym.Env]) -> dict[str, float]:
+        n = self.n_updates[row]
+        stats = (
+            (self.loss_sum[row] / n, self.q_sum[row] / n, self.q_max[row], self.q_min[row])
+            if n
+            else (np.nan,) * 4
+        )
+        self.n_updates[row], self.loss_sum[row], self.q_sum[row] = 0, 0.0, 0.0
+        self.q_max[row], self.q_min[row] = -np.inf, np.inf
+        policy = partial(self.act, row)
+        return evaluation_row(policy, eval_envs, self.steps[row], stats, self.epsilon[row])

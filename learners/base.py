@@ -35,6 +35,12 @@ class TrainLog:
     episodes: list[tuple[float, int]] = field(default_factory=list)
     steps: int = 0
 
+    def extend(self, later: TrainLog) -> None:
+        """Append the log of a later call (its rows, episodes and steps) to this one."""
+        self.rows.extend(later.rows)
+        self.episodes.extend(later.episodes)
+        self.steps += later.steps
+
 
 #: Keys of a metrics row: the learner's global step, the greedy evaluation (return and
 #: episode length over the evaluation episodes), and the training statistics since the

@@ -15,7 +15,6 @@ overhead is paid once per step of all K runs.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
@@ -24,23 +23,11 @@ import numpy as np
 import torch
 
 from . import flat_mlp
-from .base import EpisodeHook, TrainLog, evaluation_row
+from .base import TrainJob, TrainLog, evaluation_row
 from .batch_replay import BatchReplay
 from .dqn import DQNConfig, QNetwork
 
 F32 = np.float32
-
-
-@dataclass
-class _Job:
-    """A `train` call of run ``row`` in progress."""
-
-    row: int
-    env: gym.Env
-    steps: int
-    eval_envs: Sequence[gym.Env]
-    hook: EpisodeHook | None
-    log: TrainLog = field(default_factory=TrainLog)
 
 
 class DQNBatch:
@@ -126,27 +113,28 @@ class DQNBatch:
         return q.argmax(axis=1)
 
     # -- training ------------------------------------------------------------------------
-    def train(self, jobs: Sequence[_Job]) -> None:
-        """Advance every job's run by its steps, all runs together, one step at a time."""
-        if len({j.row for j in jobs}) != len(jobs):
+    def train(self, jobs: Sequence[TrainJob], rows: Sequence[int]) -> list[TrainLog]:
+        """Advance run ``rows[i]`` by ``jobs[i]`` (its steps on its env, its evaluations
+        and episode hook), all runs together, one step at a time; each job's log."""
+        if len(set(rows)) != len(jobs):
             raise ValueError("one train job per run at a time")
-        for j in jobs:
-            if j.row in self.saved_episodes:
-                self._continue_episode(j.row, j.env)
-            elif j.env is not self.envs[j.row]:
-                self._start_episode(j.row, j.env)
+        for j, k in zip(jobs, rows, strict=True):
+            if k in self.saved_episodes:
+                self._continue_episode(k, j.env)
+            elif j.env is not self.envs[k]:
+                self._start_episode(k, j.env)
+        logs = [TrainLog(steps=j.steps) for j in jobs]
+        index = np.array(rows, dtype=np.int64)
         left = np.array([j.steps for j in jobs], dtype=np.int64)
         active = np.flatnonzero(left > 0)
         while active.size:
-            group = [jobs[i] for i in active]
-            rows = np.array([j.row for j in group])
-            sel = self._sel(rows)
+            group, group_logs = [jobs[i] for i in active], [logs[i] for i in active]
+            sel = self._sel(index[active])
             for _ in range(int(left[active].min())):
-                self._step(group, rows, sel)
+                self._step(group, group_logs, index[active], sel)
             left[active] -= left[active].min()
             active = active[left[active] > 0]
-        for j in jobs:
-            j.log.steps = j.steps
+        return logs
 
     def _start_episode(self, row: int, env: gym.Env) -> None:
         self.envs[row] = env
@@ -199,8 +187,15 @@ class DQNBatch:
             "stats": stats,
         }
 
-    def _step(self, jobs: list[_Job], rows: np.ndarray, sel: np.ndarray | slice) -> None:
-        """One environment step (and update) of the runs ``rows`` (``sel`` indexes them)."""
+    def _step(
+        self,
+        jobs: Sequence[TrainJob],
+        logs: Sequence[TrainLog],
+        rows: np.ndarray,
+        sel: np.ndarray | slice,
+    ) -> None:
+        """One environment step (and update) of the runs ``rows`` (``sel`` indexes them),
+        for ``jobs`` (and into ``logs``), one per row."""
         cfg = self.config
         x = self.obs_aug[sel]
         q, _ = self.mlp.forward(self._net(sel)[1], x[:, None, :])
@@ -235,16 +230,16 @@ class DQNBatch:
         self.epsilon[sel] = np.maximum(cfg.eps_min, epsilon * cfg.eps_decay)
         if any(done):
             for i in np.flatnonzero(done):
-                job, k = jobs[i], int(rows[i])
+                hook, k = jobs[i].on_episode_end, int(rows[i])
                 ret, length = float(self.ep_return[k]), int(self.ep_length[k])
-                job.log.episodes.append((ret, length))
-                switch = job.hook(ret, length) if job.hook is not None else None
+                logs[i].episodes.append((ret, length))
+                switch = hook(ret, length) if hook is not None else None
                 self._start_episode(k, switch if switch is not None else self.envs[k])
         due = steps % cfg.eval_every == 0
         if due.any():
             for i in np.flatnonzero(due):
                 if jobs[i].eval_envs:
-                    jobs[i].log.rows.append(self._evaluate(int(rows[i]), jobs[i].eval_envs))
+                    logs[i].rows.append(self._evaluate(int(rows[i]), jobs[i].eval_envs))
 
     def _update(self, rows: np.ndarray, sel: np.ndarray | slice) -> None:
         """One gradient step of the runs ``rows`` on a batch from each one's memory."""

@@ -10,7 +10,7 @@ numbers); a run is not bit-identical to a `DoubleDQN` run (another arithmetic).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +18,7 @@ import numpy as np
 from . import flat_mlp, serial
 from .base import EpisodeHook, Learner, TrainJob, TrainLog, box_discrete_sizes
 from .dqn import DQNConfig, QNetwork
-from .dqn_batch import DQNBatch, _Job
+from .dqn_batch import DQNBatch
 
 __all__ = ["DQNBatch", "FastDQN"]
 
@@ -46,20 +46,17 @@ class FastDQN(Learner[DQNConfig]):
     @staticmethod
     def train_together(jobs: Sequence[TrainJob]) -> list[TrainLog]:
         """Jobs of runs sharing a batch advance in lock-step; separate batches in turn."""
-        groups: dict[int, list[tuple[int, _Job]]] = {}
+        groups: dict[int, list[int]] = {}
         for n, j in enumerate(jobs):
-            learner = j.learner
-            if not isinstance(learner, FastDQN):
-                raise TypeError(f"FastDQN.train_together got a {type(learner).__name__}")
-            job = _Job(learner.row, j.env, j.steps, j.eval_envs, j.on_episode_end)
-            groups.setdefault(id(learner.batch), []).append((n, job))
-        logs: list[TrainLog | None] = [None] * len(jobs)
+            if not isinstance(j.learner, FastDQN):
+                raise TypeError(f"FastDQN.train_together got a {type(j.learner).__name__}")
+            groups.setdefault(id(j.learner.batch), []).append(n)
+        logs: dict[int, TrainLog] = {}
         for group in groups.values():
-            batch = jobs[group[0][0]].learner.batch  # type: ignore[attr-defined]
-            batch.train([job for _, job in group])
-            for n, job in group:
-                logs[n] = job.log
-        return logs  # type: ignore[return-value]
+            learners = [cast(FastDQN, jobs[n].learner) for n in group]
+            done = learners[0].batch.train([jobs[n] for n in group], [ln.row for ln in learners])
+            logs.update(zip(group, done, strict=True))
+        return [logs[n] for n in range(len(jobs))]
 
     @property
     def step(self) -> int:
@@ -86,9 +83,8 @@ class FastDQN(Learner[DQNConfig]):
         eval_envs: Sequence[gym.Env] = (),
         on_episode_end: EpisodeHook | None = None,
     ) -> TrainLog:
-        job = _Job(self.row, env, steps, eval_envs, on_episode_end)
-        self.batch.train([job])
-        return job.log
+        job = TrainJob(self, env, steps, eval_envs, on_episode_end)
+        return self.batch.train([job], [self.row])[0]
 
     def network(self) -> QNetwork:
         """The online network as a torch module (a copy)."""

@@ -19,26 +19,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 from acl_llm.learners import TrainJob, TrainLog
 from acl_llm.runner.experiment.loop import Plan, TeacherCall
 
 
-@dataclass
-class _Training:
-    """A `TrainJob` being answered in pieces."""
-
-    call: TrainJob
-    left: int
-    log: TrainLog = field(default_factory=TrainLog)
-
-
 def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> None:
     """Drive every plan to its end, in lock-step (see the module docstring)."""
     pending: dict[int, TrainJob | TeacherCall] = {}
-    training: dict[int, _Training] = {}
+    # What each run's pending `TrainJob` has got so far: done when it has all its steps.
+    trained: dict[int, TrainLog] = {}
 
     def advance(i: int, answer: Any) -> None:
         try:
@@ -56,26 +48,23 @@ def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> No
                 for i, future in futures.items():
                     advance(i, future.result())
                 continue
-            for i, request in pending.items():
-                if i not in training:
-                    assert isinstance(request, TrainJob)
-                    training[i] = _Training(request, request.steps)
-            _train_piece(training)
-            for i in [i for i, t in training.items() if t.left == 0]:
-                done = training.pop(i)
-                done.log.steps = done.call.steps
-                advance(i, done.log)
+            for i in pending:  # all of them want training now
+                trained.setdefault(i, TrainLog())
+            # in the order the runs began their jobs (the order pieces have always had)
+            jobs = {i: r for i in trained if isinstance(r := pending[i], TrainJob)}
+            _train_piece(jobs, trained)
+            for i in [i for i, job in jobs.items() if trained[i].steps == job.steps]:
+                advance(i, trained.pop(i))
 
 
-def _train_piece(training: dict[int, _Training]) -> None:
-    """Train every run for the smallest number of steps any of them still needs."""
-    n = min(t.left for t in training.values())
-    by_class: dict[type, list[_Training]] = {}
-    for t in training.values():
-        by_class.setdefault(type(t.call.learner), []).append(t)
+def _train_piece(jobs: dict[int, TrainJob], logs: dict[int, TrainLog]) -> None:
+    """Train every job's learner for the smallest number of steps any of them still
+    needs, adding what each piece gives to its log in ``logs``."""
+    n = min(job.steps - logs[i].steps for i, job in jobs.items())
+    by_class: dict[type, list[int]] = {}
+    for i, job in jobs.items():
+        by_class.setdefault(type(job.learner), []).append(i)
     for cls, group in by_class.items():
-        jobs = [replace(t.call, steps=n) for t in group]
-        for t, log in zip(group, cls.train_together(jobs), strict=True):
-            t.log.rows.extend(log.rows)
-            t.log.episodes.extend(log.episodes)
-            t.left -= n
+        pieces = [replace(jobs[i], steps=n) for i in group]
+        for i, log in zip(group, cls.train_together(pieces), strict=True):
+            logs[i].extend(log)

@@ -7,7 +7,7 @@ import pytest
 from wall_time import contents
 
 from acl_llm.runner.cli import main
-from acl_llm.runner.experiment.config import PRESETS, resolve
+from acl_llm.runner.experiment.presets import PRESETS, resolve
 
 SMOKE = ["compare", "--preset", "smoke", "--teacher", "rules", "--baseline", "random", "--quiet"]
 METRIC_KEYS = {

@@ -15,7 +15,7 @@ from acl_llm.envs import get_family
 from acl_llm.runner import cli
 from acl_llm.runner.artifacts.rundir import RunDirError
 from acl_llm.runner.cli.studyfiles import OPTIONAL_RUN_FILES
-from acl_llm.runner.experiment.config import PRESETS, resolve
+from acl_llm.runner.experiment.presets import PRESETS, resolve
 from acl_llm.runner.grid import default_env, restat
 from acl_llm.runner.grid.plan import is_done
 from acl_llm.runner.grid.stats import iqm, min_detectable_difference

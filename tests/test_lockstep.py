@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from acl_llm.learners import DoubleDQN, DQNConfig
-from acl_llm.runner.experiment.compare import ModelSpec, build_teacher, train_model, train_models
-from acl_llm.runner.experiment.config import resolve
 from acl_llm.runner.experiment.lockstep import run_together
 from acl_llm.runner.experiment.loop import CurriculumRun
-from acl_llm.teachers import Feedback, Teacher
+from acl_llm.runner.experiment.models import ModelSpec, train_model, train_models
+from acl_llm.runner.experiment.presets import resolve
+from acl_llm.teachers import Feedback, Teacher, build_teacher
 
 
 def _config(seed: int):

@@ -6,7 +6,7 @@ import pytest
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
-from acl_llm.runner.experiment.config import PRESETS
+from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
 from acl_llm.teachers import TEACHERS
 

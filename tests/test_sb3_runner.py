@@ -9,7 +9,7 @@ import pytest
 from wall_time import contents
 
 from acl_llm.runner.cli import main
-from acl_llm.runner.experiment.config import resolve
+from acl_llm.runner.experiment.presets import resolve
 
 pytest.importorskip("stable_baselines3")
 

@@ -13,7 +13,8 @@ from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.guards import say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.runner.experiment.compare import compare
-from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config, resolve
+from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
+from acl_llm.runner.experiment.presets import resolve
 from acl_llm.teachers import TEACHERS
 
 #: Kept as an attribute of this module so tests can stand in for Ctrl-C.

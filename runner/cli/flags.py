@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from acl_llm.envs import FAMILIES, Registry
-from acl_llm.runner.experiment.config import PRESETS, RunConfig, UsageError
+from acl_llm.runner.experiment.config import RunConfig, UsageError
+from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
 
 #: `RunConfig` fields that are flags of every run command (``--steps-per-env`` ...),

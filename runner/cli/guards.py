@@ -9,8 +9,8 @@ from typing import Any
 from acl_llm.runner.artifacts.report import MODELS
 from acl_llm.runner.artifacts.rundir import RunDirError
 from acl_llm.runner.cli.errors import resume_command
-from acl_llm.runner.experiment.compare import DONE
 from acl_llm.runner.experiment.config import UsageError
+from acl_llm.runner.experiment.models import DONE
 from acl_llm.runner.grid import aggregate
 
 

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from acl_llm.envs import FAMILIES
-from acl_llm.runner.experiment.config import PRESETS
+from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
 from acl_llm.teachers import TEACHERS
 

@@ -23,7 +23,8 @@ from acl_llm.runner import local_llm
 from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
-from acl_llm.runner.experiment.compare import build_teacher, check_teacher, uses_local_model
+from acl_llm.runner.experiment.compare import check_teacher, uses_local_model
+from acl_llm.teachers import build_teacher
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.probe_suite import (
     DECISIONS,

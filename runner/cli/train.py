@@ -13,9 +13,12 @@ from acl_llm.runner.artifacts import lock, report, rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.compare import run_config
 from acl_llm.runner.cli.guards import params_file, refuse_unfinished
-from acl_llm.runner.experiment.compare import ModelSpec, build_teacher, evaluate_model, train_model
-from acl_llm.runner.experiment.config import UsageError, resolve
+from acl_llm.runner.experiment.compare import evaluate_model
+from acl_llm.runner.experiment.config import UsageError
+from acl_llm.runner.experiment.models import ModelSpec, train_model
+from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.experiment.registry import make_learner
+from acl_llm.teachers import build_teacher
 
 #: ``runner train`` flags kept from when LunarLander was the only family.
 LUNAR_FLAGS = ("gravity", "wind_power", "turbulence_power")

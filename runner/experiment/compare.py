@@ -3,44 +3,22 @@
 from __future__ import annotations
 
 import logging
-import shutil
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
 from acl_llm.runner import local_llm
 from acl_llm.runner.artifacts import lock, report, rundir, teacher_warnings, tensorboard
-from acl_llm.runner.experiment import checkpoint, progress
 from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
-from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set, validation_set
-from acl_llm.runner.experiment.loop import CurriculumRun
-from acl_llm.runner.experiment.registry import make_learner, make_learners
+from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set
+from acl_llm.runner.experiment.models import ModelSpec, train_models
 from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
-#: Written last when a model has finished training: its presence means "done".
-DONE = "done.json"
-
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class ModelSpec:
-    """What one model of a comparison is trained with."""
-
-    name: str
-    label: str
-    teacher: Teacher
-    n_envs: int
-    total_steps: int
-    #: Evaluate on the fixed validation set (always so for episode teachers).
-    validation: bool = False
 
 
 def check_teacher(family: EnvFamily, name: str, options: dict[str, Any]) -> None:
@@ -62,176 +40,6 @@ def random_order_options(config: RunConfig, curriculum: list[dict[str, Any]]) ->
         "stages": [Stage.model_validate(c) for c in curriculum if c["steps"] > 0],
         "steps_per_env": config.steps_per_env if config.baseline_budget == "fixed" else None,
     }
-
-
-@dataclass
-class TrainedModel:
-    """A finished model: its learner and what the summary needs of its run."""
-
-    learner: Learner
-    curriculum: list[dict[str, Any]]
-    decisions: int
-    teacher_summary: dict[str, Any]
-
-
-def _new_learner(config: RunConfig, family: EnvFamily) -> Learner:
-    probe = family.make(family.default(), 0)
-    learner = make_learner(config, probe)
-    probe.close()
-    return learner
-
-
-def train_model(
-    config: RunConfig,
-    family: EnvFamily,
-    spec: ModelSpec,
-    out: Path,
-    *,
-    quiet: bool = False,
-    resume: bool = False,
-    stop_requested: Callable[[], bool] | None = None,
-) -> TrainedModel:
-    """Train one model with its teacher; write curriculum.json, metrics.jsonl, model.pt.
-
-    With ``resume``, a finished model is loaded instead of trained, and an unfinished
-    one continues from its last checkpoint (``out/checkpoint/``), if it has one.
-    """
-    return train_models(
-        [config], family, [spec], [out], quiet=quiet, resume=resume, stop_requested=stop_requested
-    )[0]
-
-
-def train_models(
-    configs: Sequence[RunConfig],
-    family: EnvFamily,
-    specs: Sequence[ModelSpec],
-    outs: Sequence[Path],
-    *,
-    quiet: bool = False,
-    resume: bool = False,
-    stop_requested: Callable[[], bool] | None = None,
-) -> list[TrainedModel]:
-    """`train_model` for K runs at once, advanced together (runner/lockstep.py).
-
-    The learners are built together (`Learner.for_envs`: `FastDQN` batches their
-    networks); each run ends as it would alone and writes its own ``outs`` entry.
-    """
-    results: list[TrainedModel | None] = [None] * len(configs)
-    todo = []
-    for i, (config, out) in enumerate(zip(configs, outs, strict=True)):
-        if resume and (out / DONE).exists():
-            learner = _new_learner(config, family)
-            learner.load(out / "model.pt")
-            done = rundir.read_json(out / DONE)
-            results[i] = TrainedModel(
-                learner,
-                rundir.read_json(out / "curriculum.json"),
-                done["decisions"],
-                done["teacher_summary"],
-            )
-        else:
-            todo.append(i)
-    if todo:
-        probe = family.make(family.default(), 0)
-        learners = make_learners([configs[i] for i in todo], probe)
-        probe.close()
-        runs = [
-            _new_run(configs[i], family, specs[i], outs[i], learner, resume, stop_requested)
-            for i, learner in zip(todo, learners, strict=True)
-        ]
-        label = specs[todo[0]].label if len({specs[i].label for i in todo}) == 1 else "runs"
-        desc = f"{specs[todo[0]].name} ({label})" + (f" x {len(todo)}" if len(todo) > 1 else "")
-        waits = progress.train_watched(
-            runs,
-            [specs[i] for i in todo],
-            [outs[i] for i in todo],
-            [configs[i].model_dump(mode="json") for i in todo],
-            desc=desc,
-            quiet=quiet,
-            resume=resume,
-            total=sum(specs[i].total_steps for i in todo),
-        )
-        for i, run, wait in zip(todo, runs, waits, strict=True):
-            results[i] = _finish_run(specs[i], run, outs[i], {"teacher_wait_s": round(wait, 3)})
-    return results  # type: ignore[return-value]
-
-
-def _new_run(
-    config: RunConfig,
-    family: EnvFamily,
-    spec: ModelSpec,
-    out: Path,
-    learner: Learner,
-    resume: bool,
-    stop_requested: Callable[[], bool] | None,
-) -> CurriculumRun:
-    """One model's run: checkpoints wired, restored from the last one with ``resume``;
-    its metrics.jsonl holds the rows so far."""
-    out.mkdir(parents=True, exist_ok=True)
-    validation, validation_seed = [], 0
-    if spec.validation or spec.teacher.decides == "episode":
-        validation, validation_seed = validation_set(family, config.eval_episodes, config.test_seed)
-    spec.teacher.run_dir = out
-    run = CurriculumRun(
-        family=family,
-        learner=learner,
-        teacher=spec.teacher,
-        env_rng=np.random.default_rng(config.seeds()["envs"]),
-        steps_per_env=config.steps_per_env,
-        n_envs=spec.n_envs,
-        total_steps=spec.total_steps,
-        eval_episodes=config.eval_episodes,
-        eval_every=config.dqn.eval_every,
-        validation_set=validation,
-        validation_seed=validation_seed,
-        checkpoint_every=config.checkpoint_every,
-        stop_requested=stop_requested,
-    )
-    folder = out / "checkpoint"
-
-    def save_checkpoint(r: CurriculumRun) -> None:
-        checkpoint.save(
-            folder,
-            r.learner.step,
-            r.state_dict(),
-            lambda path: r.learner.save(path, include_memory=True),
-            out.parent if out.name in report.MODELS else None,
-        )
-
-    run.on_checkpoint = save_checkpoint
-    metrics = out / "metrics.jsonl"
-    metrics.write_text("")
-    latest = checkpoint.latest(folder) if resume else None
-    if latest is not None:
-        learner.load(latest / "learner.pt")
-        run.load_state_dict(checkpoint.load_run_state(latest))
-        log.info("%s: resuming from %s at step %d", spec.name, latest.name, learner.step)
-        rundir.append_jsonl(metrics, run.rows)
-    return run
-
-
-def _finish_run(
-    spec: ModelSpec, run: CurriculumRun, out: Path, figures: dict[str, Any]
-) -> TrainedModel:
-    """Write a trained model's files, done.json last; drop its checkpoints. ``figures``
-    (the teacher wait) join the teacher's own in the summary."""
-    rundir.write_json(out / "curriculum.json", [s.to_json() for s in run.curriculum])
-    try:
-        rundir.write_json(out / "teacher_state.json", spec.teacher.state_dict())
-    except TypeError as exc:  # a teacher whose state is not JSON: the run stands without it
-        log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
-    run.learner.save(out / "model.pt")
-    result = TrainedModel(
-        run.learner,
-        [s.to_json() for s in run.curriculum],
-        run.decisions,
-        {**spec.teacher.summary(), **figures},
-    )
-    rundir.write_json(
-        out / DONE, {"decisions": result.decisions, "teacher_summary": result.teacher_summary}
-    )
-    shutil.rmtree(out / "checkpoint", ignore_errors=True)
-    return result
 
 
 def evaluate_model(

@@ -116,59 +116,6 @@ def settings_of(data: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in data.items() if k != RESOLVED}
 
 
-_PAPER = {
-    "n_envs": 10,
-    "total_steps": 1_000_000,
-    "eval_episodes": 5,
-    "test_envs": 10,
-    "test_episodes": 100,
-}
-
-#: The smoke presets' sizes: seconds per run, for tests and trying things.
-_SMOKE: dict[str, Any] = {
-    "steps_per_env": 1_500,
-    "n_envs": 3,
-    "total_steps": 4_500,
-    "eval_episodes": 2,
-    "test_envs": 3,
-    "test_episodes": 4,
-    "dqn": {
-        "learning_starts": 500,
-        "eval_every": 500,
-        "eps_decay": 0.999,
-        "buffer_size": 10_000,
-        "target_update_every": 250,
-    },
-}
-
-#: Named starting points; flags override single values. ``paper-*`` follow Table I.
-PRESETS: dict[str, dict[str, Any]] = {
-    "paper-50k": {**_PAPER, "steps_per_env": 50_000},
-    "paper-100k": {**_PAPER, "steps_per_env": 100_000},
-    "paper-300k": {**_PAPER, "steps_per_env": 300_000},
-    "smoke": _SMOKE,
-    # MountainCar-v0 with force and gravity (README, "Environment families": calibration).
-    "mountain-car-smoke": {**_SMOKE, "env": "mountain-car"},
-    "mountain-car": {
-        "env": "mountain-car",
-        "steps_per_env": 10_000,
-        "n_envs": 10,
-        "total_steps": 100_000,
-        "eval_episodes": 5,
-        "test_envs": 10,
-        "test_episodes": 20,
-        "default_env_episodes": 100,
-        "dqn": {
-            "learning_starts": 1_000,
-            "eval_every": 2_500,
-            "eps_decay": 0.99995,
-            "buffer_size": 100_000,
-            "target_update_every": 500,
-        },
-    },
-}
-
-
 class UsageError(ValueError):
     """Input refused before any work started (exit code 2)."""
 
@@ -179,27 +126,3 @@ class UnknownPresetError(ValueError):
 
 class LearnerOptionError(ValueError):
     """An unknown learner or a ``--learner-option`` it refuses (input, exit code 2)."""
-
-
-def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
-    """The preset's values with ``overrides`` on top (``dqn`` merged key by key)."""
-    if preset not in PRESETS:
-        raise UnknownPresetError(f"unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})")
-    values: dict[str, Any] = {**PRESETS[preset], "preset": preset}
-    for key, value in (overrides or {}).items():
-        if key == "dqn":
-            values["dqn"] = {**values.get("dqn", {}), **value}
-        elif value is not None:
-            values[key] = value
-    config = RunConfig.model_validate(values)
-    from acl_llm.runner.experiment.registry import (
-        learner_config,  # the registry imports this module
-    )
-
-    try:
-        learner_config(config)  # an unknown learner or a bad learner option fails here
-    except ValidationError:
-        raise
-    except ValueError as exc:
-        raise LearnerOptionError(str(exc)) from None
-    return config

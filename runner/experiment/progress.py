@@ -260,7 +260,7 @@ def train_watched(
     """Drive ``runs`` together (runner/lockstep.py) under one `TrainBar`, each `Watch`-ed
     and logged to TensorBoard; returns each run's teacher wait in seconds.
 
-    ``specs`` are the runs' `compare.ModelSpec` (``name`` and ``label`` are read); each run
+    ``specs`` are the runs' `models.ModelSpec` (``name`` and ``label`` are read); each run
     writes ``metrics.jsonl`` into its ``outs`` entry.
     """
     with TrainBar(

@@ -28,7 +28,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import check_teacher
-from acl_llm.runner.experiment.config import RunConfig, UsageError, resolve, same_settings
+from acl_llm.runner.experiment.config import RunConfig, UsageError, same_settings
+from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.grid.aggregate import is_complete
 
 #: Set by the grid's own axes, so neither ``set`` nor ``vary`` may name them.

@@ -60,7 +60,6 @@ class BenchConfig(BaseModel):
     sb3: bool = Field(True, description="include Stable-Baselines3 when it is installed")
     rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
     seed: int = 0
-    env: str = Field("lunar-lander", description="env family measured")
 
 
 QUICK = {"steps": 3_000, "runs": 16, "batched_steps": 1_500, "eval_episodes": 10}
@@ -268,7 +267,7 @@ def eval_rates(cfg: BenchConfig) -> list[Row]:
     def parallel(policy: Callable, e: list[Any], episodes: int) -> Any:
         return run_episodes_parallel(policy, e, episodes, cfg.workers)
 
-    evaluators = (
+    evaluators: tuple[tuple[str, Callable[..., Any], Callable[..., Any]], ...] = (
         ("eval: one episode at a time, torch policy", run_episodes_sequential, torch_policy),
         ("eval: one episode at a time", run_episodes_sequential, learner.act),
         ("eval: lock-step (project)", run_episodes, learner.act),

@@ -67,7 +67,7 @@ class RecordingEnv(gym.Wrapper):
 
 
 def generator_state(env: gym.Env) -> dict[str, Any]:
-    return env.unwrapped.np_random.bit_generator.state
+    return dict(env.unwrapped.np_random.bit_generator.state)
 
 
 def set_generator_state(env: gym.Env, state: dict[str, Any]) -> None:

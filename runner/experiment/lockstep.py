@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
 
-from acl_llm.learners import TrainJob, TrainLog
+from acl_llm.learners import Learner, TrainJob, TrainLog
 from acl_llm.runner.experiment.loop import Plan, TeacherCall
 
 
@@ -61,7 +61,7 @@ def _train_piece(jobs: dict[int, TrainJob], logs: dict[int, TrainLog]) -> None:
     """Train every job's learner for the smallest number of steps any of them still
     needs, adding what each piece gives to its log in ``logs``."""
     n = min(job.steps - logs[i].steps for i, job in jobs.items())
-    by_class: dict[type, list[int]] = {}
+    by_class: dict[type[Learner], list[int]] = {}
     for i, job in jobs.items():
         by_class.setdefault(type(job.learner), []).append(i)
     for cls, group in by_class.items():

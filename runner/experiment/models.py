@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from acl_llm.envs import EnvFamily
+from acl_llm.envs import EnvFamily, EnvParams
 from acl_llm.learners import Learner
 from acl_llm.runner.artifacts import report, rundir
 from acl_llm.runner.experiment import checkpoint, progress
@@ -150,7 +150,8 @@ def _new_run(
     """One model's run: checkpoints wired, restored from the last one with ``resume``;
     its metrics.jsonl holds the rows so far."""
     out.mkdir(parents=True, exist_ok=True)
-    validation, validation_seed = [], 0
+    validation: list[EnvParams] = []
+    validation_seed = 0
     if spec.validation or spec.teacher.decides == "episode":
         validation, validation_seed = validation_set(family, config.eval_episodes, config.test_seed)
     spec.teacher.run_dir = out

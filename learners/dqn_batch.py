@@ -148,26 +148,20 @@ class DQNBatch:
         self.envs[row] = env
         self.obs[row] = saved["obs"]
         self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
-        (
-            self.n_updates[row],
-            self.loss_sum[row],
-            self.q_sum[row],
-            self.q_max[row],
-            self.q_min[row],
-        ) = saved["stats"]
+        self._set_stats(row, saved["stats"])
 
     def end_episode(self, row: int) -> None:
         """Run ``row``'s next train starts a fresh episode; its statistics carry on."""
         saved = self.saved_episodes.pop(row, None)
         if saved is not None:
-            (
-                self.n_updates[row],
-                self.loss_sum[row],
-                self.q_sum[row],
-                self.q_max[row],
-                self.q_min[row],
-            ) = saved["stats"]
+            self._set_stats(row, saved["stats"])
         self.envs[row] = None
+
+    def _set_stats(self, row: int, stats: Sequence[float]) -> None:
+        """Run ``row``'s training statistics as `episode_state` saved them."""
+        n, loss, q, q_max, q_min = stats
+        self.n_updates[row], self.loss_sum[row], self.q_sum[row] = n, loss, q
+        self.q_max[row], self.q_min[row] = q_max, q_min
 
     def episode_state(self, row: int) -> dict[str, Any] | None:
         """Run ``row``'s running episode and training statistics, or None before any."""

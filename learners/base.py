@@ -120,7 +120,10 @@ def refuse_run_keys(options: Mapping[str, Any]) -> None:
 
 @dataclass
 class TrainJob:
-    """One `Learner.train` call: `run` makes it alone, `Learner.train_together` with others."""
+    """One `Learner.train` call: `run` makes it alone, `Learner.train_together` with others.
+
+    The runner's one training request, from its loop down to a batched learner.
+    """
 
     learner: Learner
     env: gym.Env
@@ -217,8 +220,13 @@ class Learner(ABC, Generic[ConfigT]):
         """Take exactly ``steps`` environment steps on ``env``, learning as configured.
 
         A new ``env`` (another object than the previous call's) starts a fresh episode;
-        the same one continues the running episode. Every evaluation period the greedy
-        policy plays one episode on each of ``eval_envs`` and a metrics row is logged.
+        the same one continues the running episode. The learner keeps the evaluation
+        cadence: at every `step` that is a multiple of its config's ``eval_every``
+        (counted over all calls, wherever a call ends), after that step's episode end,
+        the greedy policy plays one episode on each of ``eval_envs`` and a metrics row
+        (`metrics_row`) is logged. The DQN learners evaluate after that step's update,
+        the SB3 ones from their callback, before SB3's update of that step. At each
+        training episode end ``on_episode_end`` is called; it may switch the env.
         """
 
     @abstractmethod

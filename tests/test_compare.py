@@ -4,6 +4,7 @@ import json
 import math
 
 import pytest
+from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.runner.cli import main
@@ -103,18 +104,10 @@ def test_train_one_fixed_environment(tmp_path):
     out = tmp_path / "train"
     code = main(
         [
-            "train",
-            "--preset",
-            "smoke",
-            "--gravity",
-            "-8",
-            "--wind-power",
-            "3",
-            "--turbulence-power",
-            "0.5",
-            "--steps",
-            "1000",
-            "--out",
+            *split_argv(
+                "train --preset smoke --gravity -8 --wind-power 3 --turbulence-power 0.5 --steps "
+                "1000 --out"
+            ),
             str(out),
             "--quiet",
         ]

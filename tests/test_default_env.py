@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from scipy import stats
 
 from acl_llm.envs import get_family
@@ -24,33 +25,14 @@ from acl_llm.runner.grid.study import StudyConfig, study_cells
 
 DOCS = Path(__file__).parents[1] / "docs" / "studies"
 #: Small runs: 2 environments of 500 steps, 2 test envs x 2 episodes.
-TINY = [
-    "--total-steps",
-    "1000",
-    "--steps-per-env",
-    "500",
-    "--n-envs",
-    "2",
-    "--eval-every",
-    "500",
-    "--eval-episodes",
-    "1",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-    "--quiet",
-]
-ALP = [
-    "--teacher-option",
-    "alp-gmm.bootstrap=4",
-    "--teacher-option",
-    "alp-gmm.fit_every=2",
-    "--teacher-option",
-    "alp-gmm.k_min=1",
-    "--teacher-option",
-    "alp-gmm.k_max=2",
-]
+TINY = split_argv(
+    "--total-steps 1000 --steps-per-env 500 --n-envs 2 --eval-every 500 "
+    "--eval-episodes 1 --test-envs 2 --test-episodes 2 --quiet"
+)
+ALP = split_argv(
+    "--teacher-option alp-gmm.bootstrap=4 --teacher-option alp-gmm.fit_every=2 "
+    "--teacher-option alp-gmm.k_min=1 --teacher-option alp-gmm.k_max=2"
+)
 
 
 def read(path: Path) -> dict:
@@ -69,15 +51,9 @@ def test_compare_evaluates_the_default_env_and_resume_restores_it(tmp_path: Path
     assert (
         cli.main(
             [
-                "compare",
-                "--preset",
-                "mountain-car-smoke",
+                *split_argv("compare --preset mountain-car-smoke"),
                 *TINY,
-                "--teacher",
-                "dr",
-                "--default-env-episodes",
-                "4",
-                "--out",
+                *split_argv("--teacher dr --default-env-episodes 4 --out"),
                 str(out),
             ]
         )
@@ -203,17 +179,10 @@ def test_benjamini_hochberg_over_the_teachers() -> None:
 def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) -> None:
     out = tmp_path / "study"
     argv = [
-        "study",
-        "--preset",
-        "smoke",
+        *split_argv("study --preset smoke"),
         *TINY,
         *ALP,
-        "--teachers",
-        "alp-gmm,dr",
-        "--seeds",
-        "0-1",
-        "--default-env-episodes",
-        "3",
+        *split_argv("--teachers alp-gmm,dr --seeds 0-1 --default-env-episodes 3"),
     ]
     assert cli.main([*argv, "--out", str(out)]) == 0
     result = read(out / "study.json")

@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 import pytest
+from cliargs import split_argv
 from pydantic import Field
 
 from acl_llm.envs import EnvFamily, EnvParams, get_family
@@ -157,34 +158,12 @@ def test_compare_episode_teacher_against_episode_baseline(tmp_path: Path) -> Non
     out = tmp_path / "run"
     code = cli.main(
         [
-            "compare",
-            "--preset",
-            "smoke",
-            "--teacher",
-            "alp-gmm",
-            "--baseline",
-            "dr",
-            "--total-steps",
-            "600",
-            "--steps-per-env",
-            "300",
-            "--eval-every",
-            "300",
-            "--eval-episodes",
-            "2",
-            "--test-envs",
-            "1",
-            "--test-episodes",
-            "1",
-            "--teacher-option",
-            "bootstrap=2",
-            "--teacher-option",
-            "fit_every=2",
-            "--teacher-option",
-            "k_min=1",
-            "--teacher-option",
-            "k_max=2",
-            "--baseline-option",
+            *split_argv(
+                "compare --preset smoke --teacher alp-gmm --baseline dr --total-steps 600 "
+                "--steps-per-env 300 --eval-every 300 --eval-episodes 2 --test-envs 1 "
+                "--test-episodes 1 --teacher-option bootstrap=2 --teacher-option fit_every=2 "
+                "--teacher-option k_min=1 --teacher-option k_max=2 --baseline-option"
+            ),
             'box={"wind_power": [0, 5]}',
             "--out",
             str(out),

@@ -10,6 +10,7 @@ import uuid
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 
 from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import main
@@ -36,16 +37,10 @@ LLM = ["--teacher", "llm", "--model", "mock/rules"]
         ([*LLM, "--teacher-option", "token_budget=3"], "token_budget"),
         ([*LLM, "--teacher-option", "colour=red"], "colour: Extra inputs are not permitted"),
         (
-            [
-                "--teacher",
-                "llm",
-                "--model",
-                "openai/local",
-                "--api-base",
-                "http://127.0.0.1:9/v1",
-                "--teacher-option",
-                "api_key_env=ACL_LLM_TEST_UNSET_KEY",
-            ],
+            split_argv(
+                "--teacher llm --model openai/local --api-base http://127.0.0.1:9/v1 "
+                "--teacher-option api_key_env=ACL_LLM_TEST_UNSET_KEY"
+            ),
             "is not set",
         ),
         (["--teacher", "llm", "--model", "gpt-4o-mini"], "needs OPENAI_API_KEY"),

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from llm_server import (
     DROP,
     HANG,
@@ -263,27 +264,12 @@ def test_a_run_against_a_faulty_endpoint_finishes_and_counts_everything(tmp_path
         server.script = script
         code = main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--teacher",
-                "llm",
-                "--model",
-                "openai/fake",
-                "--api-base",
+                *split_argv("compare --preset smoke --teacher llm --model openai/fake --api-base"),
                 server.url,
-                "--timeout",
-                "0.5",
-                "--total-steps",
-                "1500",
-                "--steps-per-env",
-                "500",
-                "--test-envs",
-                "2",
-                "--test-episodes",
-                "1",
-                "--quiet",
-                "--out",
+                *split_argv(
+                    "--timeout 0.5 --total-steps 1500 --steps-per-env 500 --test-envs 2 "
+                    "--test-episodes 1 --quiet --out"
+                ),
                 str(out),
                 *[
                     f"--teacher-option={k}={v}"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 
 import pytest
+from cliargs import split_argv
 
 from acl_llm.envs import get_family
 from acl_llm.teachers.llm.parse import AnswerError, parse_params
@@ -27,17 +28,9 @@ EXPECTED = {"gravity": -5.5, "wind_power": 3.0, "turbulence_power": 0.25}
         '{"gravity": -5.5,\n "wind_power": 3.0,\n "turbulence_power": 2.5e-1}',
         '{"turbulence_power": 0.25, "gravity": -5.5, "wind_power": 3}',
     ],
-    ids=[
-        "bare",
-        "spaces",
-        "fence",
-        "plain-fence",
-        "prose",
-        "prose-and-braces",
-        "repeated",
-        "multiline",
-        "reordered",
-    ],
+    ids=split_argv(
+        "bare spaces fence plain-fence prose prose-and-braces repeated multiline reordered"
+    ),
 )
 def test_answers_accepted(text):
     assert parse_params(text, LUNAR).as_dict() == EXPECTED

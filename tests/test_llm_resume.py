@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from llm_feedback import feedback
 from llm_server import HOLD, FakeLLMServer, content, first_attempts
 
@@ -135,33 +136,13 @@ HELD = 5
 
 def args(server, out):
     return [
-        "compare",
-        "--preset",
-        "smoke",
-        "--teacher",
-        "llm",
-        "--model",
-        "openai/fake",
-        "--api-base",
+        *split_argv("compare --preset smoke --teacher llm --model openai/fake --api-base"),
         server.url,
-        "--timeout",
-        "20",
-        "--quiet",
-        "--teacher-option",
-        "backoff_base=0",
-        "--teacher-option",
-        "backoff_max=0",
-        "--total-steps",
-        "1500",
-        "--steps-per-env",
-        "500",
-        "--checkpoint-every",
-        "500",
-        "--test-envs",
-        "2",
-        "--test-episodes",
-        "1",
-        "--out",
+        *split_argv(
+            "--timeout 20 --quiet --teacher-option backoff_base=0 --teacher-option backoff_max=0 "
+            "--total-steps 1500 --steps-per-env 500 --checkpoint-every 500 --test-envs 2 "
+            "--test-episodes 1 --out"
+        ),
         str(out),
     ]
 

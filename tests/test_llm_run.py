@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from cliargs import split_argv
 from wall_time import without_wall_time
 
 from acl_llm.runner.cli import main
@@ -39,14 +40,7 @@ def test_smoke_compare_with_the_mock_llm_and_its_strict_replay(tmp_path, monkeyp
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--teacher",
-                "llm",
-                "--baseline",
-                "random",
-                "--model",
+                *split_argv("compare --preset smoke --teacher llm --baseline random --model"),
                 model,
                 *fast,
                 "--out",
@@ -92,12 +86,7 @@ def test_smoke_compare_with_the_mock_llm_and_its_strict_replay(tmp_path, monkeyp
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--teacher",
-                "replay",
-                "--transcript",
+                *split_argv("compare --preset smoke --teacher replay --transcript"),
                 str(recorded / "model1" / "transcript.jsonl"),
                 "--strict",
                 "--out",

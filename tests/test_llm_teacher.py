@@ -10,6 +10,7 @@ import math
 import httpx
 import numpy as np
 import pytest
+from cliargs import split_argv
 from llm_feedback import feedback
 
 from acl_llm.envs import get_family
@@ -251,14 +252,9 @@ def test_response_format_follows_the_model():
 
 @pytest.mark.parametrize(
     "model",
-    [
-        "notamodel",
-        "foo/bar",
-        "mock/unknown",
-        "mock/rules?fail=x",
-        "mock/rules?rate=2",
-        "mock/rules?colour=red",
-    ],
+    split_argv(
+        "notamodel foo/bar mock/unknown mock/rules?fail=x mock/rules?rate=2 mock/rules?colour=red"
+    ),
 )
 def test_bad_model_strings_fail_at_construction(model):
     with pytest.raises(TeacherError, match="model"):

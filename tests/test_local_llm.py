@@ -13,6 +13,7 @@ import threading
 import time
 
 import pytest
+from cliargs import split_argv
 
 from acl_llm.envs import get_family
 from acl_llm.runner import local_llm
@@ -23,42 +24,16 @@ needs_local = pytest.mark.skipif(
     not local_llm.local_model_installed(), reason="the [local] extra is not installed"
 )
 # Two decisions of the LLM teacher (the initial one and one after 750 steps).
-TINY = [
-    "compare",
-    "--preset",
-    "smoke",
-    "--teacher",
-    "llm",
-    "--model",
-    "local",
-    "--quiet",
-    "--steps-per-env",
-    "750",
-    "--total-steps",
-    "1500",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-    "--teacher-option",
-    "backoff_base=0",
-    "--teacher-option",
-    "retry_attempts=1",
-    "--teacher-option",
-    "repair_attempts=1",
-    # generous: on a loaded machine one answer of the 270M model took over a minute
-    "--teacher-option",
-    "timeout=600",
-]
-CONTRACT = [
-    "config.json",
-    "summary.json",
-    "report.md",
-    "training_curves.png",
-    "test_returns.png",
-    "local_llm.log",
-    "local_llm.json",
-]
+TINY = split_argv(
+    "compare --preset smoke --teacher llm --model local --quiet --steps-per-env 750 "
+    "--total-steps 1500 --test-envs 2 --test-episodes 2 --teacher-option "
+    "backoff_base=0 --teacher-option retry_attempts=1 --teacher-option "
+    "repair_attempts=1 --teacher-option timeout=600"
+)
+CONTRACT = split_argv(
+    "config.json summary.json report.md training_curves.png test_returns.png "
+    "local_llm.log local_llm.json"
+)
 MODEL_FILES = ["curriculum.json", "metrics.jsonl", "eval.json", "model.pt"]
 
 
@@ -124,13 +99,7 @@ def test_compare_serves_a_gguf_file_given_with_its_settings(tmp_path):
                 *TINY,
                 "--gguf",
                 str(shipped),
-                "--ctx",
-                "2048",
-                "--chat-format",
-                "gemma",
-                "--server-threads",
-                "1",
-                "--out",
+                *split_argv("--ctx 2048 --chat-format gemma --server-threads 1 --out"),
                 str(out),
             ]
         )

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.runner.artifacts import lock
@@ -87,15 +88,7 @@ def test_a_second_process_is_refused_and_writes_nothing(finished, tmp_path, held
         "evaluate": ["evaluate", str(run), "--quiet"],
         "study": ["study", *SMOKE, "--teachers", "rules", "--seeds", "0", "--out", str(run)],
         "sweep": [
-            "sweep",
-            "--teachers",
-            "rules",
-            "--presets",
-            "smoke",
-            "--seeds",
-            "0",
-            "--quiet",
-            "--out",
+            *split_argv("sweep --teachers rules --presets smoke --seeds 0 --quiet --out"),
             str(run),
         ],
     }[command]

@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from cliargs import split_argv
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
@@ -28,14 +29,9 @@ def test_compare_on_mountain_car_writes_the_whole_run_directory(tmp_path):
     assert (
         main(
             [
-                "compare",
-                "--env",
-                "mountain-car",
-                "--preset",
-                "mountain-car-smoke",
-                "--teacher",
-                "rules",
-                "--out",
+                *split_argv(
+                    "compare --env mountain-car --preset mountain-car-smoke --teacher rules --out"
+                ),
                 str(out),
                 "--quiet",
             ]
@@ -63,11 +59,7 @@ def test_compare_on_mountain_car_writes_the_whole_run_directory(tmp_path):
             [
                 "evaluate",
                 str(out),
-                "--test-envs",
-                "1",
-                "--test-episodes",
-                "1",
-                "--out",
+                *split_argv("--test-envs 1 --test-episodes 1 --out"),
                 str(tmp_path / "again"),
                 "--quiet",
             ]
@@ -82,18 +74,10 @@ def test_train_takes_any_familys_parameters(tmp_path):
     assert (
         main(
             [
-                "train",
-                "--preset",
-                "mountain-car-smoke",
-                "--param",
-                "force=0.003",
-                "--steps",
-                "600",
-                "--test-envs",
-                "1",
-                "--test-episodes",
-                "1",
-                "--out",
+                *split_argv(
+                    "train --preset mountain-car-smoke --param force=0.003 --steps 600 --test-envs "
+                    "1 --test-episodes 1 --out"
+                ),
                 str(out),
                 "--quiet",
             ]

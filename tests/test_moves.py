@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from llm_server import FakeLLMServer, content, first_attempts
@@ -120,18 +121,11 @@ def test_a_moves_compare_with_the_mock_and_its_strict_replay(tmp_path):
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--teacher",
-                "llm",
-                "--model",
-                "mock/rules?fail=invalid_json,timeout&times=1",
-                "--answer",
-                "moves",
-                "--teacher-option",
-                "backoff_base=0",
-                "--out",
+                *split_argv(
+                    "compare --preset smoke --teacher llm --model "
+                    "mock/rules?fail=invalid_json,timeout&times=1 --answer moves --teacher-option "
+                    "backoff_base=0 --out"
+                ),
                 str(recorded),
                 "--quiet",
             ]
@@ -147,12 +141,7 @@ def test_a_moves_compare_with_the_mock_and_its_strict_replay(tmp_path):
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--teacher",
-                "replay",
-                "--transcript",
+                *split_argv("compare --preset smoke --teacher replay --transcript"),
                 str(recorded / "model1" / "transcript.jsonl"),
                 "--strict",
                 "--out",

@@ -7,6 +7,7 @@ import json
 from collections import Counter
 
 import pytest
+from cliargs import split_argv
 from llm_server import FakeLLMServer
 
 from acl_llm.envs import get_family
@@ -92,16 +93,11 @@ def test_probe_through_a_real_http_server(tmp_path, capsys):
         assert (
             main(
                 [
-                    "probe",
-                    "--model",
-                    "openai/fake",
-                    "--api-base",
+                    *split_argv("probe --model openai/fake --api-base"),
                     server.url,
-                    "--answer",
-                    "moves",
-                    "--teacher-option",
-                    "response_format=json_object",
-                    "--out",
+                    *split_argv(
+                        "--answer moves --teacher-option response_format=json_object --out"
+                    ),
                     str(tmp_path / "p"),
                     "--quiet",
                 ]

@@ -10,30 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment.checkpoint import RecordingEnv
 
 # Short enough for a test, long enough for several checkpoints and environment switches.
-ARGS = [
-    "compare",
-    "--preset",
-    "smoke",
-    "--teacher",
-    "rules",
-    "--quiet",
-    "--steps-per-env",
-    "1000",
-    "--total-steps",
-    "3000",
-    "--checkpoint-every",
-    "500",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-]
+ARGS = split_argv(
+    "compare --preset smoke --teacher rules --quiet --steps-per-env 1000 "
+    "--total-steps 3000 --checkpoint-every 500 --test-envs 2 --test-episodes 2"
+)
 SAME = [
     "model1/curriculum.json",
     "model2/curriculum.json",

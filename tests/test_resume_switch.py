@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.runner.artifacts import rundir
@@ -154,9 +155,7 @@ def test_sigkill_after_a_switch_checkpoint_then_resume(uninterrupted, tmp_path):
     proc = subprocess.Popen(
         [
             sys.executable,
-            "-m",
-            "acl_llm.runner",
-            "compare",
+            *split_argv("-m acl_llm.runner compare"),
             *BASE,
             *TEACHERS["rules"],
             "--out",

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.learners import serial
@@ -111,11 +112,7 @@ def test_run_files_are_written_with_one_mode_honouring_the_umask(tmp_path):
                 [
                     "compare",
                     *SMOKE,
-                    "--total-steps",
-                    "1000",
-                    "--steps-per-env",
-                    "500",
-                    "--out",
+                    *split_argv("--total-steps 1000 --steps-per-env 500 --out"),
                     str(out),
                 ]
             )
@@ -158,12 +155,7 @@ def test_a_full_disk_at_a_checkpoint_says_so_and_keeps_the_last_good_one(
     args = [
         "compare",
         *SMOKE,
-        "--total-steps",
-        "2000",
-        "--steps-per-env",
-        "1000",
-        "--checkpoint-every",
-        "500",
+        *split_argv("--total-steps 2000 --steps-per-env 1000 --checkpoint-every 500"),
     ]
     whole = tmp_path / "whole"
     assert main([*args, "--out", str(whole)]) == 0

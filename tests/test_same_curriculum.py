@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from cliargs import split_argv
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
@@ -76,21 +77,11 @@ def test_runner_and_plain_loop_give_the_same_curriculum(tmp_path: Path, teacher:
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
+                *split_argv("compare --preset smoke"),
                 *teacher,
-                "--total-steps",
-                "3000",
-                "--n-envs",
-                "2",
-                "--seed",
-                "3",
-                "--test-envs",
-                "1",
-                "--test-episodes",
-                "1",
-                "--out",
+                *split_argv(
+                    "--total-steps 3000 --n-envs 2 --seed 3 --test-envs 1 --test-episodes 1 --out"
+                ),
                 str(out),
                 "--quiet",
             ]

@@ -6,6 +6,7 @@ import json
 import sys
 
 import pytest
+from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.runner.cli import main
@@ -27,26 +28,10 @@ METRIC_KEYS = {
     "epsilon",
 }
 # Short, with checkpoints and environment switches (as tests/test_resume.py).
-DQN_ARGS = [
-    "compare",
-    "--preset",
-    "smoke",
-    "--learner",
-    "sb3-dqn",
-    "--teacher",
-    "rules",
-    "--quiet",
-    "--steps-per-env",
-    "1000",
-    "--total-steps",
-    "3000",
-    "--checkpoint-every",
-    "500",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-]
+DQN_ARGS = split_argv(
+    "compare --preset smoke --learner sb3-dqn --teacher rules --quiet --steps-per-env "
+    "1000 --total-steps 3000 --checkpoint-every 500 --test-envs 2 --test-episodes 2"
+)
 SAME = [
     "model1/curriculum.json",
     "model2/curriculum.json",
@@ -83,19 +68,10 @@ def test_compare_with_sb3_ppo_writes_the_whole_run_directory(tmp_path):
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--learner",
-                "sb3-ppo",
-                "--teacher",
-                "rules",
-                "--baseline",
-                "random",
-                "--quiet",
-                "--learner-option",
-                "n_steps=512",
-                "--out",
+                *split_argv(
+                    "compare --preset smoke --learner sb3-ppo --teacher rules --baseline random "
+                    "--quiet --learner-option n_steps=512 --out"
+                ),
                 str(out),
             ]
         )
@@ -117,23 +93,10 @@ def test_an_episode_teacher_drives_an_sb3_learner(tmp_path):
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--learner",
-                "sb3-ppo",
-                "--teacher",
-                "dr",
-                "--quiet",
-                "--total-steps",
-                "1500",
-                "--steps-per-env",
-                "1500",
-                "--test-envs",
-                "2",
-                "--test-episodes",
-                "1",
-                "--out",
+                *split_argv(
+                    "compare --preset smoke --learner sb3-ppo --teacher dr --quiet --total-steps "
+                    "1500 --steps-per-env 1500 --test-envs 2 --test-episodes 1 --out"
+                ),
                 str(out),
             ]
         )
@@ -200,11 +163,7 @@ def test_a_bad_learner_option_exits_2_and_writes_nothing(
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--quiet",
-                "--learner",
+                *split_argv("compare --preset smoke --quiet --learner"),
                 learner,
                 "--learner-option",
                 option,

@@ -7,29 +7,15 @@ import json
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from scipy import stats
 
 from acl_llm.runner.cli import main
 
-TINY = [
-    "--preset",
-    "smoke",
-    "--learner",
-    "fast-dqn",
-    "--total-steps",
-    "600",
-    "--steps-per-env",
-    "300",
-    "--eval-every",
-    "300",
-    "--eval-episodes",
-    "1",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-    "--quiet",
-]
+TINY = split_argv(
+    "--preset smoke --learner fast-dqn --total-steps 600 --steps-per-env 300 "
+    "--eval-every 300 --eval-episodes 1 --test-envs 2 --test-episodes 2 --quiet"
+)
 
 
 def test_compare_seeds_batched_over_workers(tmp_path, capsys):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cliargs import split_argv
 from scipy import stats
 
 from acl_llm.runner import cli
@@ -16,35 +17,14 @@ from acl_llm.runner.grid.aggregate import aggregate, find_runs, mean_interval, r
 from acl_llm.runner.grid.plan import parse_seeds
 
 #: The smoke preset made smaller still: 4 comparisons in well under a minute on 2 cores.
-TINY = [
-    "--preset",
-    "smoke",
-    "--total-steps",
-    "1000",
-    "--steps-per-env",
-    "500",
-    "--n-envs",
-    "2",
-    "--eval-every",
-    "500",
-    "--eval-episodes",
-    "1",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-    "--quiet",
-]
-ALP = [
-    "--teacher-option",
-    "alp-gmm.bootstrap=4",
-    "--teacher-option",
-    "alp-gmm.fit_every=2",
-    "--teacher-option",
-    "alp-gmm.k_min=1",
-    "--teacher-option",
-    "alp-gmm.k_max=2",
-]
+TINY = split_argv(
+    "--preset smoke --total-steps 1000 --steps-per-env 500 --n-envs 2 --eval-every "
+    "500 --eval-episodes 1 --test-envs 2 --test-episodes 2 --quiet"
+)
+ALP = split_argv(
+    "--teacher-option alp-gmm.bootstrap=4 --teacher-option alp-gmm.fit_every=2 "
+    "--teacher-option alp-gmm.k_min=1 --teacher-option alp-gmm.k_max=2"
+)
 
 
 def study(out: Path, *extra: str) -> int:
@@ -53,11 +33,7 @@ def study(out: Path, *extra: str) -> int:
             "study",
             *TINY,
             *ALP,
-            "--teachers",
-            "alp-gmm,dr",
-            "--seeds",
-            "0-1",
-            "--out",
+            *split_argv("--teachers alp-gmm,dr --seeds 0-1 --out"),
             str(out),
             *extra,
         ]
@@ -146,11 +122,7 @@ def test_study_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[s
             [
                 "study",
                 *TINY,
-                "--teachers",
-                "dr",
-                "--teacher-option",
-                "dr.box=3",
-                "--out",
+                *split_argv("--teachers dr --teacher-option dr.box=3 --out"),
                 str(tmp_path / "c"),
             ]
         )

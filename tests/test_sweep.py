@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 from pydantic import ValidationError
 
 from acl_llm.runner import cli
@@ -24,29 +25,11 @@ from acl_llm.runner.cli import flags as cli_flags
 from acl_llm.runner.grid import aggregate, execute, plan, sweep
 
 #: 4 cells (2 teachers x 2 seeds) of the smoke preset made smaller still.
-GRID = [
-    "--teachers",
-    "rules,dr",
-    "--presets",
-    "smoke",
-    "--seeds",
-    "0-1",
-    "--set",
-    "total_steps=1000",
-    "--set",
-    "steps_per_env=500",
-    "--set",
-    "n_envs=2",
-    "--set",
-    "dqn.eval_every=500",
-    "--set",
-    "eval_episodes=1",
-    "--set",
-    "test_envs=2",
-    "--set",
-    "test_episodes=2",
-    "--quiet",
-]
+GRID = split_argv(
+    "--teachers rules,dr --presets smoke --seeds 0-1 --set total_steps=1000 --set "
+    "steps_per_env=500 --set n_envs=2 --set dqn.eval_every=500 --set eval_episodes=1 "
+    "--set test_envs=2 --set test_episodes=2 --quiet"
+)
 #: The same grid as a spec file.
 SPEC = """
 teachers = ["rules", "dr"]
@@ -220,8 +203,8 @@ def test_sweep_refuses_bad_input(
         (["--teachers", "rules", "--set", "teacher=dr"], "axis of the sweep"),
         (["--teachers", "rules", "--executor", "local", "--workers", "0"], "workers"),
     ]
-    for i, (argv, message) in enumerate(cases):
-        assert cli.main(["sweep", *argv, "--out", str(tmp_path / f"o{i}")]) == 2, argv
+    for i, (args, message) in enumerate(cases):
+        assert cli.main(["sweep", *args, "--out", str(tmp_path / f"o{i}")]) == 2, args
         assert message in capsys.readouterr().err
     # Ray missing: one message naming the extra, and nothing written
     monkeypatch.setitem(sys.modules, "ray", None)
@@ -280,18 +263,11 @@ def ray_head(tmp_path: Path) -> Iterator[tuple[str, dict[str, str], list[int]]]:
                 sys.executable,
                 "-c",
                 RAY_CLI,
-                "start",
-                "--head",
-                "--node-ip-address",
-                "127.0.0.1",
-                "--port",
+                *split_argv("start --head --node-ip-address 127.0.0.1 --port"),
                 str(port),
-                "--num-cpus",
-                "2",
-                "--include-dashboard",
-                "false",
-                "--disable-usage-stats",
-                "--temp-dir",
+                *split_argv(
+                    "--num-cpus 2 --include-dashboard false --disable-usage-stats --temp-dir"
+                ),
                 str(temp),
                 "--block",
             ],
@@ -327,15 +303,9 @@ def test_ray_sweep_survives_a_killed_worker_and_restarts_without_training(
     argv = [
         "sweep",
         *GRID,
-        "--executor",
-        "ray",
-        "--address",
+        *split_argv("--executor ray --address"),
         address,
-        "--num-cpus",
-        "1",
-        "--max-retries",
-        "2",
-        "--out",
+        *split_argv("--num-cpus 1 --max-retries 2 --out"),
         str(out),
     ]
     logs = tmp_path / "sweep.log"

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 
 from acl_llm.runner import cli
 from acl_llm.runner.artifacts.teacher_warnings import SAME_RUN, run_notes, warnings
@@ -13,25 +14,10 @@ from acl_llm.runner.artifacts.teacher_warnings import SAME_RUN, run_notes, warni
 A = {"gravity": -10.0, "wind_power": 0.0, "turbulence_power": 0.0}
 B = {"gravity": -6.0, "wind_power": 10.0, "turbulence_power": 1.0}
 #: Two decision points of 500 steps, two test envs of two episodes: seconds per run.
-TINY = [
-    "--preset",
-    "smoke",
-    "--total-steps",
-    "1000",
-    "--steps-per-env",
-    "500",
-    "--n-envs",
-    "2",
-    "--eval-every",
-    "500",
-    "--eval-episodes",
-    "1",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-    "--quiet",
-]
+TINY = split_argv(
+    "--preset smoke --total-steps 1000 --steps-per-env 500 --n-envs 2 --eval-every "
+    "500 --eval-episodes 1 --test-envs 2 --test-episodes 2 --quiet"
+)
 ONE_ENV = json.dumps([{"params": A, "steps": 1000}])
 #: An LLM mock whose every answer is invalid: every decision a fallback, one environment.
 BROKEN = "mock/rules?fail=invalid_json"
@@ -148,11 +134,7 @@ def test_study_marks_the_rows_of_a_constant_teacher(
     argv = [
         "study",
         *TINY,
-        "--teachers",
-        "llm,dr",
-        "--seeds",
-        "0-1",
-        "--out",
+        *split_argv("--teachers llm,dr --seeds 0-1 --out"),
         str(out),
         "--teacher-option",
         f"llm.model={BROKEN}",

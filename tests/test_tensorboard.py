@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 from tensorboardX import SummaryWriter
 
 from acl_llm.runner.artifacts import tensorboard
@@ -15,38 +16,15 @@ accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_ac
 
 # As in test_resume: several checkpoints, in seconds; every return counts as mastered, so
 # the rules teacher switches to a harder environment at every decision.
-ARGS = [
-    "compare",
-    "--preset",
-    "smoke",
-    "--teacher",
-    "rules",
-    "--quiet",
-    "--teacher-option",
-    "high_return=-10000",
-    "--steps-per-env",
-    "1000",
-    "--total-steps",
-    "3000",
-    "--checkpoint-every",
-    "500",
-    "--test-envs",
-    "2",
-    "--test-episodes",
-    "2",
-]
-METRICS = [
-    "eval_return_mean",
-    "eval_return_max",
-    "eval_return_min",
-    "eval_length_mean",
-    "loss",
-    "q_mean",
-    "q_max",
-    "q_min",
-    "epsilon",
-    "env_index",
-]
+ARGS = split_argv(
+    "compare --preset smoke --teacher rules --quiet --teacher-option "
+    "high_return=-10000 --steps-per-env 1000 --total-steps 3000 --checkpoint-every "
+    "500 --test-envs 2 --test-episodes 2"
+)
+METRICS = split_argv(
+    "eval_return_mean eval_return_max eval_return_min eval_length_mean loss q_mean "
+    "q_max q_min epsilon env_index"
+)
 
 
 def events(folder: Path):
@@ -164,19 +142,10 @@ def test_llm_figures_of_every_decision_are_logged(tmp_path):
     assert (
         main(
             [
-                "compare",
-                "--preset",
-                "smoke",
-                "--teacher",
-                "llm",
-                "--model",
-                "mock/rules",
-                "--test-envs",
-                "2",
-                "--test-episodes",
-                "2",
-                "--quiet",
-                "--out",
+                *split_argv(
+                    "compare --preset smoke --teacher llm --model mock/rules --test-envs 2 "
+                    "--test-episodes 2 --quiet --out"
+                ),
                 str(out),
             ]
         )

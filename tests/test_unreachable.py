@@ -7,19 +7,15 @@ from __future__ import annotations
 import json
 import logging
 
+from cliargs import split_argv
 from llm_server import FakeLLMServer, answer, closed_port, status
 
 from acl_llm.runner.cli import main
 
 SMOKE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
-QUICK = [
-    "--timeout",
-    "1",
-    "--teacher-option",
-    "backoff_base=0.01",
-    "--teacher-option",
-    "backoff_max=0.02",
-]
+QUICK = split_argv(
+    "--timeout 1 --teacher-option backoff_base=0.01 --teacher-option backoff_max=0.02"
+)
 
 
 def test_a_closed_port_stops_before_training_with_exit_1(tmp_path, capsys, caplog):
@@ -31,11 +27,7 @@ def test_a_closed_port_stops_before_training_with_exit_1(tmp_path, capsys, caplo
                 "compare",
                 *SMOKE,
                 *QUICK,
-                "--teacher",
-                "llm",
-                "--model",
-                "openai/fake",
-                "--api-base",
+                *split_argv("--teacher llm --model openai/fake --api-base"),
                 f"http://127.0.0.1:{port}/v1",
                 "--out",
                 str(out),
@@ -68,11 +60,7 @@ def test_a_later_outage_keeps_the_current_env_and_is_counted(tmp_path, capsys):
                 "compare",
                 *SMOKE,
                 *QUICK,
-                "--teacher",
-                "llm",
-                "--model",
-                "openai/fake",
-                "--api-base",
+                *split_argv("--teacher llm --model openai/fake --api-base"),
                 server.url,
                 "--out",
                 str(out),

@@ -6,7 +6,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Generic, TypeVar, cast
+from typing import Any, ClassVar, Generic, Self, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
@@ -157,7 +157,7 @@ class Learner(ABC, Generic[ConfigT]):
 
     @classmethod
     @abstractmethod
-    def for_env(cls, env: gym.Env, config: ConfigT | None = None) -> Learner[ConfigT]:
+    def for_env(cls, env: gym.Env, config: ConfigT | None = None) -> Self:
         """A learner sized for ``env``'s observation and action spaces (``config``: None
         for the defaults of `Config`)."""
 
@@ -190,7 +190,7 @@ class Learner(ABC, Generic[ConfigT]):
         return cast(ConfigT, cls.Config.model_validate(values))
 
     @classmethod
-    def for_envs(cls, env: gym.Env, configs: Sequence[ConfigT | None]) -> list[Learner[ConfigT]]:
+    def for_envs(cls, env: gym.Env, configs: Sequence[ConfigT | None]) -> list[Self]:
         """One learner per config, built so that `train_together` can step them together.
 
         The default builds independent learners; a learner class that batches its

@@ -128,7 +128,10 @@ class DQNBatch:
         left = np.array([j.steps for j in jobs], dtype=np.int64)
         active = np.flatnonzero(left > 0)
         while active.size:
-            group, group_logs = [jobs[i] for i in active], [logs[i] for i in active]
+            group, group_logs = (
+                [jobs[i] for i in active.tolist()],
+                [logs[i] for i in active.tolist()],
+            )
             sel = self._sel(index[active])
             for _ in range(int(left[active].min())):
                 self._step(group, group_logs, index[active], sel)
@@ -200,8 +203,7 @@ class DQNBatch:
             if rng.random() < epsilon[i]:
                 actions[i] = rng.integers(self.n_actions)
         results = [
-            self.envs[k].step(a)  # type: ignore[union-attr]
-            for k, a in zip(rows.tolist(), actions.tolist(), strict=True)
+            self.envs[k].step(a) for k, a in zip(rows.tolist(), actions.tolist(), strict=True)
         ]
         next_obs = np.array([r[0] for r in results], dtype=F32)
         reward = np.array([r[1] for r in results], dtype=np.float64)
@@ -223,15 +225,17 @@ class DQNBatch:
             self.target[rows[copy]] = self.params[rows[copy]]
         self.epsilon[sel] = np.maximum(cfg.eps_min, epsilon * cfg.eps_decay)
         if any(done):
-            for i in np.flatnonzero(done):
+            for i in np.flatnonzero(done).tolist():
                 hook, k = jobs[i].on_episode_end, int(rows[i])
                 ret, length = float(self.ep_return[k]), int(self.ep_length[k])
                 logs[i].episodes.append((ret, length))
                 switch = hook(ret, length) if hook is not None else None
-                self._start_episode(k, switch if switch is not None else self.envs[k])
+                env = switch if switch is not None else self.envs[k]
+                assert env is not None, "a run's env is set before it trains"
+                self._start_episode(k, env)
         due = steps % cfg.eval_every == 0
         if due.any():
-            for i in np.flatnonzero(due):
+            for i in np.flatnonzero(due).tolist():
                 if jobs[i].eval_envs:
                     logs[i].rows.append(self._evaluate(int(rows[i]), jobs[i].eval_envs))
 

@@ -38,7 +38,7 @@ def run_episodes(
     while active.any():
         idx = np.flatnonzero(active)
         actions = policy(obs[idx])
-        for j, a in zip(idx, actions, strict=True):
+        for j, a in zip(idx.tolist(), actions, strict=True):
             o, r, term, trunc, _ = envs[j].step(int(a))
             ep_return[j] += float(r)
             ep_length[j] += 1

@@ -82,7 +82,7 @@ def _seeded_states(seed: int) -> tuple[Any, Any, torch.Tensor]:
     return py, np_state, torch_state
 
 
-SB3ConfigT = TypeVar("SB3ConfigT", SB3DQNConfig, SB3PPOConfig)
+SB3ConfigT = TypeVar("SB3ConfigT", bound=SB3DQNConfig | SB3PPOConfig)
 
 
 class SB3Learner(Learner[SB3ConfigT]):

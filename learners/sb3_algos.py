@@ -66,7 +66,7 @@ class PiecewiseDQN(DQN):
         if self._cycle_done:
             super().train(gradient_steps, batch_size)
 
-    @property  # type: ignore[override]
+    @property
     def exploration_rate(self) -> float:
         """The paper's epsilon after ``num_timesteps`` steps: start * decay^steps, floored."""
         return max(

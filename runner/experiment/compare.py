@@ -120,7 +120,7 @@ def compare_many(
 ) -> list[dict[str, Any]]:
     """`compare` for K configs (e.g. seeds) of one env family, trained together.
 
-    All Model 1 runs train side by side, then all Model 2 runs (runner/lockstep.py);
+    All Model 1 runs train side by side, then all Model 2 runs (`lockstep.run_together`);
     each config's run directory ends as `compare` alone would write it (wall time
     aside). One local LLM server, if any teacher asks for it, serves all of them.
     """

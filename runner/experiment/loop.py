@@ -3,7 +3,7 @@
 `CurriculumRun` holds everything one run owns (learner, teacher, family, generator,
 curriculum so far, metrics rows), so a caller can hold several side by side. Its
 `CurriculumRun.plan` is the algorithm as a generator of requests (train the learner,
-ask the teacher), so a driver can advance many runs together (runner/lockstep.py);
+ask the teacher), so a driver can advance many runs together (`lockstep.run_together`);
 `CurriculumRun.run` drives one run alone.
 
 Decision points follow `Teacher.decides`. A ``"chunk"`` teacher is asked after every

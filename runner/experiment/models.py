@@ -93,7 +93,7 @@ def train_models(
     resume: bool = False,
     stop_requested: Callable[[], bool] | None = None,
 ) -> list[TrainedModel]:
-    """`train_model` for K runs at once, advanced together (runner/lockstep.py).
+    """`train_model` for K runs at once, advanced together (`lockstep.run_together`).
 
     The learners are built together (`Learner.for_envs`: `FastDQN` batches their
     networks); each run ends as it would alone and writes its own ``outs`` entry.

@@ -257,7 +257,7 @@ def train_watched(
     quiet: bool,
     resume: bool,
 ) -> list[float]:
-    """Drive ``runs`` together (runner/lockstep.py) under one `TrainBar`, each `Watch`-ed
+    """Drive ``runs`` together (`lockstep.run_together`) under one `TrainBar`, each `Watch`-ed
     and logged to TensorBoard; returns each run's teacher wait in seconds.
 
     ``specs`` are the runs' `models.ModelSpec` (``name`` and ``label`` are read); each run

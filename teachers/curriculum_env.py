@@ -68,7 +68,7 @@ class _Schedule:
             self.chunk_end = self.steps + self.core.chunk_length(left)
 
     def chunk_decision(self) -> None:
-        """The runner's decision point after a chunk (``acl_llm.runner.experiment.loop.CurriculumRun``)."""
+        """The runner's decision point after a chunk (``experiment.loop.CurriculumRun``)."""
         core = self.core
         if (self.total_steps is not None and self.steps >= self.total_steps) or core.teacher.done():
             self.done = True

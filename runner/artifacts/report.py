@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -22,16 +23,20 @@ LONG_CURRICULUM = 40
 
 
 def summarize(
-    out: Path, extra: dict[str, dict[str, Any]] | None = None, notes: dict[str, Any] | None = None
+    out: Path,
+    records: Mapping[str, list[dict[str, Any]]],
+    defaults: Mapping[str, dict[str, Any]] | None = None,
+    extra: dict[str, dict[str, Any]] | None = None,
+    notes: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Write ``summary.json`` from each model's ``eval.json`` (``notes``: top-level keys
-    such as the teacher warnings); returns it."""
+    """Write ``summary.json`` from each model's test-set ``records`` (eval.json's) and
+    default-environment record (``defaults``); ``extra`` joins each model's entry,
+    ``notes`` are top-level keys such as the teacher warnings. Returns it."""
     summary: dict[str, Any] = {}
     for name in MODELS:
-        path = out / name / "eval.json"
-        if not path.exists():
+        per_env = records.get(name)
+        if per_env is None:
             continue
-        per_env = read_json(path)
         summary[name] = {
             "mean_return": float(np.mean([e["mean_return"] for e in per_env])),
             "max_return": float(np.max([e["max_return"] for e in per_env])),
@@ -42,7 +47,7 @@ def summarize(
         summary["delta_mean_return"] = (
             summary["model1"]["mean_return"] - summary["model2"]["mean_return"]
         )
-    default = default_env_summary(out)
+    default = default_env_summary(defaults or {})
     if default:
         summary["default_env"] = default
     summary.update(notes or {})
@@ -50,14 +55,13 @@ def summarize(
     return summary
 
 
-def default_env_summary(out: Path) -> dict[str, Any]:
+def default_env_summary(found: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
     """Each model's record on the default environment (`EVAL_DEFAULT`) and, with both,
     ``delta_mean_return``: Model 1 - Model 2; empty when no model has one."""
-    found = {
-        m: read_json(out / m / EVAL_DEFAULT) for m in MODELS if (out / m / EVAL_DEFAULT).exists()
+    default: dict[str, Any] = {
+        m: {k: found[m][k] for k in RECORD_KEYS} for m in MODELS if m in found
     }
-    default: dict[str, Any] = {m: {k: r[k] for k in RECORD_KEYS} for m, r in found.items()}
-    if len(found) == len(MODELS):
+    if all(m in found for m in MODELS):
         default["delta_mean_return"] = (
             found["model1"]["mean_return"] - found["model2"]["mean_return"]
         )

@@ -98,8 +98,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     rundir.write_json(out / "config.json", config.model_dump(mode="json"))
     spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
     model = train_model(config, family, spec, out, quiet=args.quiet)
-    evaluate_model(config, family, model.learner, out)
-    mean = sum(e["mean_return"] for e in rundir.read_json(out / "eval.json")) / config.test_envs
+    records = evaluate_model(config, family, model.learner, out).records
+    mean = sum(e["mean_return"] for e in records) / config.test_envs
     print(f"mean test return: {mean:.2f}  ({out / 'eval.json'})")
     return 0
 
@@ -124,12 +124,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if not models:
         raise rundir.RunDirError(f"{run_dir} holds no model.pt")
     sample = family.make(family.params(family.default_params), 0)
+    evaluations = {}
     for name in models:
         learner = make_learner(config, sample)
         learner.load(run_dir / name / "model.pt")
-        evaluate_model(config, family, learner, Path(out) / name, os.cpu_count() or 1)
+        evaluations[name] = evaluate_model(
+            config, family, learner, Path(out) / name, os.cpu_count() or 1
+        )
     if models != ["."]:
-        summary = report.summarize(Path(out))
+        summary = report.summarize(
+            Path(out),
+            {name: e.records for name, e in evaluations.items()},
+            {name: e.default for name, e in evaluations.items() if e.default is not None},
+        )
         print(
             json.dumps(
                 {k: v for k, v in summary.items() if k != "model1" and k != "model2"}

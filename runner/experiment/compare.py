@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,17 @@ def random_order_options(config: RunConfig, curriculum: list[dict[str, Any]]) ->
     }
 
 
+@dataclass
+class Evaluation:
+    """A model's test-set records (eval.json's), its default-environment record
+    (`report.EVAL_DEFAULT`'s, when the config asks for one), and whether the test set
+    was evaluated now rather than kept from an earlier process (``resume``)."""
+
+    records: list[dict[str, Any]]
+    default: dict[str, Any] | None
+    wrote: bool
+
+
 def evaluate_model(
     config: RunConfig,
     family: EnvFamily,
@@ -50,22 +62,27 @@ def evaluate_model(
     workers: int = 1,
     *,
     resume: bool = False,
-) -> bool:
+) -> Evaluation:
     """Evaluate on the test set (over ``workers`` processes) and write eval.json.
 
     With ``config.default_env_episodes``, also on the family's default environment:
     ``report.EVAL_DEFAULT``, one record like those of eval.json. With ``resume``, a file
-    already there is kept. True when eval.json was written.
+    an earlier process wrote is kept (and read).
     """
-    wrote = not (resume and (out / "eval.json").exists())
-    if wrote:
+    kept = resume and (out / "eval.json").exists()
+    if kept:
+        records = rundir.read_json(out / "eval.json")
+    else:
         test_set = family.test_set(config.test_envs, config.test_seed)
-        results = evaluate_test_set(
+        records = evaluate_test_set(
             family, learner.act, test_set, config.test_episodes, config.test_seed, workers
         )
-        rundir.write_json(out / "eval.json", results)
-    if config.default_env_episodes and not (resume and (out / report.EVAL_DEFAULT).exists()):
-        (record,) = evaluate_test_set(
+        rundir.write_json(out / "eval.json", records)
+    default = None
+    if config.default_env_episodes and resume and (out / report.EVAL_DEFAULT).exists():
+        default = rundir.read_json(out / report.EVAL_DEFAULT)
+    elif config.default_env_episodes:
+        (default,) = evaluate_test_set(
             family,
             learner.act,
             [family.default()],
@@ -73,8 +90,8 @@ def evaluate_model(
             default_env_seed(config.test_seed),
             workers,
         )
-        rundir.write_json(out / report.EVAL_DEFAULT, record)
-    return wrote
+        rundir.write_json(out / report.EVAL_DEFAULT, default)
+    return Evaluation(records, default, wrote=not kept)
 
 
 def uses_local_model(name: str, options: dict[str, Any]) -> bool:
@@ -189,13 +206,13 @@ def compare_many(
     for config, out, spec1, spec2, model1, model2 in zip(
         configs, outs, specs1, specs2, models1, models2, strict=True
     ):
-        evaluated = [
-            name
-            for model, name in ((model1, "model1"), (model2, "model2"))
-            if evaluate_model(
+        evaluations = {
+            name: evaluate_model(
                 config, family, model.learner, out / name, eval_workers, resume=resume
             )
-        ]
+            for model, name in ((model1, "model1"), (model2, "model2"))
+        }
+        evaluated = [name for name, e in evaluations.items() if e.wrote]
         extra = {
             "model1": {
                 "teacher": config.teacher,
@@ -229,7 +246,13 @@ def compare_many(
                 ),
             ],
         )
-        summary = report.summarize(out, extra, notes)
+        summary = report.summarize(
+            out,
+            {name: e.records for name, e in evaluations.items()},
+            {name: e.default for name, e in evaluations.items() if e.default is not None},
+            extra,
+            notes,
+        )
         tensorboard.log_test(
             out, summary, evaluated, {"model1": model1.learner.step, "model2": model2.learner.step}
         )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,9 +18,6 @@ from acl_llm.runner.experiment.compare import compare
 from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.teachers import TEACHERS
-
-#: Kept as an attribute of this module so tests can stand in for Ctrl-C.
-GracefulStop = flags.GracefulStop
 
 
 def add_parsers(sub: Any) -> None:
@@ -142,3 +141,28 @@ def cmd_resume(args: argparse.Namespace) -> int:
         )
     print_summary(config, summary, run_dir)
     return 0
+
+
+class GracefulStop:
+    """The first Ctrl-C asks the run to stop at its next safe point (it checkpoints);
+    a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self._asked = False
+        self._previous: Any = None
+
+    def requested(self) -> bool:
+        return self._asked
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self._asked:
+            raise KeyboardInterrupt
+        self._asked = True
+        print("stopping at the next safe point (Ctrl-C again to abort now)...", file=sys.stderr)
+
+    def __enter__(self) -> GracefulStop:
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGINT, self._previous)

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -131,28 +129,3 @@ def vary(pairs: Sequence[str]) -> dict[str, list[Any]]:
             else [options([f"v={item}"], "--vary")["v"] for item in value.split(",")]
         )
     return out
-
-
-class GracefulStop:
-    """The first Ctrl-C asks the run to stop at its next safe point (it checkpoints);
-    a second one interrupts at once."""
-
-    def __init__(self) -> None:
-        self._asked = False
-        self._previous: Any = None
-
-    def requested(self) -> bool:
-        return self._asked
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self._asked:
-            raise KeyboardInterrupt
-        self._asked = True
-        print("stopping at the next safe point (Ctrl-C again to abort now)...", file=sys.stderr)
-
-    def __enter__(self) -> GracefulStop:
-        self._previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        signal.signal(signal.SIGINT, self._previous)

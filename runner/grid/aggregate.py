@@ -18,7 +18,6 @@ Only the small files of a run are read (``config.json``, ``summary.json``, the m
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 from collections.abc import Iterable
@@ -33,7 +32,7 @@ from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import plots, teacher_warnings
 from acl_llm.runner.artifacts.report import MODELS
 from acl_llm.runner.artifacts.rundir import read_json, write_json
-from acl_llm.runner.experiment.config import RunConfig, load_run_config
+from acl_llm.runner.experiment.config import RunConfig, load_run_config, seedless_key
 from acl_llm.runner.grid import default_env, stats_report
 from acl_llm.runner.grid.stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
 
@@ -128,7 +127,7 @@ def aggregate(run_dirs: Iterable[Path | RunFiles], root: Path | None = None) -> 
         run = run_dir if isinstance(run_dir, RunFiles) else read_run(run_dir)
         if run is None:
             raise ValueError(f"{run_dir} is not a finished run (no complete summary.json)")
-        key = json.dumps(run.config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
+        key = seedless_key(run.config)
         groups.setdefault(key, []).append(run)
     result = []
     for members in groups.values():

@@ -2,7 +2,7 @@
 
 A `Grid` names what to run; `plan` turns it into `Cell`s (one ``compare`` run each, with
 its validated `RunConfig` and run directory) before anything runs, so a bad option fails
-at once. The three front ends name their cells differently (`LAYOUTS`):
+at once. The three front ends name their cells differently (`Layout`):
 
 * ``runner compare --seeds``: ``OUT/seed-<n>/``;
 * ``runner study``: ``OUT/runs/<teacher>/seed-<n>/``;
@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import check_teacher
-from acl_llm.runner.experiment.config import RunConfig, UsageError, same_settings
+from acl_llm.runner.experiment.config import RunConfig, UsageError, same_settings, seedless_key
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.grid.aggregate import is_complete
 
@@ -36,7 +36,6 @@ from acl_llm.runner.grid.aggregate import is_complete
 AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_options", "seed"})
 #: How each front end names its cells' directories.
 Layout = Literal["seeds", "study", "sweep"]
-LAYOUTS: tuple[Layout, ...] = ("seeds", "study", "sweep")
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -116,7 +115,7 @@ class Cell:
     @property
     def batch_key(self) -> str:
         """Cells with the same key differ only in their seed (what batching can share)."""
-        return json.dumps(self.config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
+        return seedless_key(self.config)
 
 
 def _refuse_axes(table: str, flat: dict[str, Any]) -> None:
@@ -168,7 +167,7 @@ def _slug(value: Any) -> str:
 
 
 def cell_name(layout: Layout, preset: str, teacher: str, variant: dict[str, Any], seed: int) -> str:
-    """A cell's directory below the grid's ``--out`` (see `LAYOUTS`)."""
+    """A cell's directory below the grid's ``--out`` (see the module docstring)."""
     if layout == "seeds":
         return f"seed-{seed}"
     parts = ["runs", teacher] if layout == "study" else ["runs", preset, teacher]
@@ -184,6 +183,7 @@ def plan(grid: Grid, out: Path, layout: Layout = "sweep") -> list[Cell]:
     for preset in grid.presets:
         for variant in variants(grid.vary):
             overrides = nest({**flatten(grid.overrides), **variant})
+            batch = []
             for teacher in grid.teachers:
                 for seed in grid.seeds:
                     config = resolve(
@@ -198,12 +198,13 @@ def plan(grid: Grid, out: Path, layout: Layout = "sweep") -> list[Cell]:
                         },
                     )
                     name = cell_name(layout, preset, teacher, variant, seed)
-                    cells.append(Cell(teacher, seed, config, Path(out) / name))
+                    batch.append(Cell(teacher, seed, config, Path(out) / name))
             if unknown:
                 raise UsageError(
                     f"options given for teacher(s) not in the study: {sorted(unknown)}"
                 )
-            _check_teachers(cells[-len(grid.teachers) * len(grid.seeds) :], grid.baseline)
+            _check_teachers(batch, grid.baseline)
+            cells += batch
     names = [cell.out for cell in cells]
     if len(set(names)) != len(names):
         raise UsageError(

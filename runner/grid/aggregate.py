@@ -95,6 +95,11 @@ def is_complete(run_dir: Path) -> bool:
     return read_run(run_dir) is not None
 
 
+def finished_runs(run_dirs: Iterable[Path]) -> list[RunFiles]:
+    """The finished ones of ``run_dirs``, in order, each read once (see `read_run`)."""
+    return [run for run_dir in run_dirs if (run := read_run(run_dir)) is not None]
+
+
 def find_runs(root: Path) -> list[Path]:
     """Every finished run directory below ``root``, sorted."""
     return sorted(p.parent for p in Path(root).rglob("summary.json") if is_complete(p.parent))

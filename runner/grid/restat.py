@@ -25,6 +25,7 @@ from typing import Any
 from acl_llm.runner.artifacts.rundir import read_json, write_json
 from acl_llm.runner.grid import stats_report
 from acl_llm.runner.grid.aggregate import (
+    RunFiles,
     aggregate,
     find_runs,
     machine,
@@ -56,9 +57,8 @@ def recompute(paths: Sequence[Path]) -> dict[str, dict[str, Any]]:
 def _result(path: Path) -> dict[str, Any]:
     if not path.is_dir():
         return restat(read_json(path))
-    runs = planned_cells(path)  # in the order the grid aggregates them
-    if runs is None:
-        runs = find_runs(path)
+    planned = planned_cells(path)  # in the order the grid aggregates them
+    runs: list[Path | RunFiles] = [*planned] if planned is not None else [*find_runs(path)]
     result = {"finished_runs": len(runs), "machine": machine(), **aggregate(runs, root=path)}
     return write_study(path, result)
 

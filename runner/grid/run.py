@@ -115,8 +115,7 @@ def run_grid(
             execute(pending, executor, progress)
     finally:
         progress.close()
-    finished = [run for cell in cells if (run := aggregate.read_run(cell.out))]
-    result = aggregate.aggregate(finished, root=out)
+    result = aggregate.aggregate(aggregate.finished_runs(c.out for c in cells), root=out)
     if layout == "sweep":  # the cell's directory without the seed names the group
         for group in result["groups"]:
             group["label"] = Path(group["runs"][0]).parent.relative_to("runs").as_posix()
@@ -136,15 +135,15 @@ def run_grid(
     return aggregate.write_study(out, result)
 
 
-def planned_cells(out: Path) -> list[Path] | None:
-    """The finished cells of the grid whose marker file is in ``out``, in plan order
-    (``None`` when ``out`` holds no marker)."""
+def planned_cells(out: Path) -> list[aggregate.RunFiles] | None:
+    """The finished cells of the grid whose marker file is in ``out``, in plan order,
+    each read once (``None`` when ``out`` holds no marker)."""
     for layout, marker in MARKERS.items():
         if (Path(out) / marker).exists():
             settings = rundir.read_json(Path(out) / marker)
             values = study_grid(settings) if layout == "study" else settings["grid"]
             grid = Grid.model_validate(values)
-            return [c.out for c in plan(grid, out, layout) if aggregate.is_complete(c.out)]
+            return aggregate.finished_runs(c.out for c in plan(grid, out, layout))
     return None
 
 

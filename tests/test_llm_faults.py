@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from cliargs import split_argv
+from llm_feedback import feedback as made_up_feedback
 from llm_server import (
     DROP,
     HANG,
@@ -25,7 +26,6 @@ from llm_server import (
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
-from acl_llm.teachers import Feedback
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.client import ModelUnreachable
 
@@ -52,23 +52,8 @@ def teacher(url, run_dir, **options):
 
 
 def feedback(params=CURRENT):
-    rows = tuple(
-        {
-            "step": 500.0 * (i + 1),
-            "env_index": 0.0,
-            "eval_return_mean": r,
-            "eval_return_max": r + 5,
-            "eval_return_min": r - 5,
-            "eval_length_mean": 200.0,
-            "loss": 2.0,
-            "q_mean": -1.0,
-            "q_max": 0.0,
-            "q_min": -3.0,
-            "epsilon": 0.3,
-        }
-        for i, r in enumerate([-150.0] * 4)
-    )
-    return Feedback(step=2000, env_index=0, params=params, steps_in_env=2000, rows=rows)
+    """Four evaluations at -150 on the current environment."""
+    return made_up_feedback(params, [-150.0] * 4)
 
 
 def transcript(run_dir):

@@ -10,7 +10,6 @@ from typing import Any, ClassVar, Generic, Self, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
-import torch
 from pydantic import BaseModel
 
 from . import serial
@@ -240,8 +239,8 @@ class Learner(ABC, Generic[ConfigT]):
 
         ``include_memory`` makes it a full checkpoint: also the replay memory and the
         running episode (its observation and return so far), so that training can go on
-        exactly as if never stopped. Unless the class has `pickled_files`, it holds only
-        tensors, numpy arrays and plain data (`save` stores the arrays as tensors).
+        exactly as if never stopped. It holds only tensors, numpy arrays and plain data
+        (`save` stores the arrays as tensors; `load` reads nothing else back).
         """
 
     @abstractmethod
@@ -252,26 +251,26 @@ class Learner(ABC, Generic[ConfigT]):
         the same state (see the runner's ``acl_llm.runner.experiment.checkpoint.RecordingEnv``).
         """
 
-    #: The learner's state holds pickled objects (SB3's own formats): its files are
-    #: written and read back as they are, with ``torch.load(weights_only=False)``,
-    #: trusted as the library's own ``load`` trusts them. Otherwise they go through
-    #: `serial`, which refuses a file holding anything but tensors and plain data.
-    pickled_files: ClassVar[bool] = False
-
     def save(self, path: Path, *, include_memory: bool = False) -> None:
         """Write `state_dict` to ``path`` (a full checkpoint with ``include_memory``)."""
-        state = self.state_dict(include_memory=include_memory)
-        if self.pickled_files:
-            torch.save(state, path)
-        else:
-            serial.save(state, path)
+        serial.save(self.state_dict(include_memory=include_memory), path)
 
     def load(self, path: Path) -> None:
-        """Restore what `save` wrote (see `load_state_dict`)."""
-        if self.pickled_files:
-            self.load_state_dict(torch.load(path, weights_only=False))
-        else:
-            self.load_state_dict(serial.load(path))
+        """Restore what `save` wrote (see `load_state_dict`). The file is read as tensors
+        and plain data only (`serial.load`): a file holding anything else, or one that
+        is damaged or does not fit this learner, raises `serial.LearnerFileError`
+        naming ``path``."""
+        state = serial.load(path)
+        try:
+            self.load_state_dict(state)
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as exc:
+            if isinstance(exc, serial.LearnerFileError):
+                raise
+            what = f"{type(exc).__name__}: {exc}" if isinstance(exc, KeyError) else str(exc)
+            first = what.strip().splitlines()[0][:200] if what.strip() else type(exc).__name__
+            raise serial.LearnerFileError(
+                f"{path}: not a saved state of this {type(self).__name__} learner ({first})"
+            ) from exc
 
     @abstractmethod
     def end_episode(self) -> None:

@@ -17,14 +17,15 @@ How the contract maps onto SB3:
   keeps its own copy of their states and swaps it in around its SB3 calls, so
   learners trained side by side (``--seeds``) do not disturb one another, the
   caller's generators are left as they were, and a checkpoint holds them: resume is
-  exact.
+  exact;
+* a saved learner is tensors and plain data (`sb3_state`: weights, optimizer, counters,
+  replay or rollout arrays), never SB3's pickled formats; loading rebuilds the model
+  through SB3's constructor from the saved config and restores them into it.
 """
 
 from __future__ import annotations
 
 import copy
-import io
-import pickle
 import random
 from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
@@ -36,6 +37,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel
 
+from . import serial
 from .base import EpisodeHook, Learner, TrainLog
 from .sb3_config import SB3DQNConfig, SB3PPOConfig, require_sb3
 
@@ -89,9 +91,8 @@ class SB3Learner(Learner[SB3ConfigT]):
     """An SB3 algorithm behind the `Learner` contract (see the module docstring)."""
 
     name: ClassVar[str]
-    # SB3's own formats (its model zip, replay buffer, rollout) are pickles: an SB3
-    # learner's files are trusted like SB3's own `load` trusts them (README, Faults).
-    pickled_files = True
+    #: The algorithm's own counters, stored beside `sb3_state.COUNTERS`.
+    counters: ClassVar[tuple[str, ...]] = ()
     Config: ClassVar[type[SB3DQNConfig] | type[SB3PPOConfig]]
 
     def __init__(
@@ -120,18 +121,13 @@ class SB3Learner(Learner[SB3ConfigT]):
     def _build(self) -> Any:
         """A new SB3 model on ``self._vec`` from ``self.config``."""
 
-    @staticmethod
     @abstractmethod
-    def _algo() -> Any:
-        """The SB3 algorithm class (its ``load`` rebuilds a saved model)."""
+    def _memory(self) -> dict[str, Any]:
+        """What the algorithm learns from next (replay buffer, rollout), as arrays."""
 
     @abstractmethod
-    def _memory(self) -> bytes:
-        """What the algorithm learns from next, serialized (replay buffer, rollout)."""
-
-    @abstractmethod
-    def _set_memory(self, data: bytes) -> None:
-        """Restore what `_memory` gave."""
+    def _set_memory(self, data: dict[str, Any]) -> None:
+        """Restore what `_memory` gave (its arrays numpy or tensors)."""
 
     # -- the contract --------------------------------------------------------------------
     @classmethod
@@ -216,14 +212,14 @@ class SB3Learner(Learner[SB3ConfigT]):
 
     # -- persistence -------------------------------------------------------------------
     def state_dict(self, *, include_memory: bool = True) -> dict[str, Any]:
-        buf = io.BytesIO()
-        self.model.save(buf)
+        from .sb3_state import model_state
+
         state: dict[str, Any] = {
             "name": self.name,
             "config": self.config.model_dump(),
-            "model": buf.getvalue(),
-            "rng": self._rng,
-            "action_rng": self.model.action_space.np_random.bit_generator.state,
+            "model": model_state(self.model, self.counters),
+            "rng": copy.deepcopy(self._rng),
+            "action_rng": copy.deepcopy(self.model.action_space.np_random.bit_generator.state),
             "losses": self._losses.state(),
         }
         if include_memory:
@@ -239,13 +235,18 @@ class SB3Learner(Learner[SB3ConfigT]):
             raise ValueError(
                 f"a saved {state.get('name')!r} learner cannot be loaded into {self.name!r}"
             )
+        from .sb3_state import set_model_state
+
+        config = cast(SB3ConfigT, self.Config.model_validate(state["config"]))
+        py_rng, np_rng, torch_rng = state["rng"]
+        rng = (py_rng, serial.to_numpy(np_rng), torch_rng)
+        self.config = config
         with self._own_rng():  # rebuilding draws initial weights; the saved ones replace them
-            model = self._algo().load(
-                io.BytesIO(state["model"]), env=self._vec, device="cpu", force_reset=False
-            )
+            model = self._build()
         model.set_logger(self._logger)
+        set_model_state(model, state["model"], self.counters)
         model.action_space.np_random.bit_generator.state = state["action_rng"]
-        self.model, self._rng = model, state["rng"]
+        self.model, self._rng = model, rng
         if "memory" in state:
             self._set_memory(state["memory"])
         self._losses.set_state(state["losses"])
@@ -260,16 +261,14 @@ class SB3DQN(SB3Learner[SB3DQNConfig]):
 
     name = "sb3-dqn"
     Config = SB3DQNConfig
-
-    @staticmethod
-    def _algo() -> Any:
-        from .sb3_algos import PiecewiseDQN
-
-        return PiecewiseDQN
+    #: DQN's calls of ``_on_step`` (the target copy's period) and `PiecewiseDQN`'s cycle.
+    counters = ("_n_calls", "cycle_steps", "_cycle_done")
 
     def _build(self) -> Any:
+        from .sb3_algos import PiecewiseDQN
+
         c = self.config
-        return self._algo()(
+        return PiecewiseDQN(
             "MlpPolicy",
             self._vec,
             learning_rate=c.learning_rate,
@@ -294,13 +293,16 @@ class SB3DQN(SB3Learner[SB3DQNConfig]):
     def epsilon(self) -> float:
         return float(self.model.exploration_rate)
 
-    def _memory(self) -> bytes:
-        buf = io.BytesIO()
-        self.model.save_replay_buffer(buf)
-        return buf.getvalue()
+    def _memory(self) -> dict[str, Any]:
+        """The replay buffer's filled rows."""
+        from .sb3_state import REPLAY, buffer_state
 
-    def _set_memory(self, data: bytes) -> None:
-        self.model.load_replay_buffer(io.BytesIO(data))
+        return buffer_state(self.model.replay_buffer, REPLAY, filled_only=True)
+
+    def _set_memory(self, data: dict[str, Any]) -> None:
+        from .sb3_state import set_buffer_state
+
+        set_buffer_state(self.model.replay_buffer, data, filled_only=True)
 
 
 class SB3PPO(SB3Learner[SB3PPOConfig]):
@@ -309,15 +311,11 @@ class SB3PPO(SB3Learner[SB3PPOConfig]):
     name = "sb3-ppo"
     Config = SB3PPOConfig
 
-    @staticmethod
-    def _algo() -> Any:
+    def _build(self) -> Any:
         from .sb3_algos import PiecewisePPO
 
-        return PiecewisePPO
-
-    def _build(self) -> Any:
         c = self.config
-        return self._algo()(
+        return PiecewisePPO(
             "MlpPolicy",
             self._vec,
             learning_rate=c.learning_rate,
@@ -336,9 +334,13 @@ class SB3PPO(SB3Learner[SB3PPOConfig]):
             verbose=0,
         )
 
-    def _memory(self) -> bytes:
+    def _memory(self) -> dict[str, Any]:
         """The rollout being filled (PPO's memory between updates)."""
-        return pickle.dumps(self.model.rollout_buffer)
+        from .sb3_state import ROLLOUT, buffer_state
 
-    def _set_memory(self, data: bytes) -> None:
-        self.model.rollout_buffer = pickle.loads(data)
+        return buffer_state(self.model.rollout_buffer, ROLLOUT, filled_only=False)
+
+    def _set_memory(self, data: dict[str, Any]) -> None:
+        from .sb3_state import set_buffer_state
+
+        set_buffer_state(self.model.rollout_buffer, data, filled_only=False)

@@ -84,7 +84,7 @@ def test_stop_then_resume_command_is_quoted_and_foreign_pickles_refused(
     (ckpt,) = (out / "model1" / "checkpoint").glob("ckpt-*")
     marker = tmp_path / "ran-code"
     torch.save({"state": Evil(marker)}, ckpt / "run.pt")
-    assert main(["resume", str(out), "--quiet"]) == 1
+    assert main(["resume", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "refused to load" in err and str(ckpt / "run.pt") in err, err
     assert not marker.exists()

@@ -144,3 +144,51 @@ def test_a_new_env_starts_a_fresh_episode_and_the_episode_hook_switches_env(fami
     # the first episode ended on `second`; every later step was on the env the hook gave
     assert second.steps == calls[0][1] and third.steps == 600 - (calls[0][1] - 10)
     assert learner.step == 660 and second.resets == 1
+
+
+def plain_attributes(obj) -> dict:
+    """``obj``'s attributes that are numbers, flags, arrays or None (what a state holds)."""
+    return {
+        k: v
+        for k, v in vars(obj).items()
+        if k != "start_time" and (v is None or isinstance(v, bool | int | float | np.ndarray))
+    }
+
+
+@BOTH
+def test_a_saved_file_restores_every_counter_and_array_sb3_holds(cls, family, tmp_path):
+    learner = make(cls, family)
+    learner.train(env(family), 512)  # PPO: a full rollout, trained; DQN: mid-episode
+    learner.save(tmp_path / "learner.pt", include_memory=True)
+    other = make(cls, family, seed=99)
+    other.load(tmp_path / "learner.pt")
+    assert other.config == learner.config
+    for a, b in (
+        (learner.model, other.model),
+        (
+            getattr(learner.model, "replay_buffer", None),
+            getattr(other.model, "replay_buffer", None),
+        ),
+        (
+            getattr(learner.model, "rollout_buffer", None),
+            getattr(other.model, "rollout_buffer", None),
+        ),
+    ):
+        if a is None:
+            continue
+        mine, theirs = plain_attributes(a), plain_attributes(b)
+        assert mine.keys() == theirs.keys()
+        for key, value in mine.items():
+            if isinstance(value, np.ndarray):
+                assert np.array_equal(value, theirs[key]) and value.dtype == theirs[key].dtype, key
+            else:
+                assert value == theirs[key], key
+    assert same(weights(learner), weights(other))
+    ours, loaded = (
+        learner.model.policy.optimizer.state_dict(),
+        other.model.policy.optimizer.state_dict(),
+    )
+    assert ours["param_groups"] == loaded["param_groups"]
+    for i, s in ours["state"].items():
+        assert all(torch.equal(v, loaded["state"][i][k]) for k, v in s.items())
+    assert torch.load(tmp_path / "learner.pt", weights_only=True)["name"] == cls.name

@@ -1,7 +1,8 @@
 """How a ``runner`` command ends: every error becomes one line and an exit code.
 
 * 2: input refused before any work started (`USAGE_ERRORS`: bad flags, options, files,
-  an unusable ``--out``). Nothing has been written.
+  an unusable ``--out``, a learner file that is damaged or holds more than tensors).
+  Nothing has been written.
 * 1: a failure during the work (a full disk, an unreachable model, a run directory held
   by another process, a bug). ``--debug`` or ``ACL_LLM_DEBUG=1`` adds the traceback.
 * 130: stopped by Ctrl-C; after a safe stop the line gives the ``runner resume`` command.
@@ -25,6 +26,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from acl_llm.envs import UnknownNameError
+from acl_llm.learners.errors import LearnerFileError
 from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.runner.artifacts import lock
 from acl_llm.runner.artifacts.rundir import RunDirError
@@ -45,6 +47,7 @@ USAGE_ERRORS = (
     UsageError,
     LocalModelError,
     MissingExtraError,
+    LearnerFileError,
 )
 
 

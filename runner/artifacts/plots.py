@@ -30,6 +30,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter
 
+from acl_llm.runner.artifacts.rundir import atomic_path
+
 #: Colours of Model 1 and Model 2 in every figure.
 COLORS = {"model1": "tab:blue", "model2": "tab:orange"}
 #: Curricula longer than this (episode teachers) get no switch lines.
@@ -304,6 +306,9 @@ def study_figure(
 
 def save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG (legends outside the axes included) and close it."""
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return path

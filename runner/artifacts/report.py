@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -9,10 +10,12 @@ from typing import Any
 import numpy as np
 
 from acl_llm.envs import get_family
-from acl_llm.runner.artifacts import plots, teacher_warnings
-from acl_llm.runner.artifacts.rundir import read_json, read_jsonl, write_json
+from acl_llm.runner.artifacts import integrity, plots, teacher_warnings
+from acl_llm.runner.artifacts.rundir import json_text, read_json, read_jsonl, write_text
 
 MODELS = ("model1", "model2")
+#: Written last: a run with a complete one (and files matching its manifest) is finished.
+SUMMARY = "summary.json"
 #: A model's record on its family's default environment (`RunConfig.default_env_episodes`).
 EVAL_DEFAULT = "eval_default.json"
 #: What summary.json keeps of each record of eval.json (and of `EVAL_DEFAULT`).
@@ -28,10 +31,13 @@ def summarize(
     defaults: Mapping[str, dict[str, Any]] | None = None,
     extra: dict[str, dict[str, Any]] | None = None,
     notes: dict[str, Any] | None = None,
+    *,
+    write: bool = True,
 ) -> dict[str, Any]:
-    """Write ``summary.json`` from each model's test-set ``records`` (eval.json's) and
+    """The summary of each model's test-set ``records`` (eval.json's) and
     default-environment record (``defaults``); ``extra`` joins each model's entry,
-    ``notes`` are top-level keys such as the teacher warnings. Returns it."""
+    ``notes`` are top-level keys such as the teacher warnings. With ``write``, written
+    at once (`finish`); a run writes it last, after its report."""
     summary: dict[str, Any] = {}
     for name in MODELS:
         per_env = records.get(name)
@@ -51,8 +57,19 @@ def summarize(
     if default:
         summary["default_env"] = default
     summary.update(notes or {})
-    write_json(out / "summary.json", summary)
+    if write:
+        finish(out, summary)
     return summary
+
+
+def finish(out: Path, summary: dict[str, Any]) -> None:
+    """Mark ``out`` finished: its manifest (the sha256 of every file there, see
+    `integrity.run_files`, and of ``summary``), then ``summary.json`` itself, last."""
+    text = json_text(summary)
+    files = integrity.record(out, [n for n in integrity.run_files(out) if n != SUMMARY])
+    files[SUMMARY] = hashlib.sha256(text.encode()).hexdigest()
+    integrity.write_manifest(out, files)
+    write_text(out / SUMMARY, text)
 
 
 def default_env_summary(found: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
@@ -202,7 +219,7 @@ def write_report(
         "",
     ]
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path
 
 

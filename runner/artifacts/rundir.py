@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -73,19 +76,57 @@ def finite(data: Any) -> Any:
     return data
 
 
-def write_json(path: Path, data: Any) -> None:
-    """Write JSON atomically: a temporary file in the same folder, then a rename."""
+def json_text(data: Any) -> str:
+    """What `write_json` writes for ``data``: indented strict JSON and a newline."""
+    return json.dumps(finite(data), indent=2, allow_nan=False) + "\n"
+
+
+def write_json(path: Path, data: Any) -> str:
+    """Write JSON atomically (`write_text`); its sha256."""
+    return write_text(path, json_text(data))
+
+
+def write_text(path: Path, text: str) -> str:
+    """Write ``text`` (UTF-8) atomically (`atomic_path`); its sha256."""
+    data = text.encode()
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return hashlib.sha256(data).hexdigest()
+
+
+@contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary file beside ``path`` for the block to write; then flushed to disk,
+    renamed onto ``path`` and the folder's entry synced: a reader, or a crash at any
+    moment, sees the old file or the whole new one. On an error it is removed.
+
+    The temporary name keeps ``path``'s suffix (matplotlib picks the format by it)."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, name = tempfile.mkstemp(
+        dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}"
+    )
+    tmp = Path(name)
     try:
         os.fchmod(fd, 0o666 & ~umask())  # as open() makes files (mkstemp: 0600)
-        with os.fdopen(fd, "w") as fh:
-            json.dump(finite(data), fh, indent=2, allow_nan=False)
-            fh.write("\n")
+        os.close(fd)
+        yield tmp
+        with tmp.open("rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+    fsync_dir(path.parent)
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a rename or a new entry in ``folder`` durable."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def umask() -> int:
@@ -113,4 +154,13 @@ def read_json(path: Path) -> Any:
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+    """One object per line; a line that is not JSON raises ValueError naming the file."""
+    rows = []
+    for number, line in enumerate(Path(path).read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: line {number} is not JSON ({exc.msg})") from None
+    return rows

@@ -1,8 +1,9 @@
 """How a ``runner`` command ends: every error becomes one line and an exit code.
 
 * 2: input refused before any work started (`USAGE_ERRORS`: bad flags, options, files,
-  an unusable ``--out``, a learner file that is damaged or holds more than tensors).
-  Nothing has been written.
+  an unusable ``--out``, a learner file that is damaged or holds more than tensors, a run
+  file that fails its sha256 check, a resume under a changed config). Nothing has been
+  written.
 * 1: a failure during the work (a full disk, an unreachable model, a run directory held
   by another process, a bug). ``--debug`` or ``ACL_LLM_DEBUG=1`` adds the traceback.
 * 130: stopped by Ctrl-C; after a safe stop the line gives the ``runner resume`` command.
@@ -29,6 +30,7 @@ from acl_llm.envs import UnknownNameError
 from acl_llm.learners.errors import LearnerFileError
 from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.runner.artifacts import lock
+from acl_llm.runner.artifacts.integrity import IntegrityError
 from acl_llm.runner.artifacts.rundir import RunDirError
 from acl_llm.runner.experiment.config import LearnerOptionError, UnknownPresetError, UsageError
 from acl_llm.runner.experiment.loop import RunInterrupted
@@ -48,6 +50,7 @@ USAGE_ERRORS = (
     LocalModelError,
     MissingExtraError,
     LearnerFileError,
+    IntegrityError,
 )
 
 

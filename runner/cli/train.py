@@ -15,7 +15,7 @@ from acl_llm.runner.cli.compare import run_config
 from acl_llm.runner.cli.guards import params_file, refuse_unfinished
 from acl_llm.runner.experiment.compare import evaluate_model
 from acl_llm.runner.experiment.config import UsageError
-from acl_llm.runner.experiment.models import ModelSpec, train_model
+from acl_llm.runner.experiment.models import ModelSpec, load_model, train_model
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.experiment.registry import make_learner
 from acl_llm.teachers import build_teacher
@@ -127,7 +127,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     evaluations = {}
     for name in models:
         learner = make_learner(config, sample)
-        learner.load(run_dir / name / "model.pt")
+        load_model(learner, run_dir / name)  # checked against its done.json
         evaluations[name] = evaluate_model(
             config, family, learner, Path(out) / name, os.cpu_count() or 1
         )

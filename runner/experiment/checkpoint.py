@@ -1,9 +1,12 @@
 """Checkpoints that let a run continue exactly where it stopped.
 
 A checkpoint is a folder ``ckpt-<step>/`` inside the model's ``checkpoint/`` folder,
-written completely before the pointer file ``checkpoint/latest.json`` is replaced
-(atomically) to name it. A kill at any moment leaves the pointer naming the last
-complete checkpoint. Older folders are removed after the pointer moves.
+written completely (its files, then its ``manifest.json``: their sha256 and the run's
+config) before the pointer file ``checkpoint/latest.json`` is replaced (atomically) to
+name it. A kill at any moment leaves the pointer naming the last complete checkpoint.
+The last two are kept: `latest` checks the newer against its manifest and falls back,
+with a warning, to the older when it fails. A resume whose config differs from the one
+the checkpoint was written with is refused (`ConfigMismatch`).
 
 Environments cannot be pickled (Box2D), so `RecordingEnv` keeps what rebuilds one
 exactly: its seed, the state of its generator at the last reset, and the actions taken
@@ -13,7 +16,9 @@ since. Rebuilding replays those actions on a fresh environment.
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
+import logging
 import os
 import shlex
 import shutil
@@ -24,9 +29,19 @@ from typing import Any
 import gymnasium as gym
 
 from acl_llm.learners import serial
-from acl_llm.runner.artifacts.rundir import write_json
+from acl_llm.runner.artifacts.integrity import IntegrityError, record, verify
+from acl_llm.runner.artifacts.rundir import fsync_dir, read_json, write_json
+from acl_llm.runner.experiment.config import UsageError
 
 POINTER = "latest.json"
+#: Inside each checkpoint folder: its files' sha256, its step and the run's config.
+MANIFEST = "manifest.json"
+#: The files of a checkpoint.
+FILES = ("learner.pt", "run.pt")
+#: Checkpoints kept: the newest and the one before, to fall back to.
+KEEP = 2
+
+log = logging.getLogger(__name__)
 
 
 class RecordingEnv(gym.Wrapper):
@@ -74,6 +89,53 @@ def set_generator_state(env: gym.Env, state: dict[str, Any]) -> None:
     env.unwrapped.np_random.bit_generator.state = state
 
 
+class ConfigMismatch(UsageError):
+    """A run's config.json differs from the config its checkpoints were written with."""
+
+
+def config_hash(config: dict[str, Any]) -> str:
+    """The sha256 of a run's settings (``RunConfig.model_dump(mode="json")``)."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def differing_keys(saved: dict[str, Any], current: dict[str, Any], prefix: str = "") -> list[str]:
+    """The dotted keys whose values differ between two configs (nested dicts walked)."""
+    keys = []
+    for key in sorted(saved.keys() | current.keys()):
+        a, b = saved.get(key), current.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            keys += differing_keys(a, b, f"{prefix}{key}.")
+        elif a != b or (key in saved) != (key in current):
+            keys.append(f"{prefix}{key}")
+    return keys
+
+
+def check_config(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
+    """`ConfigMismatch` naming the keys when ``current`` (config.json now) is not the
+    config ``saved`` in ``where`` (a checkpoint or done.json) was written with."""
+    if saved.get("config_sha256") in (None, config_hash(current)):
+        return
+    before = saved.get("config", {})
+    keys = differing_keys(before, current) if before else []
+    shown = (
+        ", ".join(f"{k} ({_at(before, k)!r} -> {_at(current, k)!r})" for k in keys[:8])
+        or "its hash"
+    )
+    raise ConfigMismatch(
+        f"{where} was written with another config than config.json holds now: {shown} "
+        "differ(s); refusing to resume a run under changed settings (restore config.json, "
+        "or start a new run with --out)"
+    )
+
+
+def _at(config: dict[str, Any], dotted: str) -> Any:
+    value: Any = config
+    for part in dotted.split("."):
+        value = value.get(part) if isinstance(value, dict) else None
+    return value
+
+
 class CheckpointWriteError(RuntimeError):
     """A checkpoint could not be written; its partial files are gone, the last good
     checkpoint is kept."""
@@ -86,8 +148,8 @@ class CheckpointWriteError(RuntimeError):
         else:
             cause = " ".join(str(exc).split()) or type(exc).__name__
         kept = "there is no earlier checkpoint"
-        if latest(folder) is not None:
-            step = json.loads((folder / POINTER).read_text())["step"]
+        if pointed(folder) is not None:
+            step = read_json(folder / POINTER)["step"]
             kept = f"the last good checkpoint (step {step}) is kept"
         then = (
             f"; then continue with: runner resume {shlex.quote(str(resume_dir))}"
@@ -113,10 +175,12 @@ def save(
     run_state: dict[str, Any],
     write_learner: Callable[[Path], None],
     resume_dir: Path | None = None,
+    config: dict[str, Any] | None = None,
 ) -> Path:
     """Write a complete checkpoint for ``step`` and point ``latest.json`` at it; on
     failure remove what was written and raise `CheckpointWriteError` (``resume_dir``:
-    the run directory its message tells to resume)."""
+    the run directory its message tells to resume). ``config``: the run's settings,
+    recorded (and their hash) for `check_config`. Keeps the last `KEEP` checkpoints."""
     name = f"ckpt-{step:012d}"
     target = folder / name
     tmp = folder / f".{name}.tmp"
@@ -126,35 +190,97 @@ def save(
         tmp.mkdir()
         write_learner(tmp / "learner.pt")
         serial.save(run_state, tmp / "run.pt")
-        _fsync_dir(tmp)
+        manifest: dict[str, Any] = {"step": step, "files": record(tmp, FILES)}
+        if config is not None:
+            manifest.update(config_sha256=config_hash(config), config=config)
+        write_json(tmp / MANIFEST, manifest)
+        _fsync_files(tmp)
+        fsync_dir(tmp)
         shutil.rmtree(target, ignore_errors=True)
         os.replace(tmp, target)
+        fsync_dir(folder)
         write_json(folder / POINTER, {"checkpoint": name, "step": step})
     except (OSError, RuntimeError) as exc:  # torch reports a full disk as a RuntimeError
         shutil.rmtree(tmp, ignore_errors=True)
-        if latest(folder) != target:
+        if pointed(folder) != target:
             shutil.rmtree(target, ignore_errors=True)
         raise CheckpointWriteError(folder, tmp, exc, resume_dir) from exc
-    for old in folder.glob("ckpt-*"):
-        if old.name != name:
-            shutil.rmtree(old, ignore_errors=True)
+    older = [p for p in sorted(folder.glob("ckpt-*")) if p.name < name]
+    later = [p for p in folder.glob("ckpt-*") if p.name > name]  # a run resumed from before them
+    for old in [*older[: max(len(older) - (KEEP - 1), 0)], *later]:
+        shutil.rmtree(old, ignore_errors=True)
     return target
 
 
-def latest(folder: Path) -> Path | None:
-    """The folder of the last complete checkpoint, or None."""
+def pointed(folder: Path) -> Path | None:
+    """The checkpoint ``latest.json`` names, when it is there (not verified)."""
     pointer = folder / POINTER
     if not pointer.exists():
         return None
-    target = folder / json.loads(pointer.read_text())["checkpoint"]
+    target = folder / read_json(pointer)["checkpoint"]
     return target if (target / "run.pt").exists() else None
+
+
+def candidates(folder: Path) -> list[Path]:
+    """The checkpoints to resume from, newest first: the one ``latest.json`` names and
+    the older ones kept beside it."""
+    newest = pointed(folder)
+    if newest is None:
+        return []
+    older = [p for p in folder.glob("ckpt-*") if p.name < newest.name and (p / MANIFEST).exists()]
+    return [newest, *sorted(older, reverse=True)]
+
+
+def latest(folder: Path) -> Path | None:
+    """The newest checkpoint whose files match its manifest, or None when there is none
+    at all. A newer one that fails the check is passed over with a warning naming the
+    file; when every one fails, `IntegrityError` names the newest's bad file."""
+    found = candidates(folder)
+    failures = []
+    for target in found:
+        try:
+            verify_checkpoint(target)
+        except IntegrityError as exc:
+            failures.append(exc)
+            continue
+        for exc in failures:
+            log.warning("%s; falling back to the older checkpoint %s", exc, target.name)
+        return target
+    if failures:
+        raise IntegrityError(f"{failures[0]}; no older checkpoint passes the check either")
+    return None
+
+
+def verify_checkpoint(target: Path) -> dict[str, Any]:
+    """``target``'s manifest, after checking its files against it (`IntegrityError`).
+    A checkpoint written before manifests existed passes unchecked."""
+    manifest_path = target / MANIFEST
+    if not manifest_path.exists():
+        return {}
+    try:
+        manifest: dict[str, Any] = read_json(manifest_path)
+    except ValueError:
+        raise IntegrityError(f"{manifest_path} cannot be read as a manifest") from None
+    verify(target, manifest["files"], manifest_path)
+    return manifest
+
+
+def saved_config(folder: Path) -> tuple[dict[str, Any], Path] | None:
+    """The config record of the checkpoint ``latest.json`` names, and where it is."""
+    newest = pointed(folder)
+    if newest is None or not (newest / MANIFEST).exists():
+        return None
+    try:
+        return read_json(newest / MANIFEST), newest / MANIFEST
+    except ValueError:
+        return None  # `latest` reports the damage (and falls back)
 
 
 def load_run_state(target: Path) -> dict[str, Any]:
     return serial.to_numpy(serial.load(target / "run.pt"))
 
 
-def _fsync_dir(path: Path) -> None:
+def _fsync_files(path: Path) -> None:
     for item in path.iterdir():
         with item.open("rb") as fh:
             os.fsync(fh.fileno())

@@ -15,7 +15,7 @@ from acl_llm.runner import local_llm
 from acl_llm.runner.artifacts import lock, report, rundir, teacher_warnings, tensorboard
 from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
 from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set
-from acl_llm.runner.experiment.models import ModelSpec, train_models
+from acl_llm.runner.experiment.models import ModelSpec, check_resume, train_models
 from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
@@ -112,7 +112,9 @@ def compare(
     """Run Model 1 and Model 2, evaluate both, write the whole run directory.
 
     ``resume`` continues a run directory that a stop or a kill left unfinished: finished
-    models are reused, an unfinished one goes on from its last checkpoint. A teacher
+    models are reused, an unfinished one goes on from its last checkpoint, once every
+    model's files and config are checked (`check_resume`). ``summary.json`` is written
+    last, after the report and its plots: only then is the run finished. A teacher
     asking for model ``local`` gets the embedded LLM, served for the length of the run.
     The test set is evaluated over ``eval_workers`` processes (same results).
     """
@@ -145,6 +147,10 @@ def compare_many(
     if len({c.env for c in configs}) != 1:
         raise UsageError("runs compared together must share one env family")
     family = get_family(configs[0].env)
+    if resume:  # refused before anything is written
+        for config, out in zip(configs, outs, strict=True):
+            for name in report.MODELS:
+                check_resume(config, out / name)
     local = [
         (
             uses_local_model(c.teacher, c.teacher_options),
@@ -252,6 +258,7 @@ def compare_many(
             {name: e.default for name, e in evaluations.items() if e.default is not None},
             extra,
             notes,
+            write=False,
         )
         tensorboard.log_test(
             out, summary, evaluated, {"model1": model1.learner.step, "model2": model2.learner.step}
@@ -260,6 +267,7 @@ def compare_many(
         report.write_report(
             out, config.model_dump(), summary, labels, wall_seconds=time.perf_counter() - started
         )
+        report.finish(out, summary)  # last: the run is finished
         summaries.append(summary)
     return summaries
 

@@ -3,7 +3,8 @@
 `train_models` builds K learners together (`Learner.for_envs`), wires each run's
 checkpoints, resumes from the last one, advances the runs in lock-step through
 `progress.train_watched`, and writes each model's ``curriculum.json``, ``metrics.jsonl``,
-``model.pt`` and, last, ``done.json``.
+``model.pt`` and, last, ``done.json``: the sha256 of each of those files and the run's
+config, checked when the model is loaded again (`load_model`, `check_resume`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from acl_llm.envs import EnvFamily, EnvParams
 from acl_llm.learners import Learner
-from acl_llm.runner.artifacts import report, rundir
+from acl_llm.runner.artifacts import integrity, report, rundir
 from acl_llm.runner.experiment import checkpoint, progress
 from acl_llm.runner.experiment.config import RunConfig
 from acl_llm.runner.experiment.evaluation import validation_set
@@ -54,6 +55,38 @@ class TrainedModel:
     curriculum: list[dict[str, Any]]
     decisions: int
     teacher_summary: dict[str, Any]
+
+
+def load_model(learner: Learner, model_dir: Path) -> None:
+    """Load ``model_dir/model.pt`` into ``learner``, after checking the model's files
+    against its done.json (`integrity.IntegrityError` naming a damaged one)."""
+    verify_done(model_dir)
+    learner.load(model_dir / "model.pt")
+
+
+def verify_done(model_dir: Path) -> dict[str, Any]:
+    """``model_dir``'s done.json, after checking the files it records (a done.json
+    written before records existed is taken as it is)."""
+    path = model_dir / DONE
+    try:
+        done: dict[str, Any] = rundir.read_json(path)
+    except ValueError:
+        raise integrity.IntegrityError(f"{path} cannot be read (not JSON)") from None
+    integrity.verify(model_dir, done.get("files", {}), path)
+    return done
+
+
+def check_resume(config: RunConfig, model_dir: Path) -> None:
+    """Before a resume trains anything: ``model_dir``'s files match its done.json, and
+    its done.json or last checkpoint was written with ``config``
+    (`checkpoint.ConfigMismatch` naming the keys that differ)."""
+    current = config.model_dump(mode="json")
+    if (model_dir / DONE).exists():
+        checkpoint.check_config(verify_done(model_dir), current, model_dir / DONE)
+        return
+    found = checkpoint.saved_config(model_dir / "checkpoint")
+    if found is not None:
+        checkpoint.check_config(found[0], current, found[1])
 
 
 def _new_learner(config: RunConfig, family: EnvFamily) -> Learner:
@@ -103,8 +136,8 @@ def train_models(
     for i, (config, out) in enumerate(zip(configs, outs, strict=True)):
         if resume and (out / DONE).exists():
             learner = _new_learner(config, family)
+            done = verify_done(out)
             learner.load(out / "model.pt")
-            done = rundir.read_json(out / DONE)
             results[i] = TrainedModel(
                 learner,
                 rundir.read_json(out / "curriculum.json"),
@@ -134,7 +167,9 @@ def train_models(
             total=sum(specs[i].total_steps for i in todo),
         )
         for i, run, wait in zip(todo, runs, waits, strict=True):
-            results[i] = _finish_run(specs[i], run, outs[i], {"teacher_wait_s": round(wait, 3)})
+            results[i] = _finish_run(
+                specs[i], run, outs[i], {"teacher_wait_s": round(wait, 3)}, configs[i]
+            )
     return results  # type: ignore[return-value]
 
 
@@ -171,6 +206,7 @@ def _new_run(
         stop_requested=stop_requested,
     )
     folder = out / "checkpoint"
+    settings = config.model_dump(mode="json")
 
     def save_checkpoint(r: CurriculumRun) -> None:
         checkpoint.save(
@@ -179,12 +215,13 @@ def _new_run(
             r.state_dict(),
             lambda path: r.learner.save(path, include_memory=True),
             out.parent if out.name in report.MODELS else None,
+            settings,
         )
 
     run.on_checkpoint = save_checkpoint
+    latest = checkpoint.latest(folder) if resume else None  # checked before any write
     metrics = out / "metrics.jsonl"
-    metrics.write_text("")
-    latest = checkpoint.latest(folder) if resume else None
+    rundir.write_text(metrics, "")
     if latest is not None:
         learner.load(latest / "learner.pt")
         run.load_state_dict(checkpoint.load_run_state(latest))
@@ -194,24 +231,41 @@ def _new_run(
 
 
 def _finish_run(
-    spec: ModelSpec, run: CurriculumRun, out: Path, figures: dict[str, Any]
+    spec: ModelSpec, run: CurriculumRun, out: Path, figures: dict[str, Any], config: RunConfig
 ) -> TrainedModel:
-    """Write a trained model's files, done.json last; drop its checkpoints. ``figures``
-    (the teacher wait) join the teacher's own in the summary."""
-    rundir.write_json(out / "curriculum.json", [s.to_json() for s in run.curriculum])
+    """Write a trained model's files, done.json last (their sha256 and ``config``'s);
+    drop its checkpoints. ``figures`` (the teacher wait) join the teacher's own in the
+    summary."""
+    files = {
+        "curriculum.json": rundir.write_json(
+            out / "curriculum.json", [s.to_json() for s in run.curriculum]
+        )
+    }
     try:
-        rundir.write_json(out / "teacher_state.json", spec.teacher.state_dict())
+        files["teacher_state.json"] = rundir.write_json(
+            out / "teacher_state.json", spec.teacher.state_dict()
+        )
     except TypeError as exc:  # a teacher whose state is not JSON: the run stands without it
         log.warning("%s: teacher state not saved (not JSON): %s", spec.label, exc)
-    run.learner.save(out / "model.pt")
+    with rundir.atomic_path(out / "model.pt") as tmp:
+        run.learner.save(tmp)
+    files.update(integrity.record(out, ["model.pt", "metrics.jsonl"]))
     result = TrainedModel(
         run.learner,
         [s.to_json() for s in run.curriculum],
         run.decisions,
         {**spec.teacher.summary(), **figures},
     )
+    settings = config.model_dump(mode="json")
     rundir.write_json(
-        out / DONE, {"decisions": result.decisions, "teacher_summary": result.teacher_summary}
+        out / DONE,
+        {
+            "decisions": result.decisions,
+            "teacher_summary": result.teacher_summary,
+            "files": dict(sorted(files.items())),
+            "config_sha256": checkpoint.config_hash(settings),
+            "config": settings,
+        },
     )
     shutil.rmtree(out / "checkpoint", ignore_errors=True)
     return result

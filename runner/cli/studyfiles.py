@@ -12,40 +12,44 @@ aggregate as ``SRC`` had.
 
 JSON files are written compactly (no indentation; the same content): an episode teacher's
 ``curriculum.json`` holds one entry per training episode, and its indentation was about
-half of its bytes.
+half of its bytes. Each copied run gets a ``manifest.json`` of the copies' sha256.
+
+The copy holds ``DST``'s lock and writes every file atomically, each run's
+``summary.json`` last (after its manifest). A copy that fails (a full disk) removes the
+files it wrote and names the one it was writing: no half-copied run is left that a
+later study would take for a finished one.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import hashlib
 import json
-import shutil
 from pathlib import Path
 from typing import Any
 
-from acl_llm.runner.grid.aggregate import find_runs
+from acl_llm.runner.artifacts import integrity, lock, rundir
+from acl_llm.runner.artifacts.report import SUMMARY
+from acl_llm.runner.grid.aggregate import OPTIONAL_SMALL_FILES, SMALL_FILES, find_runs
 
 #: Per finished run: the files kept (relative to the run directory).
-RUN_FILES = (
-    "config.json",
-    "summary.json",
-    "timing.json",
-    "model1/curriculum.json",
-    "model2/curriculum.json",
-    "model1/eval.json",
-    "model2/eval.json",
-)
+RUN_FILES = SMALL_FILES
 #: Kept too when a run has them (`RunConfig.default_env_episodes`).
-OPTIONAL_RUN_FILES = ("model1/eval_default.json", "model2/eval_default.json")
-#: At the top of a study or sweep directory.
+OPTIONAL_RUN_FILES = OPTIONAL_SMALL_FILES
+#: At the top of a study or sweep directory (``study.json`` last).
 TOP_FILES = (
     "study_config.json",
     "sweep_config.json",
-    "study.json",
     "study.md",
     "study_returns.png",
     "study_profile.png",
+    "study.json",
 )
+
+
+class CopyFailed(RuntimeError):
+    """A file could not be written; what this copy wrote is removed."""
 
 
 def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
@@ -59,23 +63,63 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
         raise ValueError(f"{dst} is {src} or inside it: copy the small files elsewhere")
     if not src.is_dir():
         raise ValueError(f"{src} is not a directory")
-    files = [src / name for name in TOP_FILES if (src / name).is_file()]
     runs = find_runs(src)
-    for run in runs:
-        files += [
-            run / name for name in (*RUN_FILES, *OPTIONAL_RUN_FILES) if (run / name).is_file()
-        ]
-    size = 0
-    for path in files:
-        target = dst / path.relative_to(src)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".json":
-            text = json.dumps(json.loads(path.read_text()), separators=(",", ":"))
-            target.write_text(text + "\n")
-        else:
-            shutil.copy2(path, target)
-        size += target.stat().st_size
-    return {"runs": len(runs), "files": len(files), "bytes": size}
+    written: list[Path] = []
+    with lock.hold(dst):
+        try:
+            for run in runs:
+                _copy_run(run, dst / run.relative_to(src), written)
+            for name in TOP_FILES:
+                if (src / name).is_file():
+                    _write(dst / name, _content(src / name), written)
+        except OSError as exc:
+            for path in written:
+                path.unlink(missing_ok=True)
+            cause = "no space left on device" if exc.errno == errno.ENOSPC else exc.strerror
+            raise CopyFailed(
+                f"writing {exc.filename or dst} failed: {cause or exc}; the files this "
+                f"copy had written in {dst} were removed (nothing there counts as finished)"
+            ) from exc
+    return {
+        "runs": len(runs),
+        "files": len(written),
+        "bytes": sum(p.stat().st_size for p in written),
+    }
+
+
+def _copy_run(run: Path, target: Path, written: list[Path]) -> None:
+    """One finished run's small files, then its manifest, then its summary.json."""
+    files = {}
+    for name in (*RUN_FILES, *OPTIONAL_RUN_FILES):
+        if name != SUMMARY and (run / name).is_file():
+            files[name] = _write(target / name, _content(run / name), written)
+    summary = _content(run / SUMMARY)
+    files[SUMMARY] = hashlib.sha256(summary).hexdigest()
+    written.append(target / integrity.MANIFEST)
+    integrity.write_manifest(target, files)
+    _write(target / SUMMARY, summary, written)
+
+
+def _content(source: Path) -> bytes:
+    """What is copied of ``source``: JSON compactly, anything else as it is."""
+    if source.suffix == ".json":
+        text = json.dumps(json.loads(source.read_text()), separators=(",", ":"))
+        return (text + "\n").encode()
+    return source.read_bytes()
+
+
+def _write(target: Path, data: bytes, written: list[Path]) -> str:
+    """``data`` written atomically to ``target``; its sha256. ``target`` joins
+    ``written`` first, so a failed write is cleaned up with the rest; an error names
+    ``target``, not its temporary file."""
+    written.append(target)
+    try:
+        with rundir.atomic_path(target) as tmp:
+            tmp.write_bytes(data)
+    except OSError as exc:
+        exc.filename = str(target)
+        raise
+    return hashlib.sha256(data).hexdigest()
 
 
 def add_parsers(sub: Any) -> None:

@@ -11,13 +11,14 @@ runs have them (`default_env`: compared over the study's teachers). `write_study
 the result into ``study.json``, ``study.md``, ``study_returns.png`` and
 ``study_profile.png``.
 
-Only the small files of a run are read (``config.json``, ``summary.json``, the models'
-``curriculum.json``, ``timing.json``), never its models: a study's small files alone
-(`studyfiles`) give the same aggregate.
+Only the small files of a run are read (`SMALL_FILES`), never its models: a study's
+small files alone (`studyfiles`) give the same aggregate. A run counts as finished only
+when those of them its ``manifest.json`` records match their sha256 there.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import platform
 from collections.abc import Iterable
@@ -29,9 +30,9 @@ import numpy as np
 import torch
 
 from acl_llm.envs import get_family
-from acl_llm.runner.artifacts import plots, teacher_warnings
+from acl_llm.runner.artifacts import integrity, plots, teacher_warnings
 from acl_llm.runner.artifacts.report import MODELS
-from acl_llm.runner.artifacts.rundir import read_json, write_json
+from acl_llm.runner.artifacts.rundir import read_json, write_json, write_text
 from acl_llm.runner.experiment.config import RunConfig, load_run_config, seedless_key
 from acl_llm.runner.grid import default_env, stats_report
 from acl_llm.runner.grid.stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
@@ -42,6 +43,21 @@ MEASURES = {
     "mastered_share": "share of test envs mastered",
     "max_return": "max test return",
 }
+
+#: Per finished run: the files a study reads (relative to the run directory).
+SMALL_FILES = (
+    "config.json",
+    "summary.json",
+    "timing.json",
+    "model1/curriculum.json",
+    "model2/curriculum.json",
+    "model1/eval.json",
+    "model2/eval.json",
+)
+#: Read too when a run has them (`RunConfig.default_env_episodes`).
+OPTIONAL_SMALL_FILES = ("model1/eval_default.json", "model2/eval_default.json")
+
+log = logging.getLogger(__name__)
 
 #: The paper's single-seed result (LLM teacher minus random order, mean test return).
 PAPER_DELTAS = PAPER_EFFECTS
@@ -71,11 +87,13 @@ class RunFiles:
 def read_run(run_dir: Path) -> RunFiles | None:
     """``run_dir``'s config and summary when it is a finished run (a valid config.json and
     a summary.json with both models, and their default-environment results when the
-    config asks for them); else None."""
+    config asks for them), whose small files match its manifest; else None."""
     try:
         summary = read_json(run_dir / "summary.json")
         config = load_run_config(read_json(run_dir / "config.json"))
     except (OSError, ValueError, AttributeError):
+        return None
+    if not verified(Path(run_dir)):
         return None
     complete = (
         isinstance(summary, dict)
@@ -88,6 +106,17 @@ def read_run(run_dir: Path) -> RunFiles | None:
         and (not config.default_env_episodes or default_env.complete(summary))
     )
     return RunFiles(Path(run_dir), config, summary) if complete else None
+
+
+def verified(run_dir: Path) -> bool:
+    """True when the small files ``run_dir``'s manifest records match it (a run written
+    before manifests: True); else False, with a warning naming the file."""
+    try:
+        integrity.verify_run(run_dir, (*SMALL_FILES, *OPTIONAL_SMALL_FILES))
+    except integrity.IntegrityError as exc:
+        log.warning("%s is not counted as finished: %s", run_dir, exc)
+        return False
+    return True
 
 
 def is_complete(run_dir: Path) -> bool:
@@ -233,7 +262,7 @@ def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
         stats_report.plot_profiles(
             out / PROFILE_PNG, rows(result["groups"]), result["groups"][0]["mastered_at"]
         )
-    (out / "study.md").write_text(study_markdown(result))
+    write_text(out / "study.md", study_markdown(result))
     return result
 
 

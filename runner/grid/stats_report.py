@@ -15,6 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from acl_llm.runner.artifacts.rundir import atomic_path
 from acl_llm.runner.artifacts.teacher_warnings import SAME_RUN, params_text
 from acl_llm.runner.grid.stats import MAX_SEEDS
 
@@ -238,6 +239,9 @@ def plot_profiles(path: Path, rows: Sequence[Row], solved: float | None = None) 
     for ax in axes[:, 0]:
         ax.set_ylabel("share of runs x test envs > tau")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
     return path

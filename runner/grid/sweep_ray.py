@@ -30,6 +30,7 @@ from typing import Any
 import ray
 from ray.exceptions import RayError
 
+from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.grid.execute import ExecutorSpec, Progress, is_loopback
 from acl_llm.runner.grid.execute import run_cell as run_here
 from acl_llm.runner.grid.plan import Cell
@@ -82,12 +83,12 @@ def write_run(out: Path, files: dict[str, bytes]) -> None:
     if incoming.exists():
         shutil.rmtree(incoming)
     for rel, data in files.items():
-        path = incoming / rel
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(data)
+        with rundir.atomic_path(incoming / rel) as tmp:  # on disk before the swap
+            tmp.write_bytes(data)
     if out.exists():
         shutil.rmtree(out)
     os.replace(incoming, out)
+    rundir.fsync_dir(out.parent)
 
 
 def connect(spec: ExecutorSpec) -> None:

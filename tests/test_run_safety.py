@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import logging
 import os
@@ -84,6 +85,12 @@ def test_stop_then_resume_command_is_quoted_and_foreign_pickles_refused(
     (ckpt,) = (out / "model1" / "checkpoint").glob("ckpt-*")
     marker = tmp_path / "ran-code"
     torch.save({"state": Evil(marker)}, ckpt / "run.pt")
+    assert main(["resume", str(out), "--quiet"]) == 2  # it differs from its manifest
+    err = capsys.readouterr().err
+    assert f"{ckpt / 'run.pt'} does not match the sha256" in err, err
+    manifest = json.loads((ckpt / "manifest.json").read_text())  # forged to match it
+    manifest["files"]["run.pt"] = hashlib.sha256((ckpt / "run.pt").read_bytes()).hexdigest()
+    (ckpt / "manifest.json").write_text(json.dumps(manifest))
     assert main(["resume", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "refused to load" in err and str(ckpt / "run.pt") in err, err

@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from cliargs import split_argv
+from test_resume import ARGS, SAME  # several checkpoints and switches, in seconds
 from test_resume_switch import Killed, kill_at
 from wall_time import contents
 
@@ -24,19 +24,6 @@ from acl_llm.runner.cli import main
 from acl_llm.runner.cli.studyfiles import copy_small_files
 from acl_llm.runner.experiment import checkpoint
 from acl_llm.runner.grid.aggregate import find_runs, is_complete
-
-# test_resume's run: several checkpoints and environment switches, in seconds.
-ARGS = split_argv(
-    "compare --preset smoke --teacher rules --quiet --steps-per-env 1000 "
-    "--total-steps 3000 --checkpoint-every 500 --test-envs 2 --test-episodes 2"
-)
-SAME = [
-    "model1/curriculum.json",
-    "model2/curriculum.json",
-    "summary.json",
-    "model1/metrics.jsonl",
-    "model2/metrics.jsonl",
-]
 
 
 def flip(path: Path, count: int = 64) -> None:
@@ -266,3 +253,20 @@ def test_a_manifest_names_the_changed_file(tmp_path: Path) -> None:
     (tmp_path / "a.json").unlink()
     with pytest.raises(integrity.IntegrityError, match=r"a\.json is missing"):
         integrity.verify(tmp_path, files, tmp_path / "m.json")
+
+
+def test_two_checkpoints_kept_and_an_unreadable_pointer_survived(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    folder = tmp_path / "checkpoint"
+    for step in (100, 200, 300):
+        checkpoint.save(folder, step, {"step": step}, lambda p: p.write_bytes(b"w"), None, {})
+    kept = sorted(p.name for p in folder.glob("ckpt-*"))
+    assert kept == ["ckpt-000000000200", "ckpt-000000000300"]
+    (folder / checkpoint.POINTER).write_text('{"checkpoint": ')  # damaged
+    with caplog.at_level("WARNING"):
+        assert checkpoint.latest(folder) == folder / kept[1]
+    assert "latest.json cannot be read" in caplog.text
+    flip(folder / kept[1] / "run.pt", 4)
+    assert checkpoint.latest(folder) == folder / kept[0]
+    assert checkpoint.load_run_state(folder / kept[0])["step"] == 200

@@ -213,20 +213,23 @@ def save(
 
 
 def pointed(folder: Path) -> Path | None:
-    """The checkpoint ``latest.json`` names, when it is there (not verified)."""
+    """The checkpoint ``latest.json`` names, when it is there (not verified); None too
+    when the pointer cannot be read (`candidates` then looks at the folders)."""
     pointer = folder / POINTER
-    if not pointer.exists():
+    try:
+        target = folder / str(read_json(pointer)["checkpoint"])
+    except (OSError, ValueError, KeyError, TypeError):
         return None
-    target = folder / read_json(pointer)["checkpoint"]
-    return target if (target / "run.pt").exists() else None
+    return target if (target / "run.pt").exists() or (target / MANIFEST).exists() else None
 
 
 def candidates(folder: Path) -> list[Path]:
     """The checkpoints to resume from, newest first: the one ``latest.json`` names and
-    the older ones kept beside it."""
+    the older ones kept beside it (all complete ones when the pointer is unreadable)."""
     newest = pointed(folder)
     if newest is None:
-        return []
+        found = sorted(p for p in folder.glob("ckpt-*") if (p / MANIFEST).exists())
+        return found[::-1]
     older = [p for p in folder.glob("ckpt-*") if p.name < newest.name and (p / MANIFEST).exists()]
     return [newest, *sorted(older, reverse=True)]
 
@@ -236,6 +239,8 @@ def latest(folder: Path) -> Path | None:
     at all. A newer one that fails the check is passed over with a warning naming the
     file; when every one fails, `IntegrityError` names the newest's bad file."""
     found = candidates(folder)
+    if found and pointed(folder) is None:
+        log.warning("%s cannot be read; trying the checkpoints beside it", folder / POINTER)
     failures = []
     for target in found:
         try:
@@ -243,8 +248,8 @@ def latest(folder: Path) -> Path | None:
         except IntegrityError as exc:
             failures.append(exc)
             continue
-        for exc in failures:
-            log.warning("%s; falling back to the older checkpoint %s", exc, target.name)
+        for failure in failures:
+            log.warning("%s; falling back to the older checkpoint %s", failure, target.name)
         return target
     if failures:
         raise IntegrityError(f"{failures[0]}; no older checkpoint passes the check either")
@@ -259,21 +264,22 @@ def verify_checkpoint(target: Path) -> dict[str, Any]:
         return {}
     try:
         manifest: dict[str, Any] = read_json(manifest_path)
-    except ValueError:
+        files = dict(manifest["files"])
+    except (ValueError, KeyError, TypeError):
         raise IntegrityError(f"{manifest_path} cannot be read as a manifest") from None
-    verify(target, manifest["files"], manifest_path)
+    verify(target, files, manifest_path)
     return manifest
 
 
 def saved_config(folder: Path) -> tuple[dict[str, Any], Path] | None:
-    """The config record of the checkpoint ``latest.json`` names, and where it is."""
-    newest = pointed(folder)
-    if newest is None or not (newest / MANIFEST).exists():
-        return None
-    try:
-        return read_json(newest / MANIFEST), newest / MANIFEST
-    except ValueError:
-        return None  # `latest` reports the damage (and falls back)
+    """The config record of the newest checkpoint with a readable manifest, and where
+    it is (None without one)."""
+    for target in candidates(folder):
+        try:
+            return read_json(target / MANIFEST), target / MANIFEST
+        except (OSError, ValueError):
+            continue  # `latest` reports the damage (and falls back)
+    return None
 
 
 def load_run_state(target: Path) -> dict[str, Any]:

@@ -14,9 +14,42 @@ from typing import Any
 
 from acl_llm.runner.artifacts import lock
 
+#: The longest file or folder name most file systems take, in bytes.
+NAME_MAX = 255
+
 
 class RunDirError(ValueError):
     """The output directory cannot be used."""
+
+
+class BadFileError(RunDirError):
+    """A file of a run (or another input) cannot be read: the message names it."""
+
+
+def check_names(path: Path, flag: str = "--out") -> None:
+    """`RunDirError` when a component of ``path`` is longer than the file system takes
+    (checked before anything is made, so no folder is left half-created)."""
+    most = name_max(path)
+    for part in Path(path).parts:
+        size = len(os.fsencode(part))
+        if size > most:
+            raise RunDirError(
+                f"{flag} {path}: the name {part[:40]}... is {size} bytes long; "
+                f"a file or folder name may have at most {most}"
+            )
+
+
+def name_max(path: Path) -> int:
+    """The longest name the file system holding ``path`` (or its nearest existing
+    parent) takes, in bytes."""
+    for folder in (Path(path), *Path(path).absolute().parents):
+        try:
+            return os.pathconf(folder, "PC_NAME_MAX")
+        except OSError:  # not there (yet), or its own name is too long
+            continue
+        except ValueError:  # no such limit known here
+            break
+    return NAME_MAX
 
 
 def prepare(out: Path, *, force: bool) -> Path:
@@ -25,6 +58,7 @@ def prepare(out: Path, *, force: bool) -> Path:
     Nothing is left behind: call `create` once every other check has passed.
     """
     out = Path(out)
+    check_names(out)
     if out.exists() and not out.is_dir():
         raise RunDirError(f"--out {out} exists and is not a directory")
     if out.is_dir():
@@ -150,17 +184,27 @@ def append_jsonl(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def read_json(path: Path) -> Any:
-    return json.loads(Path(path).read_text())
+    """The JSON in ``path``; `BadFileError` naming it when it is not valid JSON."""
+    return _decode(path, _text(path))
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """One object per line; a line that is not JSON raises ValueError naming the file."""
-    rows = []
-    for number, line in enumerate(Path(path).read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: line {number} is not JSON ({exc.msg})") from None
-    return rows
+    """One JSON value per non-empty line (`BadFileError` naming the file and line)."""
+    lines = _text(path).splitlines()
+    return [_decode(path, line, n) for n, line in enumerate(lines, 1) if line.strip()]
+
+
+def _text(path: Path) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise BadFileError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
+
+
+def _decode(path: Path, text: str, line: int | None = None) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        where = f"line {line}" if line is not None else f"line {exc.lineno}, column {exc.colno}"
+        cut = " (the file is empty)" if not text.strip() else ""
+        raise BadFileError(f"{path}: not valid JSON: {exc.msg} at {where}{cut}") from None

@@ -10,9 +10,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
 from acl_llm.runner.artifacts import report, rundir, teacher_warnings
 from acl_llm.runner.cli import flags
-from acl_llm.runner.cli.guards import say_if_finished
+from acl_llm.runner.cli.errors import message
+from acl_llm.runner.cli.guards import naming_damaged_files, say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.runner.experiment.compare import compare
 from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
@@ -118,10 +121,14 @@ def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
 
 def run_config(run_dir: Path) -> RunConfig:
     """The configuration a run directory was written with."""
+    path = run_dir / "config.json"
     try:
-        return load_run_config(rundir.read_json(run_dir / "config.json"))
+        return load_run_config(rundir.read_json(path))
     except FileNotFoundError:
         raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
+    except (ValidationError, AttributeError, TypeError) as exc:  # JSON, not a run's settings
+        text = message(exc) if isinstance(exc, ValidationError) else "not a JSON object"
+        raise rundir.BadFileError(f"{path}: not a run's configuration: {text}") from None
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
@@ -130,7 +137,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     if say_if_finished(run_dir):  # nothing is changed
         return 0
     rundir.prepare(run_dir, force=True)  # writable, before any training
-    with GracefulStop() as stop:
+    with GracefulStop() as stop, naming_damaged_files(run_dir):
         summary = compare(
             config,
             run_dir,

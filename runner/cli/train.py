@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
 from acl_llm.envs import get_family
-from acl_llm.runner.artifacts import lock, report, rundir
+from acl_llm.runner.artifacts import evaluations, lock, report, rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.compare import run_config
 from acl_llm.runner.cli.guards import params_file, refuse_unfinished
@@ -46,7 +47,13 @@ def add_parsers(sub: Any) -> None:
     t.set_defaults(run=cmd_train)
     e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
     e.add_argument("run_dir", type=Path)
-    e.add_argument("--out", type=Path, help="where to write (default: the run directory)")
+    e.add_argument(
+        "--out",
+        type=Path,
+        help="where to write (default: RUN_DIR/evaluations/NAME/; never the run's own files)",
+    )
+    e.add_argument("--name", help="the folder in RUN_DIR/evaluations/ (default: the UTC time)")
+    e.add_argument("--force", action="store_true", help="write into a --out that is not empty")
     e.add_argument("--test-envs", type=int)
     e.add_argument("--test-episodes", type=int)
     e.add_argument("--quiet", action="store_true")
@@ -113,10 +120,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if v is not None
     }
     config = config.model_copy(update=updates)
-    out = args.out or run_dir
+    out = evaluations.folder(run_dir, args.out, args.name)
     refuse_unfinished(run_dir)
-    for folder in {run_dir, out}:
-        lock.acquire(folder)
+    lock.acquire(run_dir)  # the run is read, never written: its files stay as they are
+    out = rundir.prepare(out, force=args.force)
     family = get_family(config.env)
     models = [m for m in report.MODELS if (run_dir / m / "model.pt").exists()]
     if not models and (run_dir / "model.pt").exists():
@@ -124,18 +131,24 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if not models:
         raise rundir.RunDirError(f"{run_dir} holds no model.pt")
     sample = family.make(family.params(family.default_params), 0)
-    evaluations = {}
+    learners = {}
     for name in models:
-        learner = make_learner(config, sample)
-        load_model(learner, run_dir / name)  # checked against its done.json
-        evaluations[name] = evaluate_model(
-            config, family, learner, Path(out) / name, os.cpu_count() or 1
-        )
+        learners[name] = make_learner(config, sample)
+        load_model(learners[name], run_dir / name)  # checked against its done.json
+    lock.acquire(rundir.create(out))
+    rundir.write_json(
+        out / evaluations.RECORD,
+        {"run": os.path.relpath(run_dir, out), "config": config.model_dump(mode="json")},
+    )
+    results = {
+        name: evaluate_model(config, family, learner, out / name, os.cpu_count() or 1)
+        for name, learner in learners.items()
+    }
     if models != ["."]:
         summary = report.summarize(
-            Path(out),
-            {name: e.records for name, e in evaluations.items()},
-            {name: e.default for name, e in evaluations.items() if e.default is not None},
+            out,
+            {name: e.records for name, e in results.items()},
+            {name: e.default for name, e in results.items() if e.default is not None},
         )
         print(
             json.dumps(
@@ -143,4 +156,5 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 | {m: summary[m]["mean_return"] for m in models}
             )
         )
+    print(f"evaluation: {out}", file=sys.stderr)
     return 0

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from acl_llm.envs import get_family
-from acl_llm.runner.artifacts import integrity, plots, teacher_warnings
+from acl_llm.runner.artifacts import evaluations, integrity, plots, teacher_warnings
 from acl_llm.runner.artifacts.report import MODELS
 from acl_llm.runner.artifacts.rundir import read_json, write_json, write_text
 from acl_llm.runner.experiment.config import RunConfig, load_run_config, seedless_key
@@ -130,8 +130,13 @@ def finished_runs(run_dirs: Iterable[Path]) -> list[RunFiles]:
 
 
 def find_runs(root: Path) -> list[Path]:
-    """Every finished run directory below ``root``, sorted."""
-    return sorted(p.parent for p in Path(root).rglob("summary.json") if is_complete(p.parent))
+    """Every finished run directory below ``root``, sorted; never a later evaluation of a
+    run (`evaluations.FOLDER`), whose summary.json is not the run's."""
+    return sorted(
+        p.parent
+        for p in Path(root).rglob("summary.json")
+        if not evaluations.inside_evaluations(p.parent, root) and is_complete(p.parent)
+    )
 
 
 def run_measures(summary: dict[str, Any], solved_return: float) -> dict[str, dict[str, Any]]:

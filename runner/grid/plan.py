@@ -244,7 +244,9 @@ def unfinished(cells: list[Cell], *, force: bool = False) -> list[Cell]:
 
 
 def check_out(out: Path, marker: str, kind: str, *, force: bool = False) -> None:
-    """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it)."""
+    """Refuse an ``out`` that is not empty and holds no ``kind`` (no ``marker`` file in it),
+    or whose name the file system would refuse."""
+    rundir.check_names(out)
     busy = out.is_dir() and any(p.name != lock.LOCKFILE for p in out.iterdir())
     if busy and not (out / marker).exists() and not force:
         raise rundir.RunDirError(

@@ -129,9 +129,16 @@ def read_transcript(path: Path) -> list[dict[str, Any]]:
     """The records of a transcript file; a missing or malformed one raises TeacherError."""
     try:
         lines = Path(path).read_text(encoding="utf-8").splitlines()
-        records = [json.loads(line) for line in lines if line.strip()]
     except (OSError, ValueError) as exc:
         raise TeacherError(f"cannot read transcript {path}: {exc}") from exc
+    records = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except ValueError as exc:
+            raise TeacherError(f"transcript {path}: line {n} is not valid JSON ({exc})") from None
     if not records or records[0].get("type") != "header":
         raise TeacherError(f"{path} is not an LLM transcript (no header line)")
     return records

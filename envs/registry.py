@@ -10,7 +10,7 @@ to it by declaring an entry point in the registry's group, for example::
 from __future__ import annotations
 
 from collections.abc import Iterator
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
@@ -50,9 +50,13 @@ class Registry(Generic[T]):
             raise UnknownNameError(f"unknown {self.kind} {name!r} (known: {known})") from None
 
     def names(self) -> list[str]:
-        """Registered names, sorted."""
-        self._load()
-        return sorted(self._items)
+        """Registered names, sorted: the entry points' names from package metadata (none
+        is loaded, so help texts cost no imports) and the items registered by code."""
+        return sorted(set(self._items) | set(self.entry_points()))
+
+    def entry_points(self) -> dict[str, EntryPoint]:
+        """The group's entry points by name (metadata only: nothing is imported)."""
+        return {ep.name: ep for ep in entry_points(group=self.group)}
 
     def __contains__(self, name: object) -> bool:
         self._load()

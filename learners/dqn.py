@@ -13,38 +13,17 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from . import serial
 from .base import EpisodeHook, Learner, TrainLog, box_discrete_sizes, evaluation_row
+from .dqn_config import DQNConfig
 from .replay import ReplayMemory
-
-
-class DQNConfig(BaseModel):
-    """Hyperparameters of `DoubleDQN`; defaults follow the paper where it gives them."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    hidden: tuple[int, ...] = Field((16, 16), description="hidden layer widths")
-    batch_size: int = Field(64, ge=1)
-    lr: float = Field(1e-3, gt=0, description="Adam learning rate (alpha)")
-    gamma: float = Field(0.99, ge=0, le=1)
-    buffer_size: int = Field(100_000, ge=1)
-    learning_starts: int = Field(1_000, ge=0, description="steps before the first update")
-    target_update_every: int = Field(1_000, ge=1, description="C: target copy period")
-    eps_start: float = Field(1.0, ge=0, le=1)
-    eps_min: float = Field(0.05, ge=0, le=1)
-    eps_decay: float = Field(0.9999, gt=0, le=1, description="epsilon *= eps_decay each step")
-    eval_every: int = Field(5_000, ge=1, description="T_eval: steps between evaluations")
-    loss: Literal["mse", "huber"] = "mse"
-    max_grad_norm: float | None = Field(10.0, gt=0)
-    seed: int = 0
 
 
 class QNetwork(nn.Module):

@@ -24,7 +24,9 @@ __all__ = ["DQNBatch", "FastDQN"]
 
 
 class FastDQN(Learner[DQNConfig]):
-    """One run of a `DQNBatch`: Double DQN as `DoubleDQN`, computed without autograd."""
+    """Double DQN as double-dqn computes it, without autograd (the default learner).
+
+    One run of a `DQNBatch`: runs trained together share its array operations."""
 
     Config = DQNConfig
 

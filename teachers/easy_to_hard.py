@@ -30,7 +30,7 @@ class EasyToHardConfig(TeacherConfig):
 
 
 class EasyToHardTeacher(Teacher[EasyToHardConfig]):
-    """Plays ``levels`` environments of rising difficulty, one per decision point."""
+    """Environments of rising difficulty (``levels`` of them), one per decision point."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -11,11 +11,10 @@ import numpy as np
 
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import integrity, plots, teacher_warnings
-from acl_llm.runner.artifacts.rundir import json_text, read_json, read_jsonl, write_text
+from acl_llm.runner.artifacts.rundir import SUMMARY, json_text, read_json, read_jsonl, write_text
 
 MODELS = ("model1", "model2")
 #: Written last: a run with a complete one (and files matching its manifest) is finished.
-SUMMARY = "summary.json"
 #: A model's record on its family's default environment (`RunConfig.default_env_episodes`).
 EVAL_DEFAULT = "eval_default.json"
 #: What summary.json keeps of each record of eval.json (and of `EVAL_DEFAULT`).

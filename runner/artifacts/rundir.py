@@ -17,6 +17,21 @@ from acl_llm.runner.artifacts import lock
 #: The longest file or folder name most file systems take, in bytes.
 NAME_MAX = 255
 
+#: The file that marks a run finished: written last.
+SUMMARY = "summary.json"
+#: Per finished run: the files a study reads (relative to the run directory).
+SMALL_FILES = (
+    "config.json",
+    "summary.json",
+    "timing.json",
+    "model1/curriculum.json",
+    "model2/curriculum.json",
+    "model1/eval.json",
+    "model2/eval.json",
+)
+#: Read too when a run has them (`RunConfig.default_env_episodes`).
+OPTIONAL_SMALL_FILES = ("model1/eval_default.json", "model2/eval_default.json")
+
 
 class RunDirError(ValueError):
     """The output directory cannot be used."""

@@ -38,8 +38,6 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
-from tensorboardX import SummaryWriter  # type: ignore[import-untyped]
-
 from acl_llm.envs import EnvParams
 
 
@@ -133,6 +131,8 @@ class RunLog:
             purge = run.learner.step + 1  # the checkpoint's events stay, later ones go
         elif any(logdir.glob("events.out.tfevents.*")):
             purge = 0  # a run started again from scratch in the same folder
+        from tensorboardX import SummaryWriter  # type: ignore[import-untyped]
+
         self.writer = SummaryWriter(
             str(logdir), purge_step=purge, flush_secs=30, filename_suffix=_suffix("train")
         )
@@ -224,6 +224,8 @@ def log_test(
     """The test-set results of ``models`` (those evaluated just now) at their final step."""
     if not enabled():
         return
+    from tensorboardX import SummaryWriter
+
     for name in models:
         if name not in summary:
             continue

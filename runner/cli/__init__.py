@@ -2,6 +2,11 @@
 
 Only this package turns errors into messages and exit codes (`errors`): 2 for input
 refused before work starts, 1 for a failure during the work.
+
+The parser is built from the typed configs and the registries' entry-point metadata
+alone: torch, scipy, matplotlib, litellm and the TensorBoard writer load inside the
+command that uses them, so help, ``runner list`` and argument errors answer at once
+(``tests/test_cli_startup.py`` keeps it so; ``benchmarks/startup.py`` times it).
 """
 
 from __future__ import annotations
@@ -11,8 +16,6 @@ import logging
 import sys
 import time
 from collections.abc import Sequence
-
-import torch
 
 from acl_llm.runner.artifacts import tensorboard
 from acl_llm.runner.cli import bench, compare, grid, listing, probe, studyfiles, train
@@ -44,11 +47,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     if getattr(args, "threads", None):
+        import torch
+
         torch.set_num_threads(args.threads)
     started = time.perf_counter()
     with tensorboard.turned_off(getattr(args, "no_tensorboard", False)):
         code = run_command(args, lambda: args.run(args))
-    if code:
+    if code or not getattr(args, "timed", True):  # runner list: no timing line
         return code
     log.info("%s finished in %.1f s", args.command, time.perf_counter() - started)
     return code

@@ -12,12 +12,11 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from acl_llm.runner.artifacts import report, rundir, teacher_warnings
+from acl_llm.runner.artifacts import rundir, teacher_warnings
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.errors import message
 from acl_llm.runner.cli.guards import naming_damaged_files, say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
-from acl_llm.runner.experiment.compare import compare
 from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.teachers import TEACHERS
@@ -53,6 +52,8 @@ def add_parsers(sub: Any) -> None:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from acl_llm.runner.experiment.compare import compare
+
     overrides = flags.run_overrides(args)
     options = flags.options(args.teacher_option)
     if args.curriculum is not None:
@@ -82,6 +83,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def print_summary(config: RunConfig, summary: dict[str, Any], out: Path) -> None:
+    from acl_llm.runner.artifacts import report
+
     m1, m2 = summary["model1"]["mean_return"], summary["model2"]["mean_return"]
     print(
         f"model1 ({config.teacher}): {m1:.2f}  model2 ({config.baseline}): {m2:.2f}  "
@@ -132,6 +135,8 @@ def run_config(run_dir: Path) -> RunConfig:
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
+    from acl_llm.runner.experiment.compare import compare
+
     run_dir: Path = args.run_dir
     config = run_config(run_dir)
     if say_if_finished(run_dir):  # nothing is changed

@@ -32,8 +32,12 @@ from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.runner.artifacts import lock
 from acl_llm.runner.artifacts.integrity import IntegrityError
 from acl_llm.runner.artifacts.rundir import RunDirError
-from acl_llm.runner.experiment.config import LearnerOptionError, UnknownPresetError, UsageError
-from acl_llm.runner.experiment.loop import RunInterrupted
+from acl_llm.runner.experiment.config import (
+    LearnerOptionError,
+    RunInterrupted,
+    UnknownPresetError,
+    UsageError,
+)
 from acl_llm.runner.local_llm import LocalModelError
 from acl_llm.teachers import TeacherError
 from acl_llm.teachers.llm.transcript import redact

@@ -11,7 +11,6 @@ from typing import Any
 from acl_llm.runner.artifacts import teacher_warnings
 from acl_llm.runner.cli import flags
 from acl_llm.runner.experiment.config import UsageError
-from acl_llm.runner.grid import aggregate
 
 
 def add_parsers(sub: Any) -> None:
@@ -67,6 +66,8 @@ def _grid_options(p: Any) -> None:
 
 def print_result(result: dict[str, Any], counts: str, out: Path) -> None:
     """A grid's end: a line per group, the counts and the report, each seed's warnings."""
+    from acl_llm.runner.grid import aggregate
+
     for group in result["groups"]:
         print(aggregate.group_line(group))
     print(f"{counts}; report: {out / 'study.md'}")

@@ -9,12 +9,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from acl_llm.runner.artifacts.report import MODELS
 from acl_llm.runner.artifacts.rundir import BadFileError, RunDirError, read_json
 from acl_llm.runner.cli.errors import resume_command
 from acl_llm.runner.experiment.config import UsageError
-from acl_llm.runner.experiment.models import DONE
-from acl_llm.runner.grid import aggregate
 
 if TYPE_CHECKING:
     from acl_llm.learners import Learner
@@ -22,6 +19,8 @@ if TYPE_CHECKING:
 
 def say_if_finished(run_dir: Path) -> bool:
     """True (after saying so) when ``run_dir`` is a finished comparison: nothing to resume."""
+    from acl_llm.runner.grid import aggregate
+
     if not aggregate.is_complete(run_dir):
         if (run_dir / "summary.json").is_file():
             read_json(run_dir / "summary.json")  # a damaged one is named, not rewritten
@@ -35,6 +34,9 @@ def say_if_finished(run_dir: Path) -> bool:
 
 def refuse_unfinished(run_dir: Path) -> None:
     """`RunDirError` when a model of ``run_dir`` has not finished training."""
+    from acl_llm.runner.artifacts.report import MODELS
+    from acl_llm.runner.experiment.models import DONE
+
     models = [m for m in MODELS if (run_dir / m).is_dir()]
     if not models:  # one model (runner train), or no model yet
         if (run_dir / DONE).exists() or (run_dir / "model.pt").exists():
@@ -132,6 +134,9 @@ def naming_damaged_files(run_dir: Path) -> Iterator[None]:
 def run_torch_files(run_dir: Path) -> list[Path]:
     """The torch files a resume of ``run_dir`` loads: finished models' ``model.pt``,
     the others' checkpoint files (each model's ``checkpoint/ckpt-*/``)."""
+    from acl_llm.runner.artifacts.report import MODELS
+    from acl_llm.runner.experiment.models import DONE
+
     files = []
     for model in MODELS:
         folder = run_dir / model

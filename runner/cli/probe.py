@@ -23,7 +23,6 @@ from acl_llm.runner import local_llm
 from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
-from acl_llm.runner.experiment.compare import check_teacher, uses_local_model
 from acl_llm.teachers import build_teacher
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.probe_suite import (
@@ -56,6 +55,8 @@ def add_parsers(sub: Any) -> None:
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
+    from acl_llm.runner.experiment.compare import check_teacher
+
     options = {**flags.options(args.teacher_option), **llm_options(args)}
     family = get_family(args.env)
     check_teacher(family, "llm", options)  # bad options: exit 2 before anything is written
@@ -74,6 +75,8 @@ def probe(
     """Run the suite through the LLM teacher built from ``options``; write and return
     ``probe.json``'s content. Interrupted (Ctrl-C), it writes the figures of the cases
     answered so far (``complete`` false) and raises KeyboardInterrupt again."""
+    from acl_llm.runner.experiment.compare import uses_local_model
+
     started = time.perf_counter()
     cases = build_suite(family, seed)
     local = uses_local_model("llm", options)

@@ -30,8 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from acl_llm.runner.artifacts import integrity, lock, rundir
-from acl_llm.runner.artifacts.report import SUMMARY
-from acl_llm.runner.grid.aggregate import OPTIONAL_SMALL_FILES, SMALL_FILES, find_runs
+from acl_llm.runner.artifacts.rundir import OPTIONAL_SMALL_FILES, SMALL_FILES, SUMMARY
 
 #: Per finished run: the files kept (relative to the run directory).
 RUN_FILES = SMALL_FILES
@@ -58,6 +57,8 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     Returns the number of runs, the files and their total bytes. ``dst`` may hold an
     earlier copy (files are overwritten), but not be ``src`` or lie inside it.
     """
+    from acl_llm.runner.grid.aggregate import find_runs
+
     src, dst = Path(src).resolve(), Path(dst).resolve()
     if dst == src or src in dst.parents:
         raise ValueError(f"{dst} is {src} or inside it: copy the small files elsewhere")

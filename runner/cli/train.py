@@ -10,13 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from acl_llm.envs import get_family
-from acl_llm.runner.artifacts import evaluations, lock, report, rundir
+from acl_llm.runner.artifacts import evaluations, lock, rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.compare import run_config
 from acl_llm.runner.cli.guards import params_file, refuse_unfinished
-from acl_llm.runner.experiment.compare import evaluate_model
 from acl_llm.runner.experiment.config import UsageError
-from acl_llm.runner.experiment.models import ModelSpec, load_model, train_model
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.experiment.registry import make_learner
 from acl_llm.teachers import build_teacher
@@ -81,6 +79,9 @@ def fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from acl_llm.runner.experiment.compare import evaluate_model
+    from acl_llm.runner.experiment.models import ModelSpec, train_model
+
     overrides = flags.run_overrides(args)
     base = resolve(args.preset, overrides)
     params = fixed_params(args, base.env)
@@ -112,6 +113,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from acl_llm.runner.artifacts import report
+    from acl_llm.runner.experiment.compare import evaluate_model
+
     run_dir: Path = args.run_dir
     config = run_config(run_dir)
     updates = {

@@ -16,7 +16,7 @@ from pydantic import (
     model_validator,
 )
 
-from acl_llm.learners import DQNConfig
+from acl_llm.learners.dqn_config import DQNConfig
 
 
 class RunConfig(BaseModel):
@@ -128,6 +128,10 @@ class UsageError(ValueError):
 
 class UnknownPresetError(ValueError):
     pass
+
+
+class RunInterrupted(Exception):
+    """The run stopped at a safe point on request (Ctrl-C); a checkpoint was written."""
 
 
 class LearnerOptionError(ValueError):

@@ -36,6 +36,7 @@ import numpy as np
 from acl_llm.envs import EnvFamily, EnvParams
 from acl_llm.learners import Learner, TrainJob
 from acl_llm.runner.experiment.checkpoint import RecordingEnv, generator_state, set_generator_state
+from acl_llm.runner.experiment.config import RunInterrupted
 from acl_llm.teachers import Teacher
 from acl_llm.teachers.curriculum import CurriculumCore, CurriculumEntry
 
@@ -65,10 +66,6 @@ def drive(plan: Plan) -> None:
         except StopIteration:
             return
         answer = request.run() if isinstance(request, TrainJob) else request.ask()
-
-
-class RunInterrupted(Exception):
-    """The run stopped at a safe point on request (Ctrl-C); a checkpoint was written."""
 
 
 __all__ = ["CurriculumEntry", "CurriculumRun", "Plan", "RunInterrupted", "TeacherCall", "drive"]

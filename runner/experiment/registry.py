@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
+from typing import TYPE_CHECKING
+
 from pydantic import BaseModel
 
 from acl_llm.envs import Registry
-from acl_llm.learners import Learner
 from acl_llm.runner.experiment.config import RunConfig
+
+if TYPE_CHECKING:  # the learner classes load (with torch) when a run asks for one
+    import gymnasium as gym
+
+    from acl_llm.learners import Learner
 
 LEARNERS: Registry[type[Learner]] = Registry("learner", "acl_llm.learners")
 

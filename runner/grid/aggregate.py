@@ -32,7 +32,13 @@ import torch
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import evaluations, integrity, plots, teacher_warnings
 from acl_llm.runner.artifacts.report import MODELS
-from acl_llm.runner.artifacts.rundir import read_json, write_json, write_text
+from acl_llm.runner.artifacts.rundir import (
+    OPTIONAL_SMALL_FILES,
+    SMALL_FILES,
+    read_json,
+    write_json,
+    write_text,
+)
 from acl_llm.runner.experiment.config import RunConfig, load_run_config, seedless_key
 from acl_llm.runner.grid import default_env, stats_report
 from acl_llm.runner.grid.stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
@@ -43,19 +49,6 @@ MEASURES = {
     "mastered_share": "share of test envs mastered",
     "max_return": "max test return",
 }
-
-#: Per finished run: the files a study reads (relative to the run directory).
-SMALL_FILES = (
-    "config.json",
-    "summary.json",
-    "timing.json",
-    "model1/curriculum.json",
-    "model2/curriculum.json",
-    "model1/eval.json",
-    "model2/eval.json",
-)
-#: Read too when a run has them (`RunConfig.default_env_episodes`).
-OPTIONAL_SMALL_FILES = ("model1/eval_default.json", "model2/eval_default.json")
 
 log = logging.getLogger(__name__)
 

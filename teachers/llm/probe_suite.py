@@ -32,7 +32,6 @@ from statistics import median
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from acl_llm.envs import EnvFamily, EnvParams
 
@@ -253,6 +252,8 @@ def score(
     family: EnvFamily, cases: Sequence[ProbeCase], outcomes: Sequence[Outcome]
 ) -> dict[str, Any]:
     """The probe's figures (see the module docstring and `flags`)."""
+    from scipy import stats  # here, not at import: ``runner probe --help`` needs no scipy
+
     n = len(cases)
     got = [
         INVALID if o.answer is None else direction(family, c.reference, o.answer)

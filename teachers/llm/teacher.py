@@ -36,7 +36,10 @@ log = logging.getLogger(__name__)
 
 
 class LLMTeacher(Teacher[LLMConfig]):
-    """Asks an LLM through litellm; see the module docstring."""
+    """The paper's method: an LLM reads each training report and picks the next environment.
+
+    Reached through litellm; it answers with parameters or a move of difficulty (the
+    module docstring has the details)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

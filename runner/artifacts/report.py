@@ -14,7 +14,6 @@ from acl_llm.runner.artifacts import integrity, plots, teacher_warnings
 from acl_llm.runner.artifacts.rundir import SUMMARY, json_text, read_json, read_jsonl, write_text
 
 MODELS = ("model1", "model2")
-#: Written last: a run with a complete one (and files matching its manifest) is finished.
 #: A model's record on its family's default environment (`RunConfig.default_env_episodes`).
 EVAL_DEFAULT = "eval_default.json"
 #: What summary.json keeps of each record of eval.json (and of `EVAL_DEFAULT`).

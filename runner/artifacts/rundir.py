@@ -17,7 +17,7 @@ from acl_llm.runner.artifacts import lock
 #: The longest file or folder name most file systems take, in bytes.
 NAME_MAX = 255
 
-#: The file that marks a run finished: written last.
+#: Written last: a run with a complete one (and files matching its manifest) is finished.
 SUMMARY = "summary.json"
 #: Per finished run: the files a study reads (relative to the run directory).
 SMALL_FILES = (

@@ -115,6 +115,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from acl_llm.runner.artifacts import report
     from acl_llm.runner.experiment.compare import evaluate_model
+    from acl_llm.runner.experiment.models import load_model
 
     run_dir: Path = args.run_dir
     config = run_config(run_dir)

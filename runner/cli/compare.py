@@ -34,13 +34,13 @@ def add_parsers(sub: Any) -> None:
         default="random",
         help="Model 2: random (Model 1's environments in random order) or a teacher",
     )
-    c.add_argument("--baseline-budget", choices=["same", "fixed"])
+    flags.add_field_flag(c, RunConfig, "baseline_budget")
     flags.add_option_flag(c, "--baseline-option", "a setting of a teacher used as --baseline")
     c.add_argument("--curriculum", type=Path, help="curriculum.json for --teacher replay")
     add_llm_flags(c)
     c.add_argument(
         "--seeds",
-        help="several seeds trained together, e.g. 0-4 or 1,3,7: "
+        help="several seeds trained together, e.g. 0-4 or 1,3,7; "
         "OUT/seed-S/ per seed, OUT/study.json and study.md with 95 %% intervals",
     )
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")

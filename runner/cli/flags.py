@@ -1,15 +1,24 @@
 """The flags commands share, each defined once: run settings generated from `RunConfig`,
-KEY=JSON option pairs, name lists, and the process flags."""
+KEY=VALUE option pairs, name lists, and the process flags.
+
+A flag that sets a config field takes its help, choices and shown default from the
+field (`field_help`); examples in help texts are written ``e.g. A, B or C`` and
+tests/test_cli_examples.py parses every one of them.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 from collections.abc import Sequence
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
+
+from pydantic import BaseModel
 
 from acl_llm.envs import FAMILIES, Registry
+from acl_llm.learners.dqn_config import DQNConfig
 from acl_llm.runner.experiment.config import RunConfig, UsageError
 from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
@@ -30,6 +39,10 @@ RUN_FLAGS = (
     "learner",
     "default_env_episodes",
 )
+#: The preset a run starts from when no ``--preset`` is given.
+DEFAULT_PRESET = str(RunConfig.model_fields["preset"].default)
+#: How every ``KEY=VALUE`` flag reads its value.
+VALUE_RULE = "VALUE is read as JSON where it parses, else as text"
 
 
 def names(registry: Registry[Any]) -> str:
@@ -42,37 +55,107 @@ def family_names() -> str:
     return names(FAMILIES)
 
 
+def param_examples() -> str:
+    """``gravity=-10 or force=0.001``: each family's first parameter at its default."""
+    pairs = []
+    for name in FAMILIES.names():
+        family = FAMILIES.get(name)
+        first = family.space.specs[0].name
+        pairs.append(f"{first}={family.default_params[first]:g}")
+    return " or ".join(dict.fromkeys(pairs))
+
+
+@cache
+def preset_defaults() -> RunConfig:
+    """The settings of `DEFAULT_PRESET` (validated without loading a learner)."""
+    return RunConfig.model_validate({**PRESETS[DEFAULT_PRESET], "preset": DEFAULT_PRESET})
+
+
+def field_help(config: type[BaseModel], name: str, default: Any = None) -> str:
+    """A field's description with its default: ``default`` when given, else the field's
+    own (none when it is None), escaped for argparse."""
+    field = config.model_fields[name]
+    text = field.description or name.replace("_", " ")
+    shown = field.default if default is None else default
+    if shown is not None and "default" not in text:
+        text += f" (default: {shown})"
+    return text.replace("%", "%%")
+
+
+def add_field_flag(p: Any, config: type[BaseModel], name: str, **kwargs: Any) -> None:
+    """``--name`` setting field ``name`` of ``config``: help and choices from the field;
+    unset, it stays None (so a preset's value applies)."""
+    choices = get_args(config.model_fields[name].annotation) or None
+    p.add_argument(
+        "--" + name.replace("_", "-"),
+        choices=choices if choices and all(isinstance(c, str) for c in choices) else None,
+        help=kwargs.pop("help", None) or field_help(config, name),
+        **kwargs,
+    )
+
+
 def add_run_flags(p: argparse.ArgumentParser) -> None:
     """``--preset``, ``--out``, ``--force``, the `RUN_FLAGS` and the learner's flags."""
-    p.add_argument("--preset", default="paper-50k", help=f"one of {', '.join(PRESETS)}")
-    p.add_argument("--out", type=Path, required=True, help="run directory to write")
+    p.add_argument(
+        "--preset", default=DEFAULT_PRESET, help=f"one of {', '.join(PRESETS)}", metavar="NAME"
+    )
+    p.add_argument("--out", type=Path, required=True, help="run directory to write", metavar="DIR")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    extra = {"env": f" ({family_names()})", "learner": f" ({names(LEARNERS)})"}
+    extra = {"env": f"; one of {family_names()}", "learner": f"; one of {names(LEARNERS)}"}
+    base = preset_defaults()
     for name in RUN_FLAGS:
         field = RunConfig.model_fields[name]
         kind = str if field.annotation is str else int
+        value = getattr(base, name)
+        shown = f"--preset's; {DEFAULT_PRESET}: {value}" if value is not None else None
+        description = f"{field.description}{extra.get(name, '')}"
         p.add_argument(
             "--" + name.replace("_", "-"),
             type=kind,
-            help=f"{field.description}{extra.get(name, '')}",
+            metavar="NAME" if kind is str else "N",
+            help=f"{description} (default: {shown})" if shown else description,
         )
-    p.add_argument("--eval-every", type=int, help="T_eval: steps between evaluations")
-    add_option_flag(p, "--learner-option", "a learner hyperparameter, e.g. learning_rate=0.0005")
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        metavar="N",
+        help=field_help(
+            DQNConfig, "eval_every", f"--preset's; {DEFAULT_PRESET}: {base.dqn.eval_every}"
+        ),
+    )
+    add_option_flag(p, "--learner-option", learner_option_help())
     p.epilog = "Run settings left unset (--seed to --learner-option) take the --preset's values."
     add_process_flags(p)
 
 
+def learner_option_help() -> str:
+    """``--learner-option``'s help: its example and keys from `DQNConfig`, the config of the
+    default learner."""
+    keys = [k for k in DQNConfig.model_fields if k not in ("seed", "eval_every")]
+    lr = float(DQNConfig.model_fields["lr"].default) / 2
+    return (
+        f"a hyperparameter of the --learner, e.g. lr={lr:g}; fast-dqn and double-dqn take "
+        f"{', '.join(keys)}; sb3-dqn and sb3-ppo take SB3's keyword arguments"
+    )
+
+
 def add_process_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads", metavar="N")
     p.add_argument("--quiet", action="store_true", help="no progress bars, warnings only")
     p.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
 
 
 def add_option_flag(
-    p: argparse.ArgumentParser | Any, flag: str, help: str, metavar: str = "KEY=JSON"
+    p: argparse.ArgumentParser | Any, flag: str, help: str, metavar: str = "KEY=VALUE"
 ) -> None:
-    """A repeatable ``KEY=JSON`` flag (``--teacher-option``, ``--baseline-option`` ...)."""
-    p.add_argument(flag, action="append", default=[], metavar=metavar, help=f"{help} (repeatable)")
+    """A repeatable ``KEY=VALUE`` flag (``--teacher-option``, ``--baseline-option`` ...)."""
+    p.add_argument(
+        flag,
+        action="append",
+        default=[],
+        metavar=metavar,
+        help=f"{help} (repeatable; {VALUE_RULE})".replace("%", "%%"),
+    )
 
 
 def options(pairs: Sequence[str], flag: str = "--teacher-option") -> dict[str, Any]:

@@ -10,7 +10,7 @@ from typing import Any
 
 from acl_llm.runner.artifacts import teacher_warnings
 from acl_llm.runner.cli import flags
-from acl_llm.runner.experiment.config import UsageError
+from acl_llm.runner.experiment.config import RunConfig, UsageError
 
 
 def add_parsers(sub: Any) -> None:
@@ -19,7 +19,7 @@ def add_parsers(sub: Any) -> None:
     s.add_argument("--teachers", required=True, help="comma-separated teacher names")
     s.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,3,7 (default 0-4)")
     s.add_argument("--baseline", default="random")
-    s.add_argument("--baseline-budget", choices=["same", "fixed"])
+    flags.add_field_flag(s, RunConfig, "baseline_budget")
     _grid_options(s)
     s.add_argument(
         "--workers",
@@ -59,7 +59,7 @@ def _grid_options(p: Any) -> None:
         p,
         "--teacher-option",
         "a setting of one teacher, e.g. alp-gmm.fit_every=100",
-        "TEACHER.KEY=JSON",
+        "TEACHER.KEY=VALUE",
     )
     flags.add_option_flag(p, "--baseline-option", "a setting of a teacher used as --baseline")
 

@@ -2,13 +2,15 @@
 
 Each flag's help is its field's description with the field's default, so help and
 config cannot disagree. A flag left out sets nothing: the teacher's default applies and
-config.json holds only the options given.
+config.json holds only the options given. A field that may be None (``temperature``,
+``max_tokens``) takes ``null`` on the command line, as in ``--teacher-option``.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from types import NoneType
 from typing import Any, get_args
 
 from acl_llm.teachers.llm import LLMConfig
@@ -42,8 +44,34 @@ _METAVARS = {
     "transcript": "FILE",
 }
 _EXAMPLES = {
-    "model": "; e.g. gpt-4o-mini, ollama_chat/NAME, openai/NAME with --api-base, mock/rules"
+    "model": "; e.g. gpt-4o-mini, ollama_chat/NAME, mock/rules or openai/NAME with --api-base"
 }
+#: What a command line gives for a field left to the model (None in the config).
+NULL = "null"
+
+
+class _Null:
+    """``null`` given for a field that may be None (kept apart from a flag left out)."""
+
+    def __repr__(self) -> str:
+        return NULL
+
+
+_NULL = _Null()
+
+
+def _or_null(kind: type) -> Any:
+    """An argparse type: ``kind``, or `_NULL` for ``null``."""
+
+    def convert(text: str) -> Any:
+        return _NULL if text.strip().lower() == NULL else kind(text)
+
+    convert.__name__ = kind.__name__  # argparse names the type in its error
+    return convert
+
+
+def _nullable(config: type[Any], name: str) -> bool:
+    return NoneType in get_args(config.model_fields[name].annotation)
 
 
 class DefaultsFormatter(argparse.HelpFormatter):
@@ -78,9 +106,10 @@ def add_llm_flags(parser: argparse.ArgumentParser, *, replay: bool = True) -> No
     for name, kind in LLM_FLAGS.items():
         flag = "--" + name.replace("_", "-")
         choices = get_args(LLMConfig.model_fields[name].annotation)
+        nullable = _nullable(LLMConfig, name) and LLMConfig.model_fields[name].default is not None
         group.add_argument(
             flag,
-            type=kind,
+            type=_or_null(kind) if nullable else kind,
             help=_help(LLMConfig, name),
             metavar=_METAVARS.get(name),
             choices=choices if name in ("response_format", "answer") else None,
@@ -101,6 +130,8 @@ def llm_options(args: argparse.Namespace) -> dict[str, Any]:
     options: dict[str, Any] = {}
     for key in (*LLM_FLAGS, *REPLAY_FLAGS):
         value = getattr(args, key, None)  # no replay flags: a parser without them
-        if value is not None and value is not False:
+        if value is _NULL:
+            options[key] = None
+        elif value is not None and value is not False:
             options[key] = str(value) if isinstance(value, Path) else value
     return options

@@ -31,8 +31,8 @@ def add_parsers(sub: Any) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="an environment parameter, e.g. force=0.002 (repeatable; unset "
-        "ones take the family's defaults)",
+        help=f"a parameter of the --env family, e.g. {flags.param_examples()} (repeatable; "
+        "unset ones take the family's defaults)",
     )
     t.add_argument("--params", type=Path, help="JSON file of environment parameters")
     for name in LUNAR_FLAGS:

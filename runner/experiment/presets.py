@@ -9,7 +9,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from acl_llm.runner.experiment.config import LearnerOptionError, RunConfig, UnknownPresetError
-from acl_llm.runner.experiment.registry import learner_config
+from acl_llm.runner.experiment.registry import LEARNERS, learner_config
 
 _PAPER = {
     "n_envs": 10,
@@ -77,8 +77,23 @@ def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
     config = RunConfig.model_validate(values)
     try:
         learner_config(config)  # an unknown learner or a bad learner option fails here
-    except ValidationError:
-        raise
+    except ValidationError as exc:
+        raise LearnerOptionError(learner_option_message(config.learner, exc)) from None
     except ValueError as exc:
         raise LearnerOptionError(str(exc)) from None
     return config
+
+
+def learner_option_message(learner: str, exc: ValidationError) -> str:
+    """What is wrong with ``--learner-option``, naming the learner and, for an unknown
+    key, the keys it takes."""
+    from acl_llm.learners.base import RUN_KEYS
+
+    parts = [
+        f"{'.'.join(map(str, e['loc']))}: {e['msg']} (got {e.get('input')!r})" for e in exc.errors()
+    ]
+    text = f"--learner-option of learner {learner!r}: {'; '.join(parts)}"
+    if any(e["type"] == "extra_forbidden" for e in exc.errors()):
+        fields = LEARNERS.get(learner).Config.model_fields
+        text += f" (it takes: {', '.join(k for k in fields if k not in RUN_KEYS)})"
+    return text

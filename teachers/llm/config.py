@@ -10,6 +10,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ..base import TeacherConfig
+from .moves import MOVES
 from .prompts import MOVE_STEPS
 from .urls import redact_urls
 
@@ -39,7 +40,9 @@ class ClientSettings(BaseModel):
         "or 'local': the embedded model the runner serves ([local] extra)",
     )
     api_base: str | None = Field(
-        None, description="URL of an OpenAI-compatible server (default: the provider's own)"
+        None,
+        description="URL of the model's server: an OpenAI-compatible one (vLLM, llama.cpp, "
+        "LM Studio) or Ollama's (default: the provider's own)",
     )
     api_key_env: str | None = Field(
         None,
@@ -49,7 +52,7 @@ class ClientSettings(BaseModel):
     temperature: float | None = Field(
         0.2, ge=0, le=2, description="sampling temperature; null: the model's"
     )
-    max_tokens: int | None = Field(512, ge=1, description="answer length cap")
+    max_tokens: int | None = Field(512, ge=1, description="answer length cap; null: none")
     timeout: float = Field(60.0, gt=0, description="seconds per request")
     response_format: ResponseFormat = Field(
         "auto",
@@ -94,8 +97,8 @@ class LLMConfig(ClientSettings, TeacherConfig):
     answer: Literal["params", "moves"] = Field(
         "params",
         description="params: the model writes every parameter (the paper's); "
-        "moves: it picks easier|keep|harder and small|large from an enum, the teacher "
-        "moves along the difficulty axis",
+        f"moves: it picks one of {', '.join(repr(m) for m in MOVES)} from an enum and the "
+        "teacher moves along the difficulty axis",
     )
     move_small: float = Field(
         MOVE_STEPS[0], gt=0, le=1, description="moves: share of each range of a small step"

@@ -103,6 +103,27 @@ def usable_cores() -> int:
 #: gave a valid answer, and each one cost a whole prompt more. A ``--gguf`` file keeps
 #: the teacher's default.
 SHIPPED_REPAIRS = 0
+#: What the shipped Gemma 3 270M gets unless the options say otherwise, as measured with
+#: ``runner probe`` (README, "Can your model teach?"): the moves mode (no invalid answer
+#: in 64, where params gave 92 % out of bounds), a 600 s timeout (a decision took up to
+#: 142 s on a loaded machine, past the teacher's 60 s) and no repairs. config.json's
+#: `RESOLVED` record lists those that applied (``defaults``).
+DEFAULTS_FROM = "runner probe --model local (README: Can your model teach?)"
+SHIPPED_DEFAULTS: dict[str, Any] = {
+    "answer": "moves",
+    "timeout": 600.0,
+    "repair_attempts": SHIPPED_REPAIRS,
+}
+
+
+def shipped_defaults(options: dict[str, Any]) -> dict[str, Any]:
+    """The `SHIPPED_DEFAULTS` that apply to ``options`` of an LLM teacher: those not given,
+    when they ask for model 'local' without a ``gguf`` file of their own; else none."""
+    if options.get("model", LLMConfig.model_fields["model"].default) != LOCAL_MODEL:
+        return {}
+    if options.get("gguf") is not None:
+        return {}
+    return {k: v for k, v in SHIPPED_DEFAULTS.items() if k not in options}
 
 
 def file_facts(path: Path) -> dict[str, Any]:
@@ -295,15 +316,18 @@ class Serving:
 
         The server answers one request at a time, so when ``sharers`` teachers use it at
         once a request may wait for all the others: unless the options set ``timeout``,
-        the default is multiplied by ``sharers``.
+        the default is multiplied by ``sharers``. The shipped file gets the
+        `SHIPPED_DEFAULTS` the options leave unset.
         """
         if self.server is None:
             raise LocalModelError("no local server is running")
         fmt = options.get("response_format", "auto")
-        timeout = options.get("timeout", LLMConfig.model_fields["timeout"].default * sharers)
-        kept = {k: v for k, v in options.items() if k not in LOCAL_SETTINGS}
+        given = "timeout" in options  # a timeout given is kept; a default one stretched
         if self.server.shipped:
-            kept.setdefault("repair_attempts", SHIPPED_REPAIRS)
+            options = {**shipped_defaults(options), **options}
+        timeout = options.get("timeout", LLMConfig.model_fields["timeout"].default)
+        timeout = timeout if given else timeout * sharers
+        kept = {k: v for k, v in options.items() if k not in LOCAL_SETTINGS}
         return {
             **kept,
             "model": self.server.model,
@@ -315,7 +339,8 @@ class Serving:
     def resolved(self, name: str, options: dict[str, Any]) -> dict[str, Any] | None:
         """The model teacher ``name`` with ``options`` reaches, for config.json: None for a
         teacher asking no LLM; for model 'local', the GGUF file served (name, size,
-        sha256), the chat format the server uses and its settings."""
+        sha256), the chat format the server uses and its settings, and the
+        `SHIPPED_DEFAULTS` that applied."""
         config = get_teacher(name).Config.model_validate(options)
         if not isinstance(config, LLMConfig):
             return None
@@ -325,6 +350,8 @@ class Serving:
             raise LocalModelError("no local server is running")
         if self._facts is None:
             self._facts = file_facts(self.server.model_path)
+        defaults = shipped_defaults(options) if self.server.shipped else {}
+        measured = {"defaults": defaults, "defaults_from": DEFAULTS_FROM} if defaults else {}
         return {
             "model": LOCAL_MODEL,
             "served_as": self.server.model,
@@ -333,6 +360,7 @@ class Serving:
             "ctx": self.server.n_ctx,
             "gpu_layers": self.server.gpu_layers,
             "server_threads": self.server.threads,
+            **measured,
         }
 
     def settle(self, out: Path) -> None:

@@ -60,7 +60,7 @@ def cmd_probe(args: argparse.Namespace) -> int:
     options = {**flags.options(args.teacher_option), **llm_options(args)}
     family = get_family(args.env)
     check_teacher(family, "llm", options)  # bad options: exit 2 before anything is written
-    cfg = LLMConfig.model_validate(options)
+    cfg = LLMConfig.model_validate({**local_llm.shipped_defaults(options), **options})
     out = args.out or Path(f"probe-{re.sub(r'[^A-Za-z0-9.]+', '-', cfg.model)}-{cfg.answer}")
     rundir.prepare(out, force=args.force)
     result = probe(family, options, out, seed=args.seed, command="runner " + shlex.join(args.argv))
@@ -101,7 +101,7 @@ def probe(
     done = cases[: len(outcomes)]
     result = {
         "model": cfg.model,
-        "answer_mode": cfg.answer,
+        "answer_mode": teacher.config.answer,  # model 'local': its default may apply
         "env": family.name,
         "seed": seed,
         "keep_band": KEEP_BAND,

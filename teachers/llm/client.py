@@ -116,6 +116,17 @@ def redact_url(url: str | None) -> str | None:
     return None if url is None else redact_urls(url)
 
 
+#: litellm providers of self-hosted servers that constrain an answer to a JSON schema
+#: (Ollama's ``format``, vLLM's guided decoding), which litellm passes on when it lists
+#: ``response_format`` for the provider; its per-model table does not know their models.
+SCHEMA_SERVERS = ("ollama", "ollama_chat", "hosted_vllm")
+
+
+def has_enum(schema: dict[str, Any]) -> bool:
+    """True when a property of the answer schema is an enum (the moves mode's)."""
+    return any("enum" in p for p in schema.get("properties", {}).values())
+
+
 class LLMClient:
     """Calls one model through ``litellm.completion``; see the module docstring."""
 
@@ -181,6 +192,10 @@ class LLMClient:
         )
 
     def _format_kind(self) -> str:
+        """``auto``: a JSON schema where litellm says the model supports one; an answer
+        with an enum (the moves mode) also on a self-hosted server (`SCHEMA_SERVERS`)
+        whose provider litellm gives ``response_format``; else JSON mode where supported,
+        else none. An enum sent without its schema is noted (it is checked after)."""
         s = self.settings
         if s.response_format != "auto":
             return s.response_format
@@ -189,7 +204,17 @@ class LLMClient:
         if lm.supports_response_schema(model=s.model, custom_llm_provider=provider):
             return "json_schema"
         supported = lm.get_supported_openai_params(model=s.model, custom_llm_provider=provider)
-        return "json_object" if supported and "response_format" in supported else "none"
+        takes_format = bool(supported and "response_format" in supported)
+        if has_enum(self.schema):
+            if takes_format and provider in SCHEMA_SERVERS:
+                return "json_schema"  # litellm hands it on (Ollama: as its format)
+            log.info(
+                "%s: litellm knows no JSON schema support for this model, so the answer's "
+                "enum is not enforced by the server (answers are checked after; "
+                "--response-format json_schema sends it anyway)",
+                s.model,
+            )
+        return "json_object" if takes_format else "none"
 
     def response_format(self) -> dict[str, Any] | None:
         """The ``response_format`` argument for this model and answer schema."""

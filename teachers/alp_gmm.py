@@ -40,6 +40,7 @@ class AlpGmmConfig(TeacherConfig):
     criterion: Literal["aic", "bic"] = Field("aic", description="picks the component count")
     diagonal: bool = Field(False, description="diagonal instead of full covariances")
     em_iterations: int = Field(100, ge=1, description="EM iterations per fit at most")
+    init: gmm.Init = Field("kmeans", description="EM's start: k-means clusters or random points")
 
     @model_validator(mode="after")
     def _k_range(self) -> AlpGmmConfig:
@@ -105,6 +106,7 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
             criterion=cfg.criterion,
             diagonal=cfg.diagonal,
             max_iter=cfg.em_iterations,
+            init=cfg.init,
         )
         self._fits += 1
 

@@ -1,16 +1,22 @@
 """A small Gaussian mixture model fitted by expectation-maximisation, in numpy.
 
-Enough for ALP-GMM: full or diagonal covariances, a seeded start, model selection by
-AIC or BIC over a range of component counts, sampling, and a JSON-friendly state.
+Enough for ALP-GMM: full or diagonal covariances, a seeded start (k-means clusters or
+random points), model selection by AIC or BIC over a range of component counts, sampling,
+and a JSON-friendly state.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+from scipy.cluster.vq import kmeans2
+
+#: How EM starts: from k-means clusters, or from random data points.
+Init = Literal["kmeans", "random"]
 
 
 @dataclass
@@ -78,8 +84,14 @@ def fit(
     max_iter: int = 100,
     tol: float = 1e-4,
     reg: float = 1e-6,
+    init: Init = "kmeans",
 ) -> GaussianMixture:
-    """EM from ``k`` distinct data points as means and the data's covariance for each.
+    """EM from a start chosen by ``init``.
+
+    ``"kmeans"``: k-means (k-means++ seeding, `scipy.cluster.vq.kmeans2`) labels the
+    points, and the first mixture is the M-step of those hard assignments (each
+    component starts on its cluster). ``"random"``: ``k`` distinct data points as means,
+    each with the covariance of all the data.
 
     ``reg`` is added to every covariance's diagonal so a component on identical points
     stays a proper Gaussian. Stops when the mean log-likelihood rises by less than ``tol``.
@@ -88,30 +100,47 @@ def fit(
     n, d = x.shape
     if not 1 <= k <= n:
         raise ValueError(f"cannot fit {k} components on {n} points")
-    start_cov = np.atleast_2d(np.cov(x, rowvar=False)) if n > 1 else np.eye(d)
-    start_cov = _shape_cov(start_cov, diagonal) + reg * np.eye(d)
-    gmm = GaussianMixture(
-        np.full(k, 1.0 / k),
-        x[rng.choice(n, size=k, replace=False)].copy(),
-        np.repeat(start_cov[None], k, axis=0),
-        diagonal,
-    )
+    if init == "kmeans":
+        gmm = _m_step(x, np.eye(k)[_kmeans_labels(x, k, rng)], diagonal, reg)
+    else:
+        start_cov = np.atleast_2d(np.cov(x, rowvar=False)) if n > 1 else np.eye(d)
+        start_cov = _shape_cov(start_cov, diagonal) + reg * np.eye(d)
+        gmm = GaussianMixture(
+            np.full(k, 1.0 / k),
+            x[rng.choice(n, size=k, replace=False)].copy(),
+            np.repeat(start_cov[None], k, axis=0),
+            diagonal,
+        )
     previous = -np.inf
     for _ in range(max_iter):
         log_p = gmm.component_log_prob(x)  # E-step
         total = _logsumexp(log_p)
         resp = np.exp(log_p - total[:, None])
         mean_ll = float(total.mean())
-        nk = resp.sum(axis=0) + 10.0 * np.finfo(np.float64).eps  # M-step
-        means = (resp.T @ x) / nk[:, None]
-        diff = x[None, :, :] - means[:, None, :]
-        covs = np.einsum("kn,kni,knj->kij", resp.T, diff, diff) / nk[:, None, None]
-        covs = np.stack([_shape_cov(c, diagonal) for c in covs]) + reg * np.eye(d)
-        gmm = GaussianMixture(nk / nk.sum(), means, covs, diagonal)
+        gmm = _m_step(x, resp, diagonal, reg)
         if mean_ll - previous < tol:
             break
         previous = mean_ll
     return gmm
+
+
+def _m_step(x: np.ndarray, resp: np.ndarray, diagonal: bool, reg: float) -> GaussianMixture:
+    """The mixture that maximises the expected log-likelihood under ``resp`` (n, k)."""
+    d = x.shape[1]
+    nk = resp.sum(axis=0) + 10.0 * np.finfo(np.float64).eps
+    means = (resp.T @ x) / nk[:, None]
+    diff = x[None, :, :] - means[:, None, :]
+    covs = np.einsum("kn,kni,knj->kij", resp.T, diff, diff) / nk[:, None, None]
+    covs = np.stack([_shape_cov(c, diagonal) for c in covs]) + reg * np.eye(d)
+    return GaussianMixture(nk / nk.sum(), means, covs, diagonal)
+
+
+def _kmeans_labels(x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """The cluster of every point under k-means with k-means++ seeding."""
+    with warnings.catch_warnings():  # an empty cluster is a component of weight ~0
+        warnings.simplefilter("ignore", UserWarning)
+        _, labels = kmeans2(x, k, minit="++", rng=rng)
+    return np.asarray(labels)
 
 
 def select(
@@ -122,6 +151,7 @@ def select(
     criterion: Literal["aic", "bic"] = "aic",
     diagonal: bool = False,
     max_iter: int = 100,
+    init: Init = "kmeans",
 ) -> GaussianMixture:
     """The best-scoring fit over the component counts ``ks``.
 
@@ -132,7 +162,7 @@ def select(
     ks = [k for k in ks if k * points_per_component(x.shape[1], diagonal) <= len(x)]
     if not ks:
         raise ValueError(f"too few points ({len(x)}) for any of the component counts")
-    fits = [fit(x, k, rng, diagonal=diagonal, max_iter=max_iter) for k in ks]
+    fits = [fit(x, k, rng, diagonal=diagonal, max_iter=max_iter, init=init) for k in ks]
     return min(fits, key=lambda g: g.score(x, criterion))
 
 

@@ -34,7 +34,9 @@ PHASES: tuple[tuple[int, int], ...] = ((0, 500), (500, 1000), (1000, 2000), (200
 
 def unit_family(dim: int = 2) -> EnvFamily:
     """A family of ``dim`` parameters ``x0..`` in [0, 1], harder upwards, with no env
-    behind it (the synthetic student plays its tasks)."""
+    behind it (the synthetic student plays its tasks). Its solved and low returns (the
+    thresholds of teachers that read them, e.g. adr) sit at 60 % of the default
+    student's range and just above its floor."""
     fields: dict[str, Any] = {
         f"x{i}": (float, Field(ge=0.0, le=1.0, json_schema_extra={"harder": "up"}))
         for i in range(dim)
@@ -51,8 +53,8 @@ def unit_family(dim: int = 2) -> EnvFamily:
         model,
         build=no_env,
         description=f"the unit cube of dimension {dim}, played by a synthetic student",
-        solved_return=200.0,
-        low_return=-50.0,
+        solved_return=100.0,
+        low_return=-40.0,
     )
 
 

@@ -22,6 +22,7 @@ Writes ``OUT.md`` (a table per phase: mean share over seeds and its range) and
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import json
 import sys
@@ -33,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from acl_llm.teachers import build_teacher
+from acl_llm.teachers.adr import AdrConfig
 from acl_llm.teachers.synthetic import (
     PHASES,
     StudentConfig,
@@ -68,8 +70,10 @@ class ReferenceProposer:
         self.teacher.episodic_update(self._task, episode_return, False)
 
 
-def load_reference(ref_dir: Path, name: str) -> type:
-    """The class of TeachMyAgent's teacher ``name`` from ``ref_dir``."""
+def load_reference(ref_dir: Path, name: str, gmm_init: str | None = None) -> type:
+    """The class of TeachMyAgent's teacher ``name`` from ``ref_dir``; with ``gmm_init``,
+    its scikit-learn mixtures start EM that way (``init_params``: kmeans, k-means++,
+    random, random_from_data) instead of their default k-means."""
     try:
         importlib.import_module("gym")
     except ImportError:  # TeachMyAgent imports gym.spaces.Box only
@@ -82,7 +86,16 @@ def load_reference(ref_dir: Path, name: str) -> type:
     if str(ref_dir) not in sys.path:
         sys.path.insert(0, str(ref_dir))
     module, cls = REFERENCES[name]
-    return getattr(importlib.import_module(f"TeachMyAgent.teachers.algos.{module}"), cls)  # type: ignore[no-any-return]
+    loaded = importlib.import_module(f"TeachMyAgent.teachers.algos.{module}")
+    if gmm_init is not None and hasattr(loaded, "GMM"):
+        loaded.GMM = functools.partial(loaded.GMM, init_params=gmm_init)
+    return getattr(loaded, cls)  # type: ignore[no-any-return]
+
+
+def command(argv: list[str], reference: Path | None) -> str:
+    """The command line as run, the reference's directory written REF_DIR."""
+    words = ["REF_DIR" if reference and w == str(reference) else w for w in argv]
+    return " ".join(["python", SCRIPT, *words])
 
 
 def parse_options(items: list[str]) -> dict[str, dict[str, Any]]:
@@ -109,10 +122,50 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def reference_defaults(name: str, dim: int) -> dict[str, Any]:
+    """Settings the reference needs that ours default (ADR: our step, thresholds and start)."""
+    if name != "adr":
+        return {}
+    family, ours = unit_family(dim), AdrConfig()
+    return {
+        "step_size": ours.step,
+        "boundary_sampling_p": ours.boundary_p,
+        "queue_len": ours.queue_len,
+        "max_reward_thr": family.solved_return,
+        "min_reward_thr": family.low_return,
+        "initial_dist": {"mean": [0.0] * dim, "variance": [[0.0] * dim] * dim},  # easiest
+    }
+
+
+def our_proposer(family: Any, name: str, options: dict[str, Any], seed: int) -> TeacherProposer:
+    return TeacherProposer(build_teacher(family, name, options, seed))
+
+
+def reference_proposer(
+    cls: type, dim: int, student: StudentConfig, options: dict[str, Any], seed: int
+) -> ReferenceProposer:
+    """TeachMyAgent's teacher on the unit cube, seeded ``seed + 1`` (its seed 0 means
+    "draw a seed"), with the student's return range as its reward bounds."""
+    teacher = cls(
+        mins=[0.0] * dim,
+        maxs=[1.0] * dim,
+        seed=seed + 1,
+        env_reward_lb=student.floor,
+        env_reward_ub=student.floor + student.gain,
+        **options,
+    )
+    return ReferenceProposer(teacher)
+
+
 def run_one(make: Any, student_cfg: StudentConfig, seed: int, episodes: int) -> np.ndarray:
     """Whether each of the ``episodes`` tasks proposed by ``make(seed)`` was in the region."""
     student = SyntheticStudent(student_cfg, seed=10_000 + seed)
     return student.inside(drive(make(seed), student, episodes))
+
+
+def label(head: str, options: dict[str, Any]) -> str:
+    """``head`` and the settings given, e.g. ``alp-gmm (ours, init="random")``."""
+    return head + "".join(f", {k}={json.dumps(v)}" for k, v in options.items()) + ")"
 
 
 def table(results: dict[str, dict[str, list[list[float | None]]]], phases: list[tuple]) -> str:
@@ -140,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--student", action="append", default=[], help="KEY=JSON")
     parser.add_argument("--reference", type=Path, help="directory holding TeachMyAgent/")
     parser.add_argument("--reference-option", action="append", default=[], help="NAME.KEY=JSON")
+    parser.add_argument("--reference-gmm-init", help="EM start of the reference's mixtures")
+    parser.add_argument("--reference-only", action="store_true", help="skip our teachers")
+    parser.add_argument("--phases", help="episode ranges, e.g. 0-250,250-500 (default: PHASES)")
     parser.add_argument("--out", type=Path, help="writes OUT.md and OUT.json")
     args = parser.parse_args(argv)
 
@@ -150,46 +206,55 @@ def main(argv: list[str] | None = None) -> int:
     student_cfg = StudentConfig.model_validate(student_values)
     ours, theirs = parse_options(args.option), parse_options(args.reference_option)
     seeds, names = parse_seeds(args.seeds), args.teachers.split(",")
-    phases = [p for p in PHASES if p[0] < args.episodes]
+    phases = (
+        [(int(a), int(b)) for a, _, b in (p.partition("-") for p in args.phases.split(","))]
+        if args.phases
+        else [p for p in PHASES if p[0] < args.episodes]
+    )
     results: dict[str, dict[str, Any]] = {}
 
     for name in names:
-        runs: dict[str, Any] = {
-            f"{name} (ours)": lambda s, n=name: TeacherProposer(
-                build_teacher(family, n, ours.get(n, {}), s)
+        runs: dict[str, Any] = {}
+        if not args.reference_only:
+            runs[label(f"{name} (ours", ours.get(name, {}))] = functools.partial(
+                our_proposer, family, name, ours.get(name, {})
             )
-        }
         if args.reference is not None and name in REFERENCES:
-            cls = load_reference(args.reference, name)
+            cls = load_reference(args.reference, name, args.reference_gmm_init)
             opts = theirs.get(name, {})
-            runs[f"{name} (TeachMyAgent)"] = lambda s, c=cls, o=opts: ReferenceProposer(
-                c(mins=[0.0] * args.dim, maxs=[1.0] * args.dim, seed=s + 1,
-                  env_reward_lb=student_cfg.floor, env_reward_ub=student_cfg.floor
-                  + student_cfg.gain, **o)
-            )  # fmt: skip
-        for label, make in runs.items():
+            init = {"init_params": args.reference_gmm_init} if args.reference_gmm_init else {}
+            runs[label(f"{name} (TeachMyAgent", {**init, **opts})] = functools.partial(
+                reference_proposer,
+                cls,
+                args.dim,
+                student_cfg,
+                {**reference_defaults(name, args.dim), **opts},
+            )
+        for run_label, make in runs.items():
             started = time.process_time()
             inside = [run_one(make, student_cfg, s, args.episodes) for s in seeds]
-            results[label] = {
+            results[run_label] = {
                 "shares": [phase_shares(x, phases) for x in inside],
                 "cpu_seconds": round(time.process_time() - started, 1),
             }
-            print(f"{label}: {results[label]['cpu_seconds']} CPU-s", file=sys.stderr)
+            print(f"{run_label}: {results[run_label]['cpu_seconds']} CPU-s", file=sys.stderr)
 
     text = table(results, phases)
     print(text)
     if args.out is not None:
         record = {
-            "command": " ".join(
-                ["python", "docs/teachers/reference_check.py", *(argv or sys.argv[1:])]
-            ),
+            "command": command(argv or sys.argv[1:], args.reference),
             "seeds": seeds,
             "episodes": args.episodes,
             "phases": phases,
             "student": student_cfg.model_dump(),
             "area": student_cfg.area,
             "options": ours,
-            "reference_options": theirs,
+            "reference_options": {
+                n: {**reference_defaults(n, args.dim), **theirs.get(n, {})}
+                for n in names
+                if n in REFERENCES
+            },
             "results": results,
         }
         args.out.parent.mkdir(parents=True, exist_ok=True)

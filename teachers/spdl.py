@@ -1,0 +1,244 @@
+"""Self-paced deep RL: a Gaussian context distribution moved toward a target under a
+performance constraint (Klink et al. 2020, 2021).
+
+Written from the papers' description; TeachMyAgent's self-paced teacher was read for
+its defaults. Tasks are drawn from a Gaussian ``p = N(mean, L L^T)`` over the unit cube
+of the parameters (draws clipped to the cube). Every ``update_every`` episodes (after
+``offset`` episodes), with the tasks drawn since the last update (``c_i`` from the old
+distribution ``q``) and their returns scaled to [0, 1] (``R_i``, `returns.ReturnScale`),
+the distribution takes the step of the constrained version (Klink et al. 2021):
+
+* if the importance-weighted performance ``J(p) = mean(p(c_i) / q(c_i) * R_i)`` of ``q``
+  itself reaches ``delta``: minimise ``KL(p || target)`` subject to ``J(p) >= delta``
+  and ``KL(p || q) <= max_kl``;
+* otherwise: maximise ``J(p)`` subject to ``KL(p || q) <= max_kl``,
+
+solved with scipy's SLSQP over the mean and the Cholesky factor (log diagonal). The
+target is the Gaussian with the mean and covariance of the uniform distribution over
+the whole space (the test set's distribution), or over ``target`` (a box of parameter
+ranges; unlisted parameters take their whole range). The start is a Gaussian of
+standard deviation ``initial_std`` centred at difficulty ``initial_difficulty`` of every
+parameter (the family's "harder" direction; 0 the easiest end).
+
+Our choices, not the papers': the episode return stands in for the value of a context
+(the papers use the learner's value function), and ``std_min`` bounds each standard
+deviation from below so that the distribution never collapses to a point.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+from scipy import optimize
+
+from acl_llm.envs import EnvParams
+
+from .base import Feedback, Teacher, TeacherError
+from .returns import ReturnScale, ScaledReturns
+
+log = logging.getLogger(__name__)
+
+
+class SpdlConfig(ScaledReturns):
+    update_every: int = Field(50, ge=2, description="episodes between two updates")
+    offset: int = Field(0, ge=0, description="episodes before the first update")
+    max_kl: float = Field(0.1, gt=0, description="KL bound between successive distributions")
+    delta: float = Field(0.5, ge=0, le=1, description="scaled return the distribution keeps")
+    target: dict[str, tuple[float, float]] = Field(
+        default_factory=dict, description="parameter -> [low, high] of the target region"
+    )
+    initial_difficulty: float = Field(0.1, ge=0, le=1, description="start mean's difficulty")
+    initial_std: float = Field(0.1, gt=0, description="start standard deviation (unit cube)")
+    std_min: float = Field(0.01, ge=0, description="least standard deviation (unit cube)")
+
+
+def gaussian_kl(m0: np.ndarray, c0: np.ndarray, m1: np.ndarray, c1: np.ndarray) -> float:
+    """KL(N(m0, c0) || N(m1, c1))."""
+    d = len(m0)
+    inv1 = np.linalg.inv(c1)
+    diff = m1 - m0
+    _, logdet0 = np.linalg.slogdet(c0)
+    _, logdet1 = np.linalg.slogdet(c1)
+    return 0.5 * float(np.trace(inv1 @ c0) + diff @ inv1 @ diff - d + logdet1 - logdet0)
+
+
+def log_pdf(x: np.ndarray, mean: np.ndarray, chol: np.ndarray) -> np.ndarray:
+    """Log-density of the rows of ``x`` under N(mean, chol chol^T)."""
+    z = np.linalg.solve(chol, (x - mean).T)
+    d = len(mean)
+    log_det = 2.0 * np.log(np.abs(np.diag(chol))).sum()
+    out: np.ndarray = -0.5 * ((z**2).sum(axis=0) + d * np.log(2.0 * np.pi) + log_det)
+    return out
+
+
+class SpdlTeacher(Teacher[SpdlConfig]):
+    """A Gaussian over tasks, moved toward the target while returns allow; per episode."""
+
+    decides = "episode"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        cfg, space = self.config, self.family.space
+        dim = len(space.specs)
+        unknown = sorted(set(cfg.target) - set(space.names))
+        if unknown:
+            raise TeacherError(f"spdl target: unknown parameter(s) {', '.join(unknown)}")
+        low, high = np.zeros(dim), np.ones(dim)
+        bounds = space.bounds()
+        for i, spec in enumerate(space.specs):
+            if spec.name in cfg.target:
+                lo, hi = cfg.target[spec.name]
+                if not spec.low <= lo <= hi <= spec.high:
+                    raise TeacherError(
+                        f"spdl target: {spec.name} [{lo:g}, {hi:g}] must be an ordered "
+                        f"range within {spec.interval()}"
+                    )
+                span = bounds[1][i] - bounds[0][i]
+                low[i] = np.clip((lo - bounds[0][i]) / span, 0.0, 1.0)
+                high[i] = np.clip((hi - bounds[0][i]) / span, 0.0, 1.0)
+        width = np.maximum(high - low, 1e-3)
+        self.target_mean = (low + high) / 2.0  # the uniform's mean and covariance
+        self.target_cov = np.diag((width / np.sqrt(12.0)) ** 2)
+        level = np.full(dim, cfg.initial_difficulty)
+        self._mean = np.clip(space.to_unit(space.from_difficulty(level)), 0.0, 1.0)
+        self._chol = np.eye(dim) * cfg.initial_std
+        self._scale = ReturnScale(cfg.return_range)
+        self._contexts = np.empty((0, dim))  # drawn since the last update (unclipped)
+        self._returns = np.empty(0)
+        self._drawn = np.empty(dim)
+        self._episodes = 0
+        self._updates = 0
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self._mean.copy()
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self._chol @ self._chol.T
+
+    def target_kl(self) -> float:
+        """KL(current distribution || target)."""
+        return gaussian_kl(self._mean, self.cov, self.target_mean, self.target_cov)
+
+    def initial(self) -> EnvParams:
+        return self._draw()
+
+    def next(self, feedback: Feedback) -> EnvParams:
+        if feedback.episode_return is None:
+            raise TeacherError("spdl decides per episode: its feedback needs episode_return")
+        self.observe(feedback.episode_return)
+        return self._draw()
+
+    def observe(self, episode_return: float) -> None:
+        """Record the return of the task drawn last; update the distribution when due."""
+        cfg = self.config
+        self._scale.see(episode_return)
+        self._contexts = np.vstack([self._contexts, self._drawn])
+        self._returns = np.append(self._returns, float(episode_return))
+        self._episodes += 1
+        if self._episodes >= cfg.offset and len(self._returns) >= cfg.update_every:
+            self._update()
+            self._contexts, self._returns = self._contexts[:0], self._returns[:0]
+
+    # -- the constrained step ----------------------------------------------------------
+    def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = len(self._mean)
+        chol = np.zeros((d, d))
+        chol[np.tril_indices(d, -1)] = x[2 * d :]
+        chol[np.diag_indices(d)] = np.exp(x[d : 2 * d])
+        return x[:d], chol
+
+    def _pack(self, mean: np.ndarray, chol: np.ndarray) -> np.ndarray:
+        d = len(mean)
+        return np.concatenate([mean, np.log(np.diag(chol)), chol[np.tril_indices(d, -1)]])
+
+    def _update(self) -> None:
+        cfg = self.config
+        c, r = self._contexts, self._scale(self._returns)
+        old_mean, old_chol = self._mean, self._chol
+        old_cov, old_log_q = self.cov, log_pdf(c, old_mean, old_chol)
+
+        def perf(x: np.ndarray) -> float:
+            m, ch = self._unpack(x)
+            w = np.exp(np.clip(log_pdf(c, m, ch) - old_log_q, -50.0, 50.0))
+            return float(np.mean(w * r))
+
+        def step_kl(x: np.ndarray) -> float:
+            m, ch = self._unpack(x)
+            return gaussian_kl(m, ch @ ch.T, old_mean, old_cov)
+
+        def target_kl(x: np.ndarray) -> float:
+            m, ch = self._unpack(x)
+            return gaussian_kl(m, ch @ ch.T, self.target_mean, self.target_cov)
+
+        trust = {"type": "ineq", "fun": lambda x: cfg.max_kl - step_kl(x)}
+        if float(r.mean()) >= cfg.delta:
+            keep = {"type": "ineq", "fun": lambda x: perf(x) - cfg.delta}
+            objective, constraints = target_kl, [trust, keep]
+        else:
+            objective, constraints = (lambda x: -perf(x)), [trust]
+        x0 = self._pack(old_mean, old_chol)
+        d = len(old_mean)
+        log_std = (np.log(max(cfg.std_min, 1e-3)), np.log(2.0))
+        bounds = [(-1.0, 2.0)] * d + [log_std] * d + [(-2.0, 2.0)] * (len(x0) - 2 * d)
+        result = optimize.minimize(
+            objective,
+            np.clip(x0, [b[0] for b in bounds], [b[1] for b in bounds]),
+            method="SLSQP",
+            bounds=bounds,
+            constraints=constraints,
+            options={"maxiter": 100},
+        )
+        x = result.x
+        if not np.all(np.isfinite(x)) or step_kl(x) > 1.5 * cfg.max_kl:
+            log.debug("spdl: step refused (%s); distribution kept", result.message)
+            return
+        mean, chol = self._unpack(x)
+        std = np.sqrt(np.diag(chol @ chol.T))
+        if cfg.std_min > 0 and (std < cfg.std_min).any():  # scale rows up to the floor
+            chol = chol * (np.maximum(std, cfg.std_min) / std)[:, None]
+        self._mean, self._chol = mean, chol
+        self._updates += 1
+
+    def _draw(self) -> EnvParams:
+        z = self.rng.standard_normal(len(self._mean))
+        self._drawn = self._mean + self._chol @ z
+        return self.family.space.from_unit(np.clip(self._drawn, 0.0, 1.0))  # type: ignore[return-value]
+
+    # -- reporting and state -----------------------------------------------------------
+    def summary(self) -> dict[str, Any]:
+        return {
+            "updates": self._updates,
+            "mean": self._mean.tolist(),
+            "std": np.sqrt(np.diag(self.cov)).tolist(),
+            "target_kl": self.target_kl(),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            **super().state_dict(),
+            "mean": self._mean.tolist(),
+            "chol": self._chol.tolist(),
+            "scale": self._scale.state_dict(),
+            "contexts": self._contexts.tolist(),
+            "returns": self._returns.tolist(),
+            "drawn": self._drawn.tolist(),
+            "episodes": self._episodes,
+            "updates": self._updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        dim = len(self._mean)
+        self._mean = np.asarray(state["mean"], dtype=np.float64)
+        self._chol = np.asarray(state["chol"], dtype=np.float64).reshape(dim, dim)
+        self._scale.load_state_dict(state["scale"])
+        self._contexts = np.asarray(state["contexts"], dtype=np.float64).reshape(-1, dim)
+        self._returns = np.asarray(state["returns"], dtype=np.float64)
+        self._drawn = np.asarray(state["drawn"], dtype=np.float64)
+        self._episodes = int(state["episodes"])
+        self._updates = int(state["updates"])

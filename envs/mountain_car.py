@@ -1,11 +1,22 @@
-"""MountainCar-v0 (discrete actions) with the engine force and gravity as parameters."""
+"""MountainCar-v0 (discrete actions) with the engine force and gravity as parameters.
+
+The family builds `MountainCarSlot`s: gymnasium's MountainCar-v0 (with its 200-step time
+limit) as one copy of a `MountainCarVector`, which steps any number of copies in numpy
+array operations (envs/vector.py); the dynamics are gymnasium's, operation for
+operation (tests/test_vector_env.py replays the same actions through both).
+"""
 
 from __future__ import annotations
 
+from typing import Any, ClassVar
+
 import gymnasium as gym
+import numpy as np
+from gymnasium.envs.classic_control import utils as classic_utils
 from pydantic import Field
 
 from .family import EnvFamily, EnvParams
+from .vector import VectorEnv, VectorSlot
 
 #: The attributes of gymnasium's MountainCarEnv that the parameters set.
 _ATTRIBUTES = ("force", "gravity")
@@ -34,22 +45,78 @@ class MountainCarParams(EnvParams):
     )
 
 
+class MountainCarVector(VectorEnv):
+    """K MountainCar-v0 copies: gymnasium's ``MountainCarEnv.step`` on arrays."""
+
+    PARAMS = _ATTRIBUTES
+    state_dim = 2
+    max_episode_steps = 200
+    min_position, max_position, max_speed, goal_position, goal_velocity = -1.2, 0.6, 0.07, 0.5, 0
+    observation_space: ClassVar[gym.spaces.Box] = gym.spaces.Box(
+        np.array([-1.2, -0.07], dtype=np.float32),
+        np.array([0.6, 0.07], dtype=np.float32),
+        dtype=np.float32,
+    )
+    action_space_n = 3
+
+    def _dynamics(
+        self, rows: np.ndarray, state: np.ndarray, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        position, velocity = state[:, 0], state[:, 1]
+        force, gravity = self.params["force"][rows], self.params["gravity"][rows]
+        # gymnasium: velocity += (action - 1) * force + cos(3 * position) * (-gravity)
+        velocity = velocity + ((actions - 1) * force + np.cos(3 * position) * (-gravity))
+        velocity = np.clip(velocity, -self.max_speed, self.max_speed)
+        position = np.clip(position + velocity, self.min_position, self.max_position)
+        velocity[(position == self.min_position) & (velocity < 0)] = 0.0
+        terminated = (position >= self.goal_position) & (velocity >= self.goal_velocity)
+        return np.stack([position, velocity], axis=1), np.full(len(rows), -1.0), terminated
+
+    def _initial(self, rng: np.random.Generator, options: dict[str, Any] | None) -> np.ndarray:
+        low, high = classic_utils.maybe_parse_reset_bounds(options, -0.6, -0.4)
+        return np.array([rng.uniform(low=low, high=high), 0.0])
+
+    def _observe(self, state: np.ndarray) -> np.ndarray:
+        return state.astype(np.float32)
+
+
+class MountainCarSlot(VectorSlot):
+    """One MountainCar-v0 copy (with its time limit) as a gymnasium env; ``force`` and
+    ``gravity`` read and set the copy's parameters, as on gymnasium's env."""
+
+    vector_class = MountainCarVector
+
+    @property
+    def force(self) -> float:
+        return self.param("force")
+
+    @force.setter
+    def force(self, value: float) -> None:
+        self.set_param("force", value)
+
+    @property
+    def gravity(self) -> float:
+        return self.param("gravity")
+
+    @gravity.setter
+    def gravity(self, value: float) -> None:
+        self.set_param("gravity", value)
+
+
 def build(params: EnvParams) -> gym.Env:
-    env = gym.make("MountainCar-v0")
-    reparametrize(env, params)
-    return env
+    return MountainCarSlot(params)
 
 
 def reparametrize(env: gym.Env, params: EnvParams) -> None:
-    """Set force and gravity on a built MountainCar; gymnasium's ``step`` reads both
-    from the unwrapped env every step, so the change holds from the next step on (the
-    runner calls this between episodes only)."""
-    p = MountainCarParams.model_validate(params.model_dump())
+    """Set force and gravity on a built MountainCar (a slot, or gymnasium's own env);
+    ``step`` reads both every step, so the change holds from the next step on (the
+    runner calls this between episodes only). ``params`` may be of any model with these
+    fields (a challenge variant's other bounds)."""
     inner = env.unwrapped
     for name in _ATTRIBUTES:
         if not hasattr(inner, name):
             raise TypeError(f"{type(inner).__name__} has no attribute {name!r}: not a MountainCar")
-        setattr(inner, name, getattr(p, name))
+        setattr(inner, name, float(getattr(params, name)))
 
 
 DESCRIPTION = """\

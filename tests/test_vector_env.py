@@ -1,0 +1,116 @@
+"""The vectorized MountainCar against gymnasium's: the same actions, the same episodes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from acl_llm.envs import get_family
+from acl_llm.envs.mountain_car import MountainCarSlot, MountainCarVector
+from acl_llm.envs.vector import gather, slot_of
+
+FAMILY = get_family("mountain-car")
+#: (force, gravity): easy (the car drives up), default, hard (it must rock).
+PARAMS = [(0.003, 0.002), (0.001, 0.0025), (0.0008, 0.003), (0.002, 0.0021)]
+
+
+def _gym(force: float, gravity: float, seed: int) -> gym.Env:
+    env = gym.make("MountainCar-v0")
+    env.unwrapped.force, env.unwrapped.gravity = force, gravity
+    env.reset(seed=seed)
+    return env
+
+
+def _action(obs: np.ndarray, rng: np.random.Generator) -> int:
+    """Mostly push along the velocity (the car reaches the flag), sometimes at random."""
+    if rng.random() < 0.3:
+        return int(rng.integers(3))
+    return 2 if obs[1] >= 0 else 0
+
+
+def test_k_copies_step_as_gymnasium_with_their_own_params_and_seeds():
+    k, steps = 8, 900
+    refs = [_gym(*PARAMS[i % len(PARAMS)], seed=100 + i) for i in range(k)]
+    vec = MountainCarVector(k)
+    for i in range(k):
+        force, gravity = PARAMS[i % len(PARAMS)]
+        vec.set_params(i, FAMILY.params({"force": force, "gravity": gravity}))
+        vec.rngs[i] = gym.utils.seeding.np_random(100 + i)[0]
+    # the very first reset of both with the seed, then unseeded resets from each generator
+    obs_ref = np.stack([e.reset(seed=100 + i)[0] for i, e in enumerate(refs)])
+    obs = np.stack([vec.reset(i) for i in range(k)])
+    np.testing.assert_array_equal(obs, obs_ref)
+    rng = np.random.default_rng(0)
+    rows = np.arange(k)
+    outcomes = {"terminated": 0, "truncated": 0}
+    for _ in range(steps):
+        actions = np.array([_action(o, rng) for o in obs_ref])
+        results = [e.step(int(a)) for e, a in zip(refs, actions, strict=True)]
+        obs, reward, term, trunc = vec.step(rows, actions)
+        obs_ref = np.stack([r[0] for r in results])
+        states = np.array([e.unwrapped.state for e in refs], dtype=np.float64)
+        np.testing.assert_allclose(vec.state, states, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(obs, obs_ref, rtol=0, atol=1e-7)
+        np.testing.assert_array_equal(reward, [r[1] for r in results])
+        np.testing.assert_array_equal(term, [r[2] for r in results])
+        np.testing.assert_array_equal(trunc, [r[3] for r in results])
+        for i in np.flatnonzero(term | trunc).tolist():
+            outcomes["terminated" if term[i] else "truncated"] += 1
+            obs_ref[i] = refs[i].reset()[0]
+            np.testing.assert_array_equal(vec.reset(i), obs_ref[i])
+    assert outcomes["terminated"] > 5 and outcomes["truncated"] > 2  # both endings played
+
+
+def test_a_slot_is_gymnasiums_env_alone_and_inside_a_batch():
+    """A family env steps alone, then moved into a batch vector (stepped with the other
+    copies), then back alone after being displaced: always as gymnasium's env."""
+    params = FAMILY.params({"force": 0.003, "gravity": 0.002})
+    slots = [FAMILY.make(params, seed=s) for s in range(3)]
+    refs = [_gym(0.003, 0.002, seed=s) for s in range(3)]
+    assert all(isinstance(s, MountainCarSlot) and slot_of(s) is s for s in slots)
+    obs_ref = [e.reset()[0] for e in refs]
+    for s, o in zip(slots, obs_ref, strict=True):
+        np.testing.assert_array_equal(s.reset()[0], o)
+    rng = np.random.default_rng(1)
+
+    def play(n: int, batch: bool) -> None:
+        for _ in range(n):
+            actions = [_action(o, rng) for o in obs_ref]
+            if batch:
+                vec = slots[0].vector
+                got = vec.step(np.arange(3), np.array(actions))
+                mine = [(got[0][i], got[1][i], got[2][i], got[3][i]) for i in range(3)]
+            else:
+                mine = [s.step(a)[:4] for s, a in zip(slots, actions, strict=True)]
+            for i, (e, a) in enumerate(zip(refs, actions, strict=True)):
+                o, r, term, trunc, _ = e.step(a)
+                np.testing.assert_array_equal(mine[i][0], o)
+                assert (mine[i][1], bool(mine[i][2]), bool(mine[i][3])) == (r, term, trunc)
+                if term or trunc:
+                    obs_ref[i] = e.reset()[0]
+                    np.testing.assert_array_equal(slots[i].reset()[0], obs_ref[i])
+                else:
+                    obs_ref[i] = o
+
+    play(60, batch=False)
+    batch = gather(slots)
+    assert all(s.vector is batch and s.row == i for i, s in enumerate(slots))
+    play(150, batch=True)
+    newcomer = FAMILY.make(params, seed=9)
+    batch.adopt(newcomer, 1)  # slot 1 is displaced to a vector of its own
+    assert slots[1].vector is not batch and newcomer.vector is batch
+    play(150, batch=False)
+    assert slots[0].actions_since_reset() == batch.actions_since_reset(0)
+
+
+def test_reparametrize_and_generator_reach_the_copy():
+    env = FAMILY.make(FAMILY.default(), seed=0)
+    FAMILY.switch(env, FAMILY.params({"force": 0.002, "gravity": 0.003}), seed=1)
+    assert (env.unwrapped.force, env.unwrapped.gravity) == (0.002, 0.003)
+    state = env.unwrapped.np_random.bit_generator.state
+    first = env.reset()[0]
+    env.unwrapped.np_random.bit_generator.state = state
+    np.testing.assert_array_equal(env.reset()[0], first)
+    with pytest.raises(gym.error.ResetNeeded):
+        MountainCarSlot(FAMILY.default()).step(1)

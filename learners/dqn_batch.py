@@ -7,9 +7,11 @@ Huber loss, gradient-norm clipping, Adam, a target copy every ``target_update_ev
 steps. For the same seed it starts from the same initial weights and makes the same
 exploration draws (batch indices come from the same generator, drawn another way).
 What differs is how the arithmetic runs: the K networks of a `DQNBatch` are rows of
-flat arrays (learners/flat_mlp.py), their K environments step in one Python loop, and
-each update is one batched pass for all of them, without autograd, so per-operation
-overhead is paid once per step of all K runs.
+flat arrays (learners/flat_mlp.py), their K environments step together, and each update
+is one batched pass for all of them, without autograd, so per-operation overhead is paid
+once per step of all K runs. Environments of a vectorized family (envs/vector.py: each
+one a `VectorSlot`) are gathered into one vector of the batch's own and stepped in one
+array call; any other env steps in a Python loop.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+
+from acl_llm.envs.vector import VectorEnv, slot_of
 
 from . import flat_mlp
 from .base import TrainJob, TrainLog, evaluation_row
@@ -66,6 +70,10 @@ class DQNBatch:
         self.epsilon = np.full(self.k, cfg.eps_start)
         self.steps = np.zeros(self.k, dtype=np.int64)
         self.envs: list[gym.Env | None] = [None] * self.k
+        # The vector the runs' envs of a vectorized family live in (row k: run k's env),
+        # and which runs' envs are there.
+        self.vector: VectorEnv | None = None
+        self.vectored = np.zeros(self.k, dtype=bool)
         self.obs_aug = np.ones((self.k, obs_dim + 1), dtype=F32)  # current obs, then a 1
         self.obs = self.obs_aug[:, :obs_dim]
         self.ep_return = np.zeros(self.k)
@@ -123,6 +131,8 @@ class DQNBatch:
                 self._continue_episode(k, j.env)
             elif j.env is not self.envs[k]:
                 self._start_episode(k, j.env)
+            else:  # the same env goes on; it may have been moved (another batch took it)
+                self._bind(k, j.env)
         logs = [TrainLog(steps=j.steps) for j in jobs]
         index = np.array(rows, dtype=np.int64)
         left = np.array([j.steps for j in jobs], dtype=np.int64)
@@ -139,8 +149,20 @@ class DQNBatch:
             active = active[left[active] > 0]
         return logs
 
-    def _start_episode(self, row: int, env: gym.Env) -> None:
+    def _bind(self, row: int, env: gym.Env) -> None:
+        """Run ``row`` trains on ``env``: a vectorized family's env moves into row
+        ``row`` of the batch's vector (made on first use), to be stepped with the others."""
         self.envs[row] = env
+        slot = slot_of(env)
+        if slot is not None and self.vector is None:
+            self.vector = type(slot.vector)(self.k)
+        self.vectored[row] = slot is not None and type(slot.vector) is type(self.vector)
+        if slot is not None and self.vectored[row]:
+            assert self.vector is not None
+            self.vector.adopt(slot, row)
+
+    def _start_episode(self, row: int, env: gym.Env) -> None:
+        self._bind(row, env)
         obs, _ = env.reset()
         self.obs[row] = obs
         self.ep_return[row], self.ep_length[row] = 0.0, 0
@@ -148,7 +170,7 @@ class DQNBatch:
     def _continue_episode(self, row: int, env: gym.Env) -> None:
         """After a full load: the saved episode goes on on ``env``, rebuilt in its state."""
         saved = self.saved_episodes.pop(row)
-        self.envs[row] = env
+        self._bind(row, env)
         self.obs[row] = saved["obs"]
         self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
         self._set_stats(row, saved["stats"])
@@ -159,6 +181,7 @@ class DQNBatch:
         if saved is not None:
             self._set_stats(row, saved["stats"])
         self.envs[row] = None
+        self.vectored[row] = False
 
     def _set_stats(self, row: int, stats: Sequence[float]) -> None:
         """Run ``row``'s training statistics as `episode_state` saved them."""
@@ -202,13 +225,7 @@ class DQNBatch:
             rng = self.rngs[k]
             if rng.random() < epsilon[i]:
                 actions[i] = rng.integers(self.n_actions)
-        results = [
-            self.envs[k].step(a) for k, a in zip(rows.tolist(), actions.tolist(), strict=True)
-        ]
-        next_obs = np.array([r[0] for r in results], dtype=F32)
-        reward = np.array([r[1] for r in results], dtype=np.float64)
-        term = np.array([r[2] for r in results], dtype=bool)
-        done = [r[2] or r[3] for r in results]
+        next_obs, reward, term, done = self._env_step(rows, actions)
         self.memory.add(rows, x, actions, reward, next_obs, term)
         self.ep_return[sel] += reward
         self.ep_length[sel] += 1
@@ -224,7 +241,7 @@ class DQNBatch:
         if copy.any():
             self.target[rows[copy]] = self.params[rows[copy]]
         self.epsilon[sel] = np.maximum(cfg.eps_min, epsilon * cfg.eps_decay)
-        if any(done):
+        if done.any():
             for i in np.flatnonzero(done).tolist():
                 hook, k = jobs[i].on_episode_end, int(rows[i])
                 ret, length = float(self.ep_return[k]), int(self.ep_length[k])
@@ -238,6 +255,29 @@ class DQNBatch:
             for i in np.flatnonzero(due).tolist():
                 if jobs[i].eval_envs:
                     logs[i].rows.append(self._evaluate(int(rows[i]), jobs[i].eval_envs))
+
+    def _env_step(
+        self, rows: np.ndarray, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Step run ``rows[i]``'s env with ``actions[i]``: next observations, rewards,
+        terminations and episode ends; vectorized envs in one call, others one by one."""
+        vec = self.vectored[rows]
+        if self.vector is not None and vec.all():
+            obs, reward, term, trunc = self.vector.step(rows, actions)
+            return obs.astype(F32, copy=False), reward, term, term | trunc
+        n = len(rows)
+        next_obs = np.empty((n, self.obs_dim), dtype=F32)
+        reward, term, done = np.empty(n), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        if vec.any():
+            assert self.vector is not None
+            o, r, t, tr = self.vector.step(rows[vec], actions[vec])
+            next_obs[vec], reward[vec], term[vec], done[vec] = o, r, t, t | tr
+        for i in np.flatnonzero(~vec).tolist():
+            env = self.envs[int(rows[i])]
+            assert env is not None, "a run's env is set before it trains"
+            ob, rew, te, tru, _ = env.step(int(actions[i]))
+            next_obs[i], reward[i], term[i], done[i] = ob, float(rew), te, te or tru
+        return next_obs, reward, term, done
 
     def _update(self, rows: np.ndarray, sel: np.ndarray | slice) -> None:
         """One gradient step of the runs ``rows`` on a batch from each one's memory."""

@@ -28,6 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from acl_llm.envs.vector import slot_of
 from acl_llm.learners import serial
 from acl_llm.runner.artifacts.integrity import IntegrityError, record, verify
 from acl_llm.runner.artifacts.rundir import fsync_dir, read_json, write_json
@@ -45,7 +46,13 @@ log = logging.getLogger(__name__)
 
 
 class RecordingEnv(gym.Wrapper):
-    """Records the generator state at every reset and the actions since, for `rebuild`."""
+    """Records the generator state at every reset and the actions since, for `rebuild`.
+
+    Around a vectorized family's env (a ``VectorSlot``, envs/vector.py), which a
+    batched learner steps in its vector, past this wrapper, the actions are the ones the
+    copy records itself (``vector_safe``)."""
+
+    vector_safe = True
 
     def __init__(self, env: gym.Env, seed: int) -> None:
         super().__init__(env)
@@ -65,7 +72,9 @@ class RecordingEnv(gym.Wrapper):
         return self.env.step(action)
 
     def snapshot(self) -> dict[str, Any]:
-        return {"seed": self.seed, "reset_state": self._reset_state, "actions": list(self._actions)}
+        slot = slot_of(self.env)
+        actions = list(self._actions) if slot is None else slot.actions_since_reset()
+        return {"seed": self.seed, "reset_state": self._reset_state, "actions": actions}
 
     @classmethod
     def rebuild(cls, make: Callable[[int], gym.Env], snapshot: dict[str, Any]) -> RecordingEnv:

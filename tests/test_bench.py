@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from acl_llm.runner.experiment.bench import BenchConfig, format_table, run_bench
+from acl_llm.runner.experiment.bench import BenchConfig, run_bench
+from acl_llm.runner.experiment.bench_table import format_table
 
 
 def test_bench_rows_and_ratios():
@@ -48,3 +49,16 @@ def test_bench_rows_of_the_sb3_learners():
     for name in ("sb3-dqn (learners/sb3.py, defaults)", "sb3-ppo (learners/sb3.py, defaults)"):
         assert rows[name].steps == 120 and rows[name].rate > 0 and "x SB3" in rows[name].ratios
     assert f"| {name} |" in format_table(list(rows.values()))
+
+
+def test_bench_rows_of_the_vectorized_family():
+    from acl_llm.runner.experiment.bench_vector import vector_rows
+
+    cfg = BenchConfig(env="mountain-car", ks=(1, 3), vector_steps=40, learning_starts=64, rounds=2)
+    rows = vector_rows(cfg)
+    assert [r.name.split(",")[1].split()[0] for r in rows] == ["1", "1", "3", "3"]
+    fast = [r for r in rows if "fast-dqn" in r.name]
+    assert [r.steps for r in fast] == [40, 120] and all(r.rate > 0 for r in rows)
+    assert all(r.ratios["of vector env"] > 0 for r in fast)
+    table = format_table(rows)
+    assert "| 3 |" in table and "MB per run (100,000 transitions)" in table

@@ -22,6 +22,13 @@ def add_parsers(sub: Any) -> None:
     b.add_argument("--runs", type=int, help="K: runs trained together")
     b.add_argument("--batched-steps", type=int, help="measured steps of each batched run")
     b.add_argument("--workers", type=int, help="processes of the batched rows (default 2)")
+    b.add_argument(
+        "--ks",
+        type=_ks,
+        help="K of the vectorized family's rows, comma-separated (default 1,16,64,256; "
+        "'' for none)",
+    )
+    b.add_argument("--vector-steps", type=int, help="measured steps of each run of those rows")
     b.add_argument("--eval-envs", type=int)
     b.add_argument("--eval-episodes", type=int)
     b.add_argument("--no-sb3", action="store_true", help="leave Stable-Baselines3 out")
@@ -30,25 +37,31 @@ def add_parsers(sub: Any) -> None:
     b.set_defaults(run=cmd_bench)
 
 
+def _ks(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(k) for k in text.split(",") if k.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of integers: {text!r}") from None
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from acl_llm.learners.batch_replay import BatchReplay
-    from acl_llm.runner.experiment.bench import (
-        QUICK,
-        BenchConfig,
-        format_table,
-        rows_json,
-        run_bench,
-    )
+    from acl_llm.runner.experiment.bench import QUICK, BenchConfig
+    from acl_llm.runner.experiment.bench_table import format_table, rows_json
+    from acl_llm.runner.experiment.bench_vector import run_all
 
     values: dict[str, Any] = dict(QUICK) if args.quick else {}
-    for key in ("env", "steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes"):
+    keys = ("env", "steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes")
+    for key in (*keys, "vector_steps"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
+    if args.ks is not None:
+        values["ks"] = args.ks
     if args.no_sb3:
         values["sb3"] = False
     config = BenchConfig.model_validate(values)
     load = os.getloadavg()
-    rows = run_bench(config, progress=lambda what: log.info("measuring %s", what))
+    rows = run_all(config, progress=lambda what: log.info("measuring %s", what))
     print(format_table(rows))
     memory = BatchReplay(1, 1_000_000, 8).nbytes / 1e6
     print(f"\nreplay memory, 1M LunarLander transitions preallocated: {memory:.0f} MB")

@@ -30,8 +30,8 @@ import logging
 import multiprocessing
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Annotated, Any
 
 import numpy as np
 import torch
@@ -58,11 +58,21 @@ class BenchConfig(BaseModel):
     eval_envs: int = Field(10, ge=1)
     eval_episodes: int = Field(100, ge=1)
     sb3: bool = Field(True, description="include Stable-Baselines3 when it is installed")
+    ks: tuple[Annotated[int, Field(ge=1)], ...] = Field(
+        (1, 16, 64, 256), description="K of the vectorized family's rows (one process each)"
+    )
+    vector_steps: int = Field(1_000, ge=1, description="measured steps of each run of those rows")
     rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
     seed: int = 0
 
 
-QUICK = {"steps": 3_000, "runs": 16, "batched_steps": 1_500, "eval_episodes": 10}
+QUICK = {
+    "steps": 3_000,
+    "runs": 16,
+    "batched_steps": 1_500,
+    "eval_episodes": 10,
+    "vector_steps": 200,
+}
 
 
 @dataclass
@@ -353,44 +363,3 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
         r.ratios["x sequential"] = r.rate / evals[1].rate
         r.ratios["x sequential torch"] = r.rate / evals[0].rate
     return rows + evals
-
-
-def format_table(rows: list[Row]) -> str:
-    """A Markdown table of the rows."""
-    lines = [
-        "| what | steps/s | x SB3 | x plain PyTorch | of raw env (same cores) | "
-        "steps per CPU-s | x SB3 per CPU-s | notes |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
-    ]
-    evals = [r for r in rows if r.name.startswith("eval")]
-    for r in rows:
-        if r in evals:
-            continue
-        sb3 = f"{r.ratios['x SB3']:.1f}" if "x SB3" in r.ratios else "-"
-        cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
-        sb3_cpu = f"{r.ratios['x SB3 per CPU-s']:.1f}" if "x SB3 per CPU-s" in r.ratios else "-"
-        lines.append(
-            f"| {r.name} | {r.rate:,.0f} | {sb3} | {r.ratios['x plain']:.1f} | "
-            f"{100 * r.ratios['of raw env']:.0f} % | {cpu} | {sb3_cpu} | {r.note} |"
-        )
-    lines += [
-        "",
-        "| evaluation | env steps/s | x one-at-a-time (same policy) | "
-        "x one-at-a-time (torch policy) | notes |",
-        "|---|---:|---:|---:|---|",
-    ]
-    for r in evals:
-        lines.append(
-            f"| {r.name.removeprefix('eval: ')} | {r.rate:,.0f} | "
-            f"{r.ratios['x sequential']:.2f} | {r.ratios['x sequential torch']:.2f} | "
-            f"{r.note} |"
-        )
-    return "\n".join(lines)
-
-
-def rows_json(rows: list[Row], cfg: BenchConfig) -> dict[str, Any]:
-    return {
-        "config": cfg.model_dump(),
-        "rows": [{**asdict(r), "cpu_rate": r.cpu_rate} for r in rows],
-        "cpu_count": multiprocessing.cpu_count(),
-    }

@@ -64,6 +64,8 @@ class VectorEnv(ABC):
         self.actions = np.zeros((k, _RECORD), dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * k
         self.slots: list[VectorSlot | None] = [None] * k
+        #: Counts slots moving in or out: a holder of rows sees when it must check them.
+        self.moves = 0
 
     # -- the family's part ---------------------------------------------------------------
     @abstractmethod
@@ -177,8 +179,10 @@ class VectorSlot(gym.Env):
     def _move(self, vector: VectorEnv, row: int) -> None:
         if self.vector.slots[self.row] is self:
             self.vector.slots[self.row] = None
+        self.vector.moves += 1
         self.vector, self.row = vector, row
         vector.slots[row] = self
+        vector.moves += 1
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -224,12 +228,14 @@ def slot_of(env: gym.Env) -> VectorSlot | None:
     return env if isinstance(env, VectorSlot) else None
 
 
-def gather(slots: list[VectorSlot], vector: VectorEnv | None = None) -> VectorEnv:
-    """One vector holding every slot (at rows 0..n-1): ``vector`` when given and big
-    enough, else a new one. Slots already in place are not moved."""
-    cls = type(slots[0].vector)
-    if vector is None or type(vector) is not cls or vector.k < len(slots):
-        vector = cls(len(slots))
+def gather(slots: list[VectorSlot]) -> VectorEnv:
+    """One vector holding every slot at rows 0..n-1: the first slot's when they are all
+    there already, else a new one (the slots move into it)."""
+    vector = slots[0].vector
+    in_place = all(s.vector is vector and s.row == i for i, s in enumerate(slots))
+    if in_place and vector.k == len(slots):
+        return vector
+    vector = type(vector)(len(slots))
     for row, slot in enumerate(slots):
         vector.adopt(slot, row)
     return vector

@@ -74,6 +74,7 @@ class DQNBatch:
         # and which runs' envs are there.
         self.vector: VectorEnv | None = None
         self.vectored = np.zeros(self.k, dtype=bool)
+        self._moves = 0  # the vector's `moves` when its rows were last checked
         self.obs_aug = np.ones((self.k, obs_dim + 1), dtype=F32)  # current obs, then a 1
         self.obs = self.obs_aug[:, :obs_dim]
         self.ep_return = np.zeros(self.k)
@@ -131,8 +132,6 @@ class DQNBatch:
                 self._continue_episode(k, j.env)
             elif j.env is not self.envs[k]:
                 self._start_episode(k, j.env)
-            else:  # the same env goes on; it may have been moved (another batch took it)
-                self._bind(k, j.env)
         logs = [TrainLog(steps=j.steps) for j in jobs]
         index = np.array(rows, dtype=np.int64)
         left = np.array([j.steps for j in jobs], dtype=np.int64)
@@ -160,6 +159,15 @@ class DQNBatch:
         if slot is not None and self.vectored[row]:
             assert self.vector is not None
             self.vector.adopt(slot, row)
+
+    def _check_vector(self) -> None:
+        """Bring back into the vector the runs' envs that something moved out of it."""
+        assert self.vector is not None
+        for row in np.flatnonzero(self.vectored).tolist():
+            env = self.envs[row]
+            if env is not None and self.vector.slots[row] is not slot_of(env):
+                self._bind(row, env)
+        self._moves = self.vector.moves
 
     def _start_episode(self, row: int, env: gym.Env) -> None:
         self._bind(row, env)
@@ -262,6 +270,8 @@ class DQNBatch:
         """Step run ``rows[i]``'s env with ``actions[i]``: next observations, rewards,
         terminations and episode ends; vectorized envs in one call, others one by one."""
         vec = self.vectored[rows]
+        if self.vector is not None and self.vector.moves != self._moves:
+            self._check_vector()
         if self.vector is not None and vec.all():
             obs, reward, term, trunc = self.vector.step(rows, actions)
             return obs.astype(F32, copy=False), reward, term, term | trunc

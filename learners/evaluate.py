@@ -14,6 +14,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from acl_llm.envs.vector import gather, slot_of
+
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
@@ -23,13 +25,16 @@ def run_episodes(
     """Play ``episodes`` greedy episodes on each env, all envs in lock-step.
 
     Envs are reset without a seed: seed them (`EnvFamily.make` does) for repeatable
-    results. Returns ``(returns, lengths)``, each of shape ``(len(envs), episodes)``.
+    results. Envs of a vectorized family (envs/vector.py) are gathered into one vector
+    and stepped in one call. Returns ``(returns, lengths)``, each of shape
+    ``(len(envs), episodes)``.
     """
     n = len(envs)
     returns = np.zeros((n, episodes))
     lengths = np.zeros((n, episodes), dtype=np.int64)
     if n == 0 or episodes == 0:
         return returns, lengths
+    step = _stepper(envs)
     obs = np.stack([env.reset()[0] for env in envs]).astype(np.float32)
     done_count = np.zeros(n, dtype=np.int64)
     ep_return = np.zeros(n)
@@ -37,22 +42,44 @@ def run_episodes(
     active = np.ones(n, dtype=bool)
     while active.any():
         idx = np.flatnonzero(active)
-        actions = policy(obs[idx])
-        for j, a in zip(idx.tolist(), actions, strict=True):
-            o, r, term, trunc, _ = envs[j].step(int(a))
-            ep_return[j] += float(r)
-            ep_length[j] += 1
-            if term or trunc:
-                k = done_count[j]
-                returns[j, k], lengths[j, k] = ep_return[j], ep_length[j]
-                done_count[j] = k + 1
-                ep_return[j], ep_length[j] = 0.0, 0
-                if done_count[j] == episodes:
-                    active[j] = False
-                    continue
-                o, _ = envs[j].reset()
-            obs[j] = o
+        o, r, term, trunc = step(idx, np.asarray(policy(obs[idx])))
+        obs[idx] = o
+        ep_return[idx] += r
+        ep_length[idx] += 1
+        for j in idx[term | trunc].tolist():
+            k = done_count[j]
+            returns[j, k], lengths[j, k] = ep_return[j], ep_length[j]
+            done_count[j] = k + 1
+            ep_return[j], ep_length[j] = 0.0, 0
+            if done_count[j] == episodes:
+                active[j] = False
+            else:
+                obs[j] = envs[j].reset()[0]
     return returns, lengths
+
+
+#: Steps envs ``idx`` with ``actions``: next observations, rewards, terminated, truncated.
+_Step = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, ...]]
+
+
+def _stepper(envs: Sequence[gym.Env]) -> _Step:
+    """One vector call when every env is a slot of one vectorized family, else a loop."""
+    slots = [slot_of(env) for env in envs]
+    kinds = {type(s.vector) for s in slots if s is not None}
+    if all(s is not None for s in slots) and len(kinds) == 1:
+        vector = gather([s for s in slots if s is not None])
+        return vector.step
+
+    def step(idx: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        results = [envs[j].step(int(a)) for j, a in zip(idx.tolist(), actions, strict=True)]
+        return (
+            np.array([r[0] for r in results], dtype=np.float32),
+            np.array([float(r[1]) for r in results]),
+            np.array([r[2] for r in results], dtype=bool),
+            np.array([r[3] for r in results], dtype=bool),
+        )
+
+    return step
 
 
 def run_episodes_sequential(

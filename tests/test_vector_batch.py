@@ -9,7 +9,8 @@ from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.envs import get_family
-from acl_llm.learners import DQNConfig, FastDQN, TrainJob
+from acl_llm.envs.vector import gather
+from acl_llm.learners import DQNConfig, FastDQN, TrainJob, run_episodes, run_episodes_sequential
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment.checkpoint import RecordingEnv
 from acl_llm.runner.experiment.models import ModelSpec, train_model, train_models
@@ -25,16 +26,27 @@ class _Opaque(gym.Wrapper):
     """A wrapper that does not declare itself vector-safe: its env steps on its own."""
 
 
-def _train(envs: list[gym.Env], steps: int) -> tuple[list[FastDQN], list]:
+def _train(envs: list[gym.Env], steps: int, between=None) -> tuple[list[FastDQN], list]:
+    """Three runs trained together for ``steps`` steps, in two calls (``between`` them)."""
     learners = FastDQN.for_envs(envs[0], [SMALL.model_copy(update={"seed": s}) for s in range(3)])
     evals = [[CAR.make(EASY, 50 + s)] for s in range(3)]
-    jobs = [TrainJob(ln, e, steps, ev) for ln, e, ev in zip(learners, envs, evals, strict=True)]
-    return learners, FastDQN.train_together(jobs)
+    logs = []
+    for n in (steps // 2, steps - steps // 2):
+        jobs = [TrainJob(ln, e, n, ev) for ln, e, ev in zip(learners, envs, evals, strict=True)]
+        logs.append(FastDQN.train_together(jobs))
+        if between is not None:
+            between()
+    for first, second in zip(*logs, strict=True):
+        first.extend(second)
+    return learners, logs[0]
 
 
 def test_the_vector_step_gives_what_env_by_env_stepping_gives():
-    fast, fast_logs = _train([CAR.make(EASY, s) for s in range(3)], 400)
+    envs = [CAR.make(EASY, s) for s in range(3)]
+    # something moves a copy out of the batch's vector: the batch takes it back
+    fast, fast_logs = _train(envs, 400, between=lambda: gather([envs[1]]))
     assert fast[0].batch.vector is not None and fast[0].batch.vectored.all()
+    assert envs[1].vector is not fast[0].batch.vector  # moved out after the last call
     slow, slow_logs = _train([_Opaque(CAR.make(EASY, s)) for s in range(3)], 400)
     assert not slow[0].batch.vectored.any()
     for a, b in zip(fast_logs, slow_logs, strict=True):
@@ -43,6 +55,21 @@ def test_the_vector_step_gives_what_env_by_env_stepping_gives():
             [list(r.values()) for r in a.rows], [list(r.values()) for r in b.rows]
         )
     np.testing.assert_array_equal(fast[0].batch.params, slow[0].batch.params)
+
+
+def _pump(obs: np.ndarray) -> np.ndarray:
+    return np.where(obs[:, 1] >= 0, 2, 0)
+
+
+def test_evaluation_steps_the_copies_in_one_vector_with_the_same_episodes():
+    fast = [CAR.make(EASY, 70 + s) for s in range(4)]
+    slow = [_Opaque(CAR.make(EASY, 70 + s)) for s in range(4)]
+    got = run_episodes(_pump, fast, episodes=3)
+    assert len({id(e.vector) for e in fast}) == 1
+    expected = run_episodes_sequential(_pump, slow, episodes=3)
+    np.testing.assert_array_equal(got[0], expected[0])
+    np.testing.assert_array_equal(got[1], expected[1])
+    assert (got[1] < 200).all()  # the flag is reached: episodes of other lengths
 
 
 def test_recording_env_rebuilds_a_copy_the_batch_stepped():

@@ -15,8 +15,9 @@ import gymnasium as gym
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from .challenge import Challenge, Region
 from .registry import Registry
-from .space import ParamSpace
+from .space import Box, ParamSpace
 
 
 class EnvParams(BaseModel):
@@ -47,6 +48,9 @@ class EnvFamily:
             by ``build`` new parameters in place, so that its next ``reset()`` plays them.
             Teachers that switch every episode use it through `switch` instead of
             building a new env each time. Leave it None when a family cannot.
+        challenge: set on a challenge variant (`envs.challenge`): its kind, scripted
+            policies, documented measurements and the target region the test set is
+            drawn from.
     """
 
     name: str
@@ -57,6 +61,7 @@ class EnvFamily:
     low_return: float = 0.0
     default_params: dict[str, float] = field(default_factory=dict)
     reparametrize: Callable[[gym.Env, EnvParams], None] | None = None
+    challenge: Challenge | None = None
 
     @property
     def space(self) -> ParamSpace:
@@ -94,8 +99,24 @@ class EnvFamily:
         return self.make(params, seed)
 
     def test_set(self, n: int = 10, seed: int = 2024) -> list[EnvParams]:
-        """``n`` parameter sets drawn uniformly within the bounds; same seed, same set."""
-        return self.space.sample(np.random.default_rng(seed), n)  # type: ignore[return-value]
+        """``n`` parameter sets drawn uniformly within the bounds (a challenge's: within its
+        target region); same seed, same set."""
+        rng = np.random.default_rng(seed)
+        target = self.challenge.target if self.challenge is not None else None
+        if target is None:
+            return self.space.sample(rng, n)  # type: ignore[return-value]
+        box = self.region_box(target)
+        units = rng.uniform(0.0, 1.0, size=(n, len(self.space.specs)))
+        return [self.params(self.space.from_unit(u, box)) for u in units]
+
+    def region_box(self, region: Region) -> Box:
+        """The box of ``region`` (a parameter left out spans its whole range)."""
+        low, high = self.space.bounds()
+        spans = [
+            region.get(name, (lo, hi))
+            for name, lo, hi in zip(self.space.names, low, high, strict=True)
+        ]
+        return np.array([s[0] for s in spans]), np.array([s[1] for s in spans])
 
 
 FAMILIES: Registry[EnvFamily] = Registry("env family", "acl_llm.envs")

@@ -112,11 +112,18 @@ def reparametrize(env: gym.Env, params: EnvParams) -> None:
     ``step`` reads both every step, so the change holds from the next step on (the
     runner calls this between episodes only). ``params`` may be of any model with these
     fields (a challenge variant's other bounds)."""
+    values = params.model_dump()
+    set_physics(env, float(values["force"]), float(values["gravity"]))
+
+
+def set_physics(env: gym.Env, force: float, gravity: float) -> None:
+    """Set the engine force and gravity of a built MountainCar (no bounds: challenge
+    variants map their own parameters onto these two)."""
     inner = env.unwrapped
-    for name in _ATTRIBUTES:
+    for name, value in zip(_ATTRIBUTES, (force, gravity), strict=True):
         if not hasattr(inner, name):
             raise TypeError(f"{type(inner).__name__} has no attribute {name!r}: not a MountainCar")
-        setattr(inner, name, float(getattr(params, name)))
+        setattr(inner, name, float(value))
 
 
 DESCRIPTION = """\

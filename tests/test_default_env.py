@@ -16,7 +16,7 @@ from acl_llm.envs import get_family
 from acl_llm.runner import cli
 from acl_llm.runner.artifacts.rundir import RunDirError
 from acl_llm.runner.cli.studyfiles import OPTIONAL_RUN_FILES
-from acl_llm.runner.experiment.presets import PRESETS, resolve
+from acl_llm.runner.experiment.presets import PRESETS, challenges, resolve
 from acl_llm.runner.grid import default_env, restat
 from acl_llm.runner.grid.plan import is_done
 from acl_llm.runner.grid.stats import iqm, min_detectable_difference
@@ -41,7 +41,9 @@ def read(path: Path) -> dict:
 
 def test_the_mountain_car_preset_plays_the_default_env_100_times() -> None:
     assert resolve("mountain-car").default_env_episodes == 100
-    assert all(resolve(p).default_env_episodes == 0 for p in PRESETS if p != "mountain-car")
+    car_presets = {"mountain-car", *challenges("mountain-car")}  # the challenges: its budget
+    assert all(resolve(p).default_env_episodes == 100 for p in car_presets)
+    assert all(resolve(p).default_env_episodes == 0 for p in PRESETS if p not in car_presets)
     car = get_family("mountain-car").default()
     assert car.as_dict() == {"force": 0.001, "gravity": 0.0025}  # MountainCar-v0's own
 

@@ -5,7 +5,7 @@ import json
 import pytest
 from cliargs import split_argv
 
-from acl_llm.envs import get_family
+from acl_llm.envs import FAMILIES, get_family
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
@@ -126,7 +126,7 @@ def test_runner_list_names_everything_installed(capsys):
     kinds = {
         "teacher": TEACHERS.names(),
         "learner": LEARNERS.names(),
-        "env": ["lunar-lander", "mountain-car"],
+        "env": FAMILIES.names(),
         "preset": list(PRESETS),
     }
     assert len(lines) == sum(len(names) for names in kinds.values())

@@ -1,4 +1,5 @@
-"""``runner list``: the installed teachers, learners, env families and presets.
+"""``runner list``: the installed teachers, learners, env families and presets;
+``runner challenges``: the measured solvability of the challenge variants.
 
 One line per entry, from the registries' entry-point metadata: a name and the first
 sentence of the class's docstring, without reST or Markdown markup. The docstrings of
@@ -14,9 +15,14 @@ import ast
 import importlib.util
 import re
 from importlib.metadata import EntryPoint
+from pathlib import Path
 from typing import Any
 
 from acl_llm.envs import FAMILIES
+from acl_llm.envs.challenge import SHARES
+from acl_llm.envs.solvability import map_text, outside, solvability
+from acl_llm.runner.artifacts import rundir
+from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
 from acl_llm.teachers import TEACHERS
@@ -31,6 +37,17 @@ def add_parsers(sub: Any) -> None:
     p = sub.add_parser("list", help="installed teachers, learners, env families and presets")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(run=cmd_list, timed=False)
+    c = sub.add_parser(
+        "challenges", help="measure the solvable and trivial shares of the challenge variants"
+    )
+    c.add_argument("names", nargs="*", help="challenge env families (default: every one)")
+    c.add_argument("--grid", type=int, default=8, help="grid points per parameter")
+    c.add_argument("--episodes", type=int, default=5, help="episodes per grid point and policy")
+    c.add_argument("--seed", type=int, default=0, help="seed of the episodes")
+    c.add_argument("--json", type=Path, help="also write the maps to this JSON file")
+    c.add_argument("--map", action="store_true", help="print each 2-parameter map as text")
+    c.add_argument("--quiet", action="store_true")
+    c.set_defaults(run=cmd_challenges)
 
 
 def summary(doc: str | None, name: str = "") -> str:
@@ -78,7 +95,10 @@ def listing() -> list[str]:
     for name in FAMILIES.names():
         fam = FAMILIES.get(name)
         params = ", ".join(f"{s.name} {s.interval()}" for s in fam.space.specs)
-        lines.append(f"env      {name:<18} {params}; solved at {fam.solved_return:g}")
+        line = f"env      {name:<18} {params}; solved at {fam.solved_return:g}"
+        if fam.challenge is not None:
+            line += f"; challenge ({fam.challenge.kind}): {fam.challenge.summary}"
+        lines.append(line)
     for name, values in PRESETS.items():
         env = values.get("env", "lunar-lander")
         lines.append(
@@ -90,4 +110,34 @@ def listing() -> list[str]:
 
 def cmd_list(args: argparse.Namespace) -> int:
     print("\n".join(listing()))
+    return 0
+
+
+LEGEND = "'.' unsolved by the expert, 'X' solved by the expert only, 't' trivial"
+
+
+def cmd_challenges(args: argparse.Namespace) -> int:
+    if args.grid < 1 or args.episodes < 1:
+        raise UsageError("--grid and --episodes must be at least 1")
+    names = args.names or [n for n in FAMILIES.names() if FAMILIES.get(n).challenge is not None]
+    families = [FAMILIES.get(n) for n in names]  # an unknown name: exit 2 before any work
+    plain = [f.name for f in families if f.challenge is None]
+    if plain:
+        raise UsageError(f"not a challenge variant: {', '.join(plain)}")
+    maps = []
+    for family in families:
+        assert family.challenge is not None
+        found = solvability(family, args.grid, args.episodes, args.seed)
+        shares = ", ".join(f"{k} {found[k]:.3f}" for k in SHARES if k in found)
+        missed = outside(found, family.challenge.documented)
+        verdict = "as documented" if not missed else "OUTSIDE " + "; ".join(missed)
+        print(f"{family.name:<24} {family.challenge.kind:<10} {shares}: {verdict}")
+        if args.map and len(family.space.specs) == 2:
+            first, second = family.space.names
+            print(f"  rows: {first} low to high; columns: {second} low to high; {LEGEND}")
+            print("\n".join("  " + line for line in map_text(found["points"], args.grid)))
+        maps.append(found)
+    print(f"grid {args.grid} per parameter, {args.episodes} episodes a point, seed {args.seed}")
+    if args.json is not None:
+        rundir.write_json(args.json, {"challenges": maps})
     return 0

@@ -8,6 +8,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from acl_llm.envs import FAMILIES
 from acl_llm.runner.experiment.config import LearnerOptionError, RunConfig, UnknownPresetError
 from acl_llm.runner.experiment.registry import LEARNERS, learner_config
 
@@ -36,6 +37,31 @@ _SMOKE: dict[str, Any] = {
     },
 }
 
+_MOUNTAIN_CAR: dict[str, Any] = {
+    "env": "mountain-car",
+    "steps_per_env": 10_000,
+    "n_envs": 10,
+    "total_steps": 100_000,
+    "eval_episodes": 5,
+    "test_envs": 10,
+    "test_episodes": 20,
+    "default_env_episodes": 100,
+    "dqn": {
+        "learning_starts": 1_000,
+        "eval_every": 2_500,
+        "eps_decay": 0.99995,
+        "buffer_size": 100_000,
+        "target_update_every": 500,
+    },
+}
+
+
+def challenges(base: str) -> list[str]:
+    """The installed challenge variants of the family ``base`` (`envs.challenge`)."""
+    found = (FAMILIES.get(name) for name in FAMILIES.names())
+    return [f.name for f in found if f.challenge is not None and f.challenge.base == base]
+
+
 #: Named starting points; flags override single values. ``paper-*`` follow Table I.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper-50k": {**_PAPER, "steps_per_env": 50_000},
@@ -44,23 +70,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     "smoke": _SMOKE,
     # MountainCar-v0 with force and gravity (README, "Environment families": calibration).
     "mountain-car-smoke": {**_SMOKE, "env": "mountain-car"},
-    "mountain-car": {
-        "env": "mountain-car",
-        "steps_per_env": 10_000,
-        "n_envs": 10,
-        "total_steps": 100_000,
-        "eval_episodes": 5,
-        "test_envs": 10,
-        "test_episodes": 20,
-        "default_env_episodes": 100,
-        "dqn": {
-            "learning_starts": 1_000,
-            "eval_every": 2_500,
-            "eps_decay": 0.99995,
-            "buffer_size": 100_000,
-            "target_update_every": 500,
-        },
-    },
+    "mountain-car": _MOUNTAIN_CAR,
+    # The challenge variants of MountainCar (docs/challenges.md): the same budget.
+    **{name: {**_MOUNTAIN_CAR, "env": name} for name in challenges("mountain-car")},
 }
 
 

@@ -1,0 +1,57 @@
+"""Challenge variants of an env family: what they vary and what was measured of them.
+
+A challenge is a family variant built to stress teachers (in the spirit of TeachMyAgent's
+unit tests): other bounds (a space mostly infeasible, or mostly trivial), a target test
+set (a hard region while training draws from the whole space), a non-monotone mapping
+from parameters to physics (hard islands inside easy regions), or halves of the space
+that undo each other (forgetting). It is an `EnvFamily` like any other (registered as an
+``acl_llm.envs`` entry point) whose `EnvFamily.challenge` holds what this module needs.
+
+`envs.solvability` measures a challenge instead of assuming it: scripted policies that know
+the parameters (experts, and a trivial policy with no skill) play a grid over the space.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel
+
+#: A scripted policy: observation -> action.
+Policy = Callable[[np.ndarray], int]
+#: The kinds of challenge (TeachMyAgent's names where they exist).
+Kind = Literal["infeasible", "trivial", "target", "rugged", "forgetting"]
+#: The shares `solvability` measures, in the order reports show them.
+SHARES = ("solvable", "trivial", "target_solvable", "target_trivial")
+#: A region of the space: parameter name -> (lowest, highest) value.
+Region = Mapping[str, tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class Challenge:
+    """What makes a family a challenge, and its documented measurements.
+
+    Attributes:
+        kind: which stress it puts on a teacher.
+        base: the family it varies (its physics).
+        summary: one line for ``runner list`` and the docs.
+        experts: params -> the scripted expert policies for those parameters; a point
+            is solvable when one of them reaches the goal in every episode.
+        trivial: params -> a policy with no skill (e.g. always push right).
+        target: the region the test set (and validation set) is drawn from; None: the
+            whole space.
+        documented: measured share -> the range `solvability.solvability` falls in on the test's
+            small grid and on the documented calibration grid (docs/challenges.md);
+            keys among ``solvable``, ``trivial``, ``target_solvable``, ``target_trivial``.
+    """
+
+    kind: Kind
+    base: str
+    summary: str
+    experts: Callable[[BaseModel], Sequence[Policy]]
+    trivial: Callable[[BaseModel], Policy]
+    target: Region | None = None
+    documented: Mapping[str, tuple[float, float]] = field(default_factory=dict)

@@ -1,0 +1,246 @@
+"""Challenge variants of MountainCar (`envs.challenge`), calibrated in docs/challenges.md.
+
+Each variant maps its own parameters onto MountainCar's physics (engine force and
+gravity, `mountain_car.set_physics`). The scripted expert pumps energy: it pushes the
+way the car moves (two variants, the first push at rest to the right or to the left);
+the trivial policy always pushes towards the flag. A negative force mirrors the engine
+(action 0 then pushes right); the policies read the sign from the parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from pydantic import BaseModel, Field
+
+from .challenge import Challenge, Kind, Policy, Region
+from .family import EnvFamily, EnvParams
+from .mountain_car import DESCRIPTION, MountainCarParams, set_physics
+
+#: params -> (force, gravity) of MountainCar.
+Physics = Callable[[BaseModel], tuple[float, float]]
+
+
+def _direct(params: BaseModel) -> tuple[float, float]:
+    values = params.model_dump()
+    return values["force"], values["gravity"]
+
+
+def _pump(sign: float, first: int) -> Policy:
+    """Push the way the car moves (``first`` at rest: +1 right, -1 left)."""
+
+    def act(obs: np.ndarray) -> int:
+        velocity = float(obs[1])
+        direction = first if velocity == 0.0 else (1 if velocity > 0.0 else -1)
+        return int(1 + sign * direction)
+
+    return act
+
+
+def _experts(physics: Physics) -> Callable[[BaseModel], Sequence[Policy]]:
+    def experts(params: BaseModel) -> Sequence[Policy]:
+        sign = float(np.sign(physics(params)[0]) or 1.0)
+        return (_pump(sign, 1), _pump(sign, -1))
+
+    return experts
+
+
+def _trivial(physics: Physics) -> Callable[[BaseModel], Policy]:
+    def trivial(params: BaseModel) -> Policy:
+        action = 2 if physics(params)[0] >= 0 else 0
+        return lambda obs: action
+
+    return trivial
+
+
+def _variant(
+    name: str,
+    params_model: type[EnvParams],
+    physics: Physics,
+    kind: Kind,
+    summary: str,
+    text: str,
+    default_params: dict[str, float],
+    documented: Mapping[str, tuple[float, float]],
+    target: Region | None = None,
+) -> EnvFamily:
+    def apply(env: gym.Env, params: EnvParams) -> None:
+        set_physics(env, *physics(params_model.model_validate(params.model_dump())))
+
+    def build(params: EnvParams) -> gym.Env:
+        env = gym.make("MountainCar-v0")
+        apply(env, params)
+        return env
+
+    return EnvFamily(
+        name=name,
+        params_model=params_model,
+        build=build,
+        description=f"{DESCRIPTION}\n{text}",
+        solved_return=-110.0,
+        low_return=-180.0,
+        default_params=default_params,
+        reparametrize=apply,
+        challenge=Challenge(
+            kind=kind,
+            base="mountain-car",
+            summary=summary,
+            experts=_experts(physics),
+            trivial=_trivial(physics),
+            target=target,
+            documented=documented,
+        ),
+    )
+
+
+def _force(low: float, high: float) -> Any:
+    return Field(
+        ge=low,
+        le=high,
+        description="velocity the engine adds per step when pushing left or right",
+        json_schema_extra={"unit": "velocity/step", "harder": "down"},
+    )
+
+
+def _gravity(low: float, high: float) -> Any:
+    return Field(
+        ge=low,
+        le=high,
+        description="strength of the slope's pull back into the valley",
+        json_schema_extra={"unit": "velocity/step", "harder": "up"},
+    )
+
+
+class InfeasibleParams(EnvParams):
+    """Mostly infeasible: weak engines against strong gravity."""
+
+    force: float = _force(0.0001, 0.0015)
+    gravity: float = _gravity(0.0025, 0.0065)
+
+
+class TrivialParams(EnvParams):
+    """Mostly trivial: engines that nearly always drive straight up."""
+
+    force: float = _force(0.0015, 0.006)
+    gravity: float = _gravity(0.0015, 0.003)
+
+
+#: Hard islands of the rugged variant: centres in the unit square, and their width.
+ISLANDS = ((0.25, 0.3), (0.7, 0.25), (0.35, 0.75), (0.8, 0.7))
+ISLAND_WIDTH = 0.09
+
+
+class RuggedParams(EnvParams):
+    """Rugged: (u, v) select force and gravity through a map with hard islands."""
+
+    u: float = Field(
+        ge=0.0,
+        le=1.0,
+        description="first coordinate of the task (the engine weakens slowly as u grows)",
+        json_schema_extra={"unit": "", "harder": "up"},
+    )
+    v: float = Field(
+        ge=0.0,
+        le=1.0,
+        description="second coordinate of the task (gravity grows slowly as v grows)",
+        json_schema_extra={"unit": "", "harder": "up"},
+    )
+
+
+def _rugged(params: BaseModel) -> tuple[float, float]:
+    """An easy slope (force 0.003 -> 0.0025 along u, gravity 0.002 -> 0.0023 along v)
+    with islands where the physics moves to MountainCar's hard end (0.0008, 0.003)."""
+    values = params.model_dump()
+    point = np.array([values["u"], values["v"]])
+    distance2 = ((np.array(ISLANDS) - point) ** 2).sum(axis=1)
+    bump = float(np.exp(-distance2 / (2 * ISLAND_WIDTH**2)).max())
+    force = 0.003 - 0.0005 * values["u"]
+    gravity = 0.002 + 0.0003 * values["v"]
+    return force + (0.0008 - force) * bump, gravity + (0.003 - gravity) * bump
+
+
+class MirrorParams(EnvParams):
+    """Forgetting: the sign of ``engine`` mirrors the controls."""
+
+    engine: float = Field(
+        ge=-1.0,
+        le=1.0,
+        description="engine setting: its size sets the force (0.0012 at 0 to 0.003 at +-1); "
+        "below 0 the engine is mirrored (the push-left action pushes right)",
+        json_schema_extra={"unit": "", "harder": "down"},
+    )
+    gravity: float = _gravity(0.002, 0.003)
+
+
+def _mirror(params: BaseModel) -> tuple[float, float]:
+    values = params.model_dump()
+    engine = values["engine"]
+    size = 0.0012 + 0.0018 * abs(engine)
+    return (size if engine >= 0 else -size), values["gravity"]
+
+
+INFEASIBLE = _variant(
+    "mountain-car-infeasible",
+    InfeasibleParams,
+    _direct,
+    "infeasible",
+    "MountainCar with force [0.0001, 0.0015], gravity [0.0025, 0.0065]: mostly unsolvable",
+    "In this variant most of the space is out of reach: with weak engines against strong "
+    "gravity no policy tried here reaches the flag within 200 steps.",
+    {"force": 0.001, "gravity": 0.0025},
+    {"solvable": (0.3, 0.5), "trivial": (0.0, 0.05)},
+)
+TRIVIAL = _variant(
+    "mountain-car-trivial",
+    TrivialParams,
+    _direct,
+    "trivial",
+    "MountainCar with force [0.0015, 0.006], gravity [0.0015, 0.003]: mostly trivial",
+    "In this variant the engine is mostly strong enough to drive straight up the hill.",
+    {"force": 0.0015, "gravity": 0.003},
+    {"solvable": (0.95, 1.0), "trivial": (0.8, 1.0)},
+)
+TARGET = _variant(
+    "mountain-car-target",
+    MountainCarParams,
+    _direct,
+    "target",
+    "MountainCar's space, tested on its hard corner (force <= 0.0012, gravity >= 0.0025)",
+    "Training may use the whole space; the test environments are all in its hard corner "
+    "(force 0.0008 to 0.0012, gravity 0.0025 to 0.003), around gymnasium's default.",
+    {"force": 0.001, "gravity": 0.0025},
+    {
+        "solvable": (0.95, 1.0),
+        "trivial": (0.3, 0.6),
+        "target_solvable": (0.9, 1.0),
+        "target_trivial": (0.0, 0.05),
+    },
+    target={"force": (0.0008, 0.0012), "gravity": (0.0025, 0.003)},
+)
+RUGGED = _variant(
+    "mountain-car-rugged",
+    RuggedParams,
+    _rugged,
+    "rugged",
+    "MountainCar through a non-monotone map: hard islands inside an easy space",
+    "In this variant the task coordinates u and v map to force and gravity through a map "
+    "that is not monotone: most of the square is easy, but there are islands where the "
+    "engine is weak and gravity strong.",
+    {"u": ISLANDS[0][0], "v": ISLANDS[0][1]},
+    {"solvable": (0.95, 1.0), "trivial": (0.65, 0.9)},
+)
+MIRROR = _variant(
+    "mountain-car-mirror",
+    MirrorParams,
+    _mirror,
+    "forgetting",
+    "MountainCar whose controls are mirrored on half of the space: one half undoes the other",
+    "In this variant, for engine settings below 0 the controls are mirrored: action 0 "
+    "pushes right and action 2 pushes left. Nothing in the observation shows which half "
+    "an episode belongs to.",
+    {"engine": 0.0, "gravity": 0.0025},
+    {"solvable": (0.95, 1.0), "trivial": (0.4, 0.6)},
+)

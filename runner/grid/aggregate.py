@@ -40,7 +40,7 @@ from acl_llm.runner.artifacts.rundir import (
     write_text,
 )
 from acl_llm.runner.experiment.config import RunConfig, load_run_config, seedless_key
-from acl_llm.runner.grid import default_env, stats_report
+from acl_llm.runner.grid import default_env, stats_report, versus
 from acl_llm.runner.grid.stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
 
 #: The measures compared, per model of a run: key -> heading.
@@ -210,7 +210,7 @@ def restat(result: dict[str, Any]) -> dict[str, Any]:
     and the default-environment comparison (`default_env.study_block`)."""
     for group in result["groups"]:
         group["robust"] = robust(group)
-    return default_env.with_study_block(result)
+    return versus.with_study_block(default_env.with_study_block(result))
 
 
 def rows(groups: list[dict[str, Any]]) -> list[stats_report.Row]:
@@ -254,7 +254,7 @@ def machine() -> dict[str, Any]:
 def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
     """Write ``study.json``, ``study.md``, ``study_returns.png`` and the profiles (the
     default-environment comparison, `default_env`, computed from the groups first)."""
-    write_json(out / "study.json", default_env.with_study_block(result))
+    write_json(out / "study.json", versus.with_study_block(default_env.with_study_block(result)))
     if result["groups"]:
         plot_study(out / "study_returns.png", result["groups"])
         stats_report.plot_profiles(
@@ -350,6 +350,7 @@ def study_markdown(result: dict[str, Any]) -> str:
         lines.append("")
     lines += stats_report.markdown(rows(groups), PROFILE_PNG)
     lines += stats_report.default_env_markdown(result.get("default_env"))
+    lines += stats_report.versus_markdown(result.get("versus"))
     presets = {g["config"]["preset"] for g in groups} & PAPER_DELTAS.keys()
     for preset in sorted(presets):
         lines += [

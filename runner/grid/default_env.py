@@ -18,11 +18,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from scipy import stats
-
 from acl_llm.runner.artifacts import teacher_warnings
 from acl_llm.runner.artifacts.report import MODELS
-from acl_llm.runner.grid.stats import compare_arms, mean_interval, welch
+from acl_llm.runner.grid.stats import adjust, compare_arms, mean_interval, welch
 
 #: Level of the tests whose adjusted p-values count as resolved differences.
 ALPHA = 0.05
@@ -81,24 +79,8 @@ def study_block(groups: Sequence[Mapping[str, Any]], alpha: float = ALPHA) -> di
     rows = [row(g) for g in groups if "default_env" in g]
     if not rows:
         return {}
-    tested = [r for r in rows if r["p_paired"] is not None]
-    adjusted = (
-        stats.false_discovery_control([r["p_paired"] for r in tested], method="bh")
-        if tested
-        else []
-    )
-    for r in rows:
-        r["p_adjusted"], r["resolved"] = None, False
-    for r, p in zip(tested, adjusted, strict=True):
-        r["p_adjusted"], r["resolved"] = float(p), bool(p < alpha)
-    return {
-        "default_env": {
-            "alpha": alpha,
-            "adjustment": ADJUSTMENT,
-            "tests": len(tested),
-            "rows": rows,
-        }
-    }
+    tests = adjust(rows, alpha)
+    return {"default_env": {"alpha": alpha, "adjustment": ADJUSTMENT, "tests": tests, "rows": rows}}
 
 
 def with_study_block(result: dict[str, Any]) -> dict[str, Any]:

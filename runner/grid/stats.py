@@ -325,3 +325,20 @@ def compare_arms(
             },
         }
     return out
+
+
+def adjust(rows: Sequence[dict[str, Any]], alpha: float) -> int:
+    """Benjamini-Hochberg over a table (`scipy.stats.false_discovery_control`): each row
+    with a ``p_paired`` gets its ``p_adjusted`` and ``resolved`` (``p_adjusted`` below
+    ``alpha``), the others None and False. Returns how many rows were tested."""
+    tested = [r for r in rows if r["p_paired"] is not None]
+    adjusted = (
+        stats.false_discovery_control([r["p_paired"] for r in tested], method="bh")
+        if tested
+        else []
+    )
+    for r in rows:
+        r["p_adjusted"], r["resolved"] = None, False
+    for r, p in zip(tested, adjusted, strict=True):
+        r["p_adjusted"], r["resolved"] = float(p), bool(p < alpha)
+    return len(tested)

@@ -185,6 +185,54 @@ def default_env_markdown(block: dict[str, Any] | None) -> list[str]:
     return [*lines, "", resolved_sentence(block), ""]
 
 
+def versus_markdown(block: dict[str, Any] | None) -> list[str]:
+    """study.md's section "Teacher against teacher" (a `versus.study_block`), if any."""
+    if not block:
+        return []
+    lines = [
+        "## Teacher against teacher",
+        "",
+        "Mean test return, paired by seed: each teacher's Model 1 against its own baseline "
+        "(Model 2), against uniform sampling of the space (`dr`'s Model 1, when the study "
+        "has it) and against every other teacher's Model 1. Difference: the mean of the "
+        "per-seed differences with its paired t interval; p: the paired t-test, adjusted "
+        f"over the {block['tests']} rows with a test by {block['adjustment']}; IQM "
+        "difference and P(improvement) with 95 % percentile bootstrap intervals (seeds "
+        "resampled as pairs); MDD: the minimum detectable difference (80 % power, paired "
+        f"t-test at alpha {block['alpha']:g}). **bold**: resolved after the adjustment.",
+        "",
+        "| teacher | against | seeds | teacher | against | difference | p (paired) | p (BH) "
+        "| IQM difference | P(improvement) | MDD |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in block["rows"]:
+        robust = r["robust"]
+        p, p_bh = ("n/a" if r[k] is None else f"{r[k]:.3f}" for k in ("p_paired", "p_adjusted"))
+        mdd = robust["power"]["mdd"]
+        difference = _ci(r["difference"], "mean", "{:+.1f}")
+        lines.append(
+            f"| {r['teacher']} | {r['against']} | {len(r['seeds'])} | "
+            f"{_ci(r['teacher_mean'], 'mean')} | {_ci(r['against_mean'], 'mean')} | "
+            f"{f'**{difference}**' if r['resolved'] else difference} | {p} | {p_bh} | "
+            f"{_ci(robust['iqm']['difference'], 'iqm', '{:+.1f}')} | "
+            f"{_ci(robust['p_improvement'], 'p', '{:.2f}')} | "
+            f"{'n/a' if mdd is None else f'{mdd:.1f}'} |"
+        )
+    resolved = [r for r in block["rows"] if r["resolved"]]
+    named = ", ".join(
+        f"{r['teacher']} vs {r['against']} ({r['difference']['mean']:+.1f})" for r in resolved
+    )
+    lines += [
+        "",
+        f"Resolved at alpha {block['alpha']:g} after the adjustment: {named}."
+        if resolved
+        else f"No difference in this table is resolved at alpha {block['alpha']:g} after "
+        "the adjustment: read the MDD column for what the seeds could have detected.",
+        "",
+    ]
+    return lines
+
+
 def resolved_sentence(block: dict[str, Any]) -> str:
     """Which default-environment differences the adjusted p-values resolve."""
     rows = block["rows"]

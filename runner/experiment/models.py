@@ -25,6 +25,7 @@ from acl_llm.runner.experiment import checkpoint, progress
 from acl_llm.runner.experiment.config import RunConfig
 from acl_llm.runner.experiment.evaluation import validation_set
 from acl_llm.runner.experiment.loop import CurriculumRun
+from acl_llm.runner.experiment.oracle import OracleTeacher
 from acl_llm.runner.experiment.registry import make_learner, make_learners
 from acl_llm.teachers import Teacher
 
@@ -205,6 +206,8 @@ def _new_run(
         checkpoint_every=config.checkpoint_every,
         stop_requested=stop_requested,
     )
+    if isinstance(spec.teacher, OracleTeacher):  # privileged: it branches the learner
+        spec.teacher.attach(learner, config.steps_per_env, config.test_seed)
     folder = out / "checkpoint"
     settings = config.model_dump(mode="json")
 

@@ -68,9 +68,21 @@ def test_llm_example_records_every_exchange(
 def test_own_teacher_package_registers_by_entry_point(tmp_path: Path) -> None:
     target = tmp_path / "site"
     subprocess.run(
-        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-         "--no-index", "--target", str(target), str(EXAMPLES / "own_teacher")],
-        check=True, capture_output=True,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--target",
+            str(target),
+            str(EXAMPLES / "own_teacher"),
+        ],
+        check=True,
+        capture_output=True,
     )
     env = {**os.environ, "PYTHONPATH": str(target)}
     code = (
@@ -82,10 +94,29 @@ def test_own_teacher_package_registers_by_entry_point(tmp_path: Path) -> None:
     )
     assert out.stdout.strip() == "ladder_teacher"
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "acl_llm.runner", "compare", "--preset", "smoke",
-           "--teacher", "ladder", "--baseline", "random", "--teacher-option", "step=0.5",
-           "--total-steps", "1500", "--steps-per-env", "500", "--test-episodes", "1",
-           "--out", str(run), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "acl_llm.runner",
+        "compare",
+        "--preset",
+        "smoke",
+        "--teacher",
+        "ladder",
+        "--baseline",
+        "random",
+        "--teacher-option",
+        "step=0.5",
+        "--total-steps",
+        "1500",
+        "--steps-per-env",
+        "500",
+        "--test-episodes",
+        "1",
+        "--out",
+        str(run),
+        "--quiet",
+    ]
     subprocess.run(cmd, env=env, check=True, capture_output=True, cwd=tmp_path)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["model1"]["teacher"] == "ladder"

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from llm_server import FakeLLMServer
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

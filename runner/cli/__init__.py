@@ -16,6 +16,7 @@ import logging
 import sys
 import time
 from collections.abc import Sequence
+from importlib import metadata
 
 from acl_llm.runner.artifacts import tensorboard
 from acl_llm.runner.cli import bench, compare, grid, listing, probe, studyfiles, train
@@ -28,8 +29,17 @@ log = logging.getLogger("acl_llm")
 MODULES = (compare, train, grid, studyfiles, bench, probe, listing)
 
 
+def version() -> str:
+    """The installed package's version: pyproject.toml's ``version``, its one source."""
+    try:
+        return metadata.version("acl-llm")
+    except metadata.PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="runner", description="Automatic curriculum learning runs.")
+    ap.add_argument("--version", action="version", version=f"%(prog)s (acl-llm) {version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     for module in MODULES:
         module.add_parsers(sub)

@@ -55,3 +55,13 @@ def test_the_readme_test_command_adds_pytorchs_cpu_index_without_naming_a_host()
     assert '${TORCH_CPU_INDEX:+--extra-index-url "$TORCH_CPU_INDEX"}' in ci
     for text in (readme, ci):  # the index is named by the variable, never by its host
         assert not [x for x in text.splitlines() if "TORCH_CPU_INDEX" in x and "://" in x]
+
+
+def test_the_version_is_written_once_and_cited_as_it_is() -> None:
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    citation = (ROOT / "CITATION.cff").read_text()
+    assert re.search(rf"^version: {re.escape(version)}$", citation, flags=re.M)
+    changelog = (ROOT / "CHANGELOG.md").read_text()
+    releases = re.findall(r"^## \[([^\]]+)\]", changelog, flags=re.M)
+    assert releases and releases[0] in ("Unreleased", version), releases[:2]
+    assert version in releases, "CHANGELOG.md has no section for the version being released"

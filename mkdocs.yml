@@ -1,0 +1,70 @@
+# The documentation site: `python -m mkdocs build --strict` (CI builds it; `mkdocs serve` to read
+# it locally). Pages are Markdown under docs/; the API reference is generated from docstrings by
+# mkdocstrings, which reads the acl_llm.* packages through the links in .ci/mypy_path/ (the same
+# ones mypy uses), so nothing needs to be imported to build the site.
+site_name: acl-llm
+site_description: Automatic curriculum learning for RL with pluggable teachers, LLMs among them.
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+    - search.suggest
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+exclude_docs: |
+  /studies/**/*.md
+  /probe/**/*.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.ci/mypy_path]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            merge_init_into_class: true
+            show_signature_annotations: true
+            separate_signature: true
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Guides:
+      - The LLM teacher and runner probe: guides/llm-teacher.md
+      - Local models: guides/local-models.md
+      - Studies and statistics: guides/studies.md
+      - Sweeps on a pool or Ray: guides/sweeps.md
+      - Curricula in your own loop: guides/own-loop.md
+      - Environments: guides/environments.md
+      - Learners: guides/learners.md
+      - Writing your own teacher, learner or family: guides/extending.md
+      - Checkpoints, resume and faults: guides/checkpoints.md
+      - Performance: guides/performance.md
+      - Layout of the code: guides/layout.md
+  - Results:
+      - Results of the studies: results.md
+  - API reference:
+      - Teachers: reference/teachers.md
+      - CurriculumEnv: reference/curriculum-env.md
+      - Learners: reference/learners.md
+      - Environment families: reference/envs.md
+  - Changelog: changelog.md

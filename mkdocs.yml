@@ -54,6 +54,7 @@ nav:
       - Studies and statistics: guides/studies.md
       - Sweeps on a pool or Ray: guides/sweeps.md
       - Curricula in your own loop: guides/own-loop.md
+      - Teachers: guides/teachers.md
       - Environments: guides/environments.md
       - Learners: guides/learners.md
       - Writing your own teacher, learner or family: guides/extending.md

@@ -19,6 +19,7 @@ from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.client import (
     BackoffWait,
     ClientSettings,
+    EndpointRefused,
     LLMCallError,
     LLMClient,
     is_transient,
@@ -275,13 +276,17 @@ def test_credentials_never_in_settings_and_keys_redacted(monkeypatch):
 def test_a_rejected_key_is_not_retried_and_never_written(tmp_path, monkeypatch, caplog):
     monkeypatch.setenv("OPENAI_API_KEY", "sk-SENTINEL-0123456789abcdefghij")
     t = teacher("mock/rules?fail=auth", run_dir=tmp_path, retry_attempts=3)
-    with caplog.at_level(logging.WARNING):
-        assert t.initial().as_dict() == LUNAR.default_params
+    with caplog.at_level(logging.WARNING), pytest.raises(EndpointRefused) as info:
+        t.initial()  # the model never answered: no retry can fix it, the run stops
+    assert "authentication failed (HTTP 401): mock: incorrect API key provided: [" in str(
+        info.value
+    )
     text = (tmp_path / "transcript.jsonl").read_text()
     (ex,) = [r for r in read(tmp_path / "transcript.jsonl") if r["type"] == "exchange"]
     assert ex["outcome"] == "call_error" and ex["retries"] == 0
+    assert ex["refusal"] == "authentication failed"
     assert "AuthenticationError" in ex["error"] and "[OPENAI_API_KEY redacted]" in ex["error"]
-    assert "SENTINEL" not in text and "SENTINEL" not in caplog.text
+    assert "SENTINEL" not in text + caplog.text + str(info.value)
 
 
 def test_answers_within_rounding_of_the_current_params_keep_it():

@@ -1,5 +1,6 @@
 """A model that cannot be reached at the first decision stops the run before training
-(exit 1, naming the model, host:port and what was tried); a later outage keeps the
+(exit 1, naming the model, host:port and what was tried, ``--out`` left as it was, so the
+same command runs again); a later outage keeps the
 fallback, and the summary line and report.md count decisions and fallbacks."""
 
 from __future__ import annotations
@@ -21,32 +22,27 @@ QUICK = split_argv(
 def test_a_closed_port_stops_before_training_with_exit_1(tmp_path, capsys, caplog):
     port = closed_port()
     out = tmp_path / "run"
+    command = [
+        "compare",
+        *SMOKE,
+        *QUICK,
+        *split_argv("--teacher llm --model openai/fake --api-base"),
+        f"http://127.0.0.1:{port}/v1",
+        "--out",
+        str(out),
+    ]
     with caplog.at_level(logging.WARNING):
-        code = main(
-            [
-                "compare",
-                *SMOKE,
-                *QUICK,
-                *split_argv("--teacher llm --model openai/fake --api-base"),
-                f"http://127.0.0.1:{port}/v1",
-                "--out",
-                str(out),
-            ]
-        )
+        code = main(command)
     assert code == 1
     err = capsys.readouterr().err.splitlines()[-1]  # after the retries' warnings
     assert err.startswith("runner compare: error: model openai/fake"), err
     assert f"127.0.0.1:{port}" in err and "4 attempts" in err and "nothing was trained" in err
     retries = [r.getMessage() for r in caplog.records if "retry" in r.getMessage()]
     assert "retry 1/3" in retries[0] and "retry 3/3" in retries[-1], retries
-    assert not (out / "model1" / "model.pt").exists()
-    assert (out / "model1" / "metrics.jsonl").read_text() == ""
-    (call,) = [
-        json.loads(x)
-        for x in (out / "model1" / "transcript.jsonl").read_text().splitlines()
-        if json.loads(x)["type"] == "exchange"
-    ]
-    assert call["outcome"] == "call_error" and call["retries"] == 3
+    assert not out.exists()  # nothing trained: --out as it was, the same command runs again
+    with caplog.at_level(logging.WARNING):
+        assert main(command) == 1
+    assert "4 attempts" in capsys.readouterr().err and not out.exists()
 
 
 def test_a_later_outage_keeps_the_current_env_and_is_counted(tmp_path, capsys):

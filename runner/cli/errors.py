@@ -6,6 +6,9 @@
   written.
 * 1: a failure during the work (a full disk, an unreachable model, a run directory held
   by another process, a bug). ``--debug`` or ``ACL_LLM_DEBUG=1`` adds the traceback.
+  A model that failed before it ever answered (unreachable, or refused: a wrong key, an
+  unknown model) stops the run before training; ``--out`` is left as it was found
+  (`undone_on_failed_start`), so the same command runs again once the cause is fixed.
 * 130: stopped by Ctrl-C; after a safe stop the line gives the ``runner resume`` command.
 
 Every message, and every log line, passes `redact` first: no credential reaches the
@@ -18,9 +21,11 @@ import argparse
 import logging
 import os
 import shlex
+import shutil
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +45,7 @@ from acl_llm.runner.experiment.config import (
 )
 from acl_llm.runner.local_llm import LocalModelError
 from acl_llm.teachers import TeacherError
+from acl_llm.teachers.llm.failures import RunCannotStart
 from acl_llm.teachers.llm.transcript import redact
 
 #: Errors that mean "bad input, refused before work started": one line, exit code 2.
@@ -72,8 +78,10 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
     redact_logs()
     debug = debug_wanted(args)
     name = f"runner {args.command}"
+    out = getattr(args, "out", None)
     try:
-        return command()
+        with undone_on_failed_start(Path(out) if out is not None else None):
+            return command()
     except USAGE_ERRORS as exc:
         _show(debug)
         print(f"{name}: error: {redact(message(exc))}", file=sys.stderr)
@@ -96,6 +104,44 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
         return 1
     finally:
         lock.release_all()
+
+
+#: Files that mean something was trained or measured: a folder holding one is kept.
+RESULT_FILES = ("model.pt", "learner.pt", "done.json", "summary.json", "probe.json")
+
+
+@contextmanager
+def undone_on_failed_start(out: Path | None) -> Iterator[None]:
+    """Run the block; when it raises `RunCannotStart` (the model never answered, nothing
+    was trained) and ``out`` was missing or empty before, remove what the block wrote
+    there, so that the same command is not refused as "not empty" the next time.
+
+    A folder that held anything before, or now holds a result (`RESULT_FILES`, e.g. a
+    study's finished cells), is left as it is."""
+    try:
+        existed = out is not None and out.exists()
+        fresh = out is not None and (
+            not existed or (out.is_dir() and all(p.name == lock.LOCKFILE for p in out.iterdir()))
+        )
+    except OSError:  # unreadable: the command says so itself; nothing is removed
+        existed = fresh = False
+    try:
+        yield
+    except RunCannotStart:
+        if out is not None and fresh and out.is_dir():
+            _undo(out, keep_folder=existed)
+        raise
+
+
+def _undo(out: Path, *, keep_folder: bool) -> None:
+    """Remove ``out`` (its content only with ``keep_folder``) unless it holds a result."""
+    if any(p.name in RESULT_FILES for p in out.rglob("*")):
+        return
+    if not keep_folder:
+        shutil.rmtree(out)
+        return
+    for item in out.iterdir():
+        shutil.rmtree(item) if item.is_dir() else item.unlink()
 
 
 def _show(debug: bool) -> None:

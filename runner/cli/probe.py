@@ -22,6 +22,7 @@ from acl_llm.envs import EnvFamily, get_family
 from acl_llm.runner import local_llm
 from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import flags
+from acl_llm.runner.cli.errors import undone_on_failed_start
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.teachers import build_teacher
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
@@ -62,8 +63,10 @@ def cmd_probe(args: argparse.Namespace) -> int:
     check_teacher(family, "llm", options)  # bad options: exit 2 before anything is written
     cfg = LLMConfig.model_validate({**local_llm.shipped_defaults(options), **options})
     out = args.out or Path(f"probe-{re.sub(r'[^A-Za-z0-9.]+', '-', cfg.model)}-{cfg.answer}")
-    rundir.prepare(out, force=args.force)
-    result = probe(family, options, out, seed=args.seed, command="runner " + shlex.join(args.argv))
+    with undone_on_failed_start(out):  # a model that never answered: out as it was
+        rundir.prepare(out, force=args.force)
+        command = "runner " + shlex.join(args.argv)
+        result = probe(family, options, out, seed=args.seed, command=command)
     print(summary_line(result))
     print(f"report: {out / 'probe.md'}")
     return 0

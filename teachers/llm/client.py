@@ -11,7 +11,8 @@ provider (``mock/...`` models) is registered at the same time.
 Transport errors (timeouts, rate limits, 5xx answers, refused or dropped connections,
 responses without an answer in them) are retried with tenacity a bounded number of
 times, with the backoff of `failures.BackoffWait`; other errors (authentication, bad
-request...) are not retried. Either way a call that cannot be completed raises
+request...) are not retried; those no retry can fix carry their cause
+(`failures.refusal`) and the provider's message. Either way a call that cannot be completed raises
 `LLMCallError`; the caller decides what to do. Every failed attempt is described in
 ``failures`` (of the `Completion` or the `LLMCallError`), so the transcript holds each.
 
@@ -41,11 +42,14 @@ from .config import ClientSettings
 from .failures import (
     BackoffWait,
     BadResponse,
+    EndpointRefused,
     LLMCallError,
     ModelUnreachable,
     describe_failure,
     is_transient,
     no_answer,
+    provider_message,
+    refusal,
     retry_after,
 )
 from .transcript import redact
@@ -55,6 +59,7 @@ __all__ = [
     "BackoffWait",
     "ClientSettings",
     "Completion",
+    "EndpointRefused",
     "LLMCallError",
     "LLMClient",
     "ModelUnreachable",
@@ -276,6 +281,9 @@ class LLMClient:
                 transient=is_transient(exc),
                 failures=(*failures, describe_failure(exc)),
                 unreachable=all(map(no_answer, (*errors, exc))),
+                refusal=refusal(exc),
+                status=getattr(exc, "status_code", None),
+                provider_message=provider_message(exc),
             ) from exc
         return dataclasses.replace(done, failures=tuple(failures))
 

@@ -26,6 +26,7 @@ from acl_llm.envs import EnvParams
 from ..base import Feedback, Teacher, TeacherError
 from .client import LLMCallError, LLMClient, ModelUnreachable, is_mock, redact_url
 from .config import LOCAL_MODEL, LOCAL_SETTINGS, LLMConfig
+from .failures import EndpointRefused, refused_message
 from .feedback import FeedbackOptions
 from .moves import apply_move, move_schema, parse_move, start_params
 from .parse import AnswerError, parse_params
@@ -197,9 +198,14 @@ class LLMTeacher(Teacher[LLMConfig]):
                 "retries": exc.retries,
                 "failures": list(exc.failures),
             }
-            if exc.unreachable and exchange["kind"] == "initial":
+            if exc.refusal is not None:
+                record["refusal"] = exc.refusal
+            if (exc.unreachable or exc.refusal) and exchange["kind"] == "initial":
                 self._records().append(record)
-                raise ModelUnreachable(self._unreachable(exc)) from exc
+                if exc.unreachable:
+                    raise ModelUnreachable(self._unreachable(exc)) from exc
+                model, endpoint = self.client.settings.model, self.client.endpoint()
+                raise EndpointRefused(refused_message(model, endpoint, exc)) from exc
             return record
         figures = {
             "prompt_tokens": done.prompt_tokens,

@@ -129,12 +129,12 @@ def check_config(saved: dict[str, Any], current: dict[str, Any], where: Path) ->
     keys = differing_keys(before, current) if before else []
     shown = (
         ", ".join(f"{k} ({_at(before, k)!r} -> {_at(current, k)!r})" for k in keys[:8])
-        or "its hash"
+        or "the config hash differs"
     )
     raise ConfigMismatch(
-        f"{where} was written with another config than config.json holds now: {shown} "
-        "differ(s); refusing to resume a run under changed settings (restore config.json, "
-        "or start a new run with --out)"
+        f"{where} was written with another config than config.json holds now ({shown}); "
+        "refusing to resume a run under changed settings (restore config.json, or start "
+        "a new run with --out)"
     )
 
 

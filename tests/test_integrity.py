@@ -270,3 +270,19 @@ def test_two_checkpoints_kept_and_an_unreadable_pointer_survived(
     flip(folder / kept[1] / "run.pt", 4)
     assert checkpoint.latest(folder) == folder / kept[0]
     assert checkpoint.load_run_state(folder / kept[0])["step"] == 200
+
+
+def test_resume_evaluates_again_a_damaged_eval_json(
+    whole: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A run killed after its manifest, before summary.json, with a 0-byte eval.json
+    (the state reproduction 5 left): the resume does not keep it."""
+    run = copy(whole, tmp_path / "run")
+    (run / "summary.json").unlink()
+    (run / "model1" / "eval.json").write_bytes(b"")
+    with caplog.at_level("WARNING"):
+        assert main(["resume", str(run), "--quiet"]) == 0
+    assert "model1 is evaluated again" in caplog.text
+    assert contents(run / "model1" / "eval.json") == contents(whole / "model1" / "eval.json")
+    assert_same(run, whole)
+    assert is_complete(run)

@@ -12,7 +12,14 @@ from typing import Any
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.learners import Learner
 from acl_llm.runner import local_llm
-from acl_llm.runner.artifacts import lock, report, rundir, teacher_warnings, tensorboard
+from acl_llm.runner.artifacts import (
+    integrity,
+    lock,
+    report,
+    rundir,
+    teacher_warnings,
+    tensorboard,
+)
 from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
 from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set
 from acl_llm.runner.experiment.models import ModelSpec, check_resume, train_models
@@ -69,7 +76,7 @@ def evaluate_model(
     ``report.EVAL_DEFAULT``, one record like those of eval.json. With ``resume``, a file
     an earlier process wrote is kept (and read).
     """
-    kept = resume and (out / "eval.json").exists()
+    kept = resume and _intact(out, "eval.json")
     if kept:
         records = rundir.read_json(out / "eval.json")
     else:
@@ -79,7 +86,7 @@ def evaluate_model(
         )
         rundir.write_json(out / "eval.json", records)
     default = None
-    if config.default_env_episodes and resume and (out / report.EVAL_DEFAULT).exists():
+    if config.default_env_episodes and resume and _intact(out, report.EVAL_DEFAULT):
         default = rundir.read_json(out / report.EVAL_DEFAULT)
     elif config.default_env_episodes:
         (default,) = evaluate_test_set(
@@ -92,6 +99,22 @@ def evaluate_model(
         )
         rundir.write_json(out / report.EVAL_DEFAULT, default)
     return Evaluation(records, default, wrote=not kept)
+
+
+def _intact(out: Path, name: str) -> bool:
+    """True when ``out/name``, written by an earlier process, can be kept: it reads as
+    JSON and matches the run's manifest, if that records it; else (with a warning) the
+    model is evaluated again, to the same records."""
+    path = out / name
+    if not path.exists():
+        return False
+    try:
+        integrity.verify_run(out.parent, [f"{out.name}/{name}"])
+        rundir.read_json(path)
+    except ValueError as exc:  # IntegrityError, or not JSON
+        log.warning("%s is evaluated again: %s", out.name, exc)
+        return False
+    return True
 
 
 def uses_local_model(name: str, options: dict[str, Any]) -> bool:

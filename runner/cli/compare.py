@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
-import signal
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -14,9 +12,10 @@ from pydantic import ValidationError
 
 from acl_llm.runner.artifacts import rundir, teacher_warnings
 from acl_llm.runner.cli import flags
-from acl_llm.runner.cli.errors import message
+from acl_llm.runner.cli.errors import message, resume_command
 from acl_llm.runner.cli.guards import naming_damaged_files, say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
+from acl_llm.runner.cli.signals import GracefulStop
 from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.teachers import TEACHERS
@@ -70,7 +69,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         return _compare_seeds(args, overrides)
     out = rundir.prepare(args.out, force=args.force)
-    with GracefulStop() as stop:
+    with GracefulStop(then=_continue_with(out)) as stop:
         summary = compare(
             config,
             out,
@@ -109,15 +108,20 @@ def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be at least 1 (got {args.workers})")
     out = rundir.prepare(args.out, force=args.force)
-    result = compare_seeds(
-        args.preset,
-        overrides,
-        seeds,
-        out,
-        workers=args.workers,
-        quiet=args.quiet,
-        command="runner " + shlex.join(args.argv),
+    then = (
+        f"checkpoints written. Continue each unfinished seed with: {resume_command(out / 'seed-N')}"
     )
+    with GracefulStop(then=then) as stop:
+        result = compare_seeds(
+            args.preset,
+            overrides,
+            seeds,
+            out,
+            workers=args.workers,
+            quiet=args.quiet,
+            command="runner " + shlex.join(args.argv),
+            stop_requested=stop.requested,
+        )
     print_result(result, f"{len(seeds)} seeds", out)
     return 0
 
@@ -142,7 +146,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     if say_if_finished(run_dir):  # nothing is changed
         return 0
     rundir.prepare(run_dir, force=True)  # writable, before any training
-    with GracefulStop() as stop, naming_damaged_files(run_dir):
+    with GracefulStop(then=_continue_with(run_dir)) as stop, naming_damaged_files(run_dir):
         summary = compare(
             config,
             run_dir,
@@ -155,26 +159,5 @@ def cmd_resume(args: argparse.Namespace) -> int:
     return 0
 
 
-class GracefulStop:
-    """The first Ctrl-C asks the run to stop at its next safe point (it checkpoints);
-    a second one interrupts at once."""
-
-    def __init__(self) -> None:
-        self._asked = False
-        self._previous: Any = None
-
-    def requested(self) -> bool:
-        return self._asked
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self._asked:
-            raise KeyboardInterrupt
-        self._asked = True
-        print("stopping at the next safe point (Ctrl-C again to abort now)...", file=sys.stderr)
-
-    def __enter__(self) -> GracefulStop:
-        self._previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        signal.signal(signal.SIGINT, self._previous)
+def _continue_with(run_dir: Path) -> str:
+    return f"checkpoint written. Continue with: {resume_command(run_dir)}"

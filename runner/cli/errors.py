@@ -9,7 +9,8 @@
   A model that failed before it ever answered (unreachable, or refused: a wrong key, an
   unknown model) stops the run before training; ``--out`` is left as it was found
   (`undone_on_failed_start`), so the same command runs again once the cause is fixed.
-* 130: stopped by Ctrl-C; after a safe stop the line gives the ``runner resume`` command.
+* 130 (Ctrl-C) or 143 (SIGTERM): stopped by a signal (`signals`); after a safe stop the
+  line says how to continue (the ``runner resume`` command, or the same command again).
 
 Every message, and every log line, passes `redact` first: no credential reaches the
 terminal.
@@ -22,6 +23,7 @@ import logging
 import os
 import shlex
 import shutil
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Iterator
@@ -37,9 +39,9 @@ from acl_llm.learners.sb3_config import MissingExtraError
 from acl_llm.runner.artifacts import lock
 from acl_llm.runner.artifacts.integrity import IntegrityError
 from acl_llm.runner.artifacts.rundir import RunDirError
+from acl_llm.runner.cli.signals import Stopped, exit_code
 from acl_llm.runner.experiment.config import (
     LearnerOptionError,
-    RunInterrupted,
     UnknownPresetError,
     UsageError,
 )
@@ -86,16 +88,13 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
         _show(debug)
         print(f"{name}: error: {redact(message(exc))}", file=sys.stderr)
         return 2
-    except RunInterrupted as exc:
-        run_dir = getattr(args, "out", None) or getattr(args, "run_dir", None)
-        print(
-            f"{name}: {exc}; checkpoint written. Continue with: {resume_command(run_dir or 'DIR')}",
-            file=sys.stderr,
-        )
-        return 130
-    except KeyboardInterrupt:
-        print(f"{name}: interrupted", file=sys.stderr)
-        return 130
+    except Stopped as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"{name}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return exit_code(signum)
     except Exception as exc:  # a failure during the work
         _show(debug)
         ours = type(exc).__module__.startswith("acl_llm")  # says all there is to say

@@ -10,7 +10,11 @@ from typing import Any
 
 from acl_llm.runner.artifacts import teacher_warnings
 from acl_llm.runner.cli import flags
+from acl_llm.runner.cli.signals import GracefulStop
 from acl_llm.runner.experiment.config import RunConfig, UsageError
+
+#: What a grid stopped by a signal says: its cells checkpointed, a restart resumes them.
+AGAIN = "the cells in training checkpointed: run the same command again to continue"
 
 
 def add_parsers(sub: Any) -> None:
@@ -99,14 +103,16 @@ def cmd_study(args: argparse.Namespace) -> int:
         teacher_options=flags.teacher_options(args.teacher_option),
         baseline_options=flags.options(args.baseline_option, "--baseline-option"),
     )
-    result = run_study(
-        study,
-        args.out,
-        workers=args.workers,  # the seeds of one teacher train together
-        force=args.force,
-        quiet=args.quiet,
-        command="runner " + shlex.join(args.argv),
-    )
+    with GracefulStop(then=AGAIN) as stop:
+        result = run_study(
+            study,
+            args.out,
+            workers=args.workers,  # the seeds of one teacher train together
+            force=args.force,
+            quiet=args.quiet,
+            command="runner " + shlex.join(args.argv),
+            stop_requested=stop.requested,
+        )
     print_result(result, f"ran {result['ran']}, reused {result['reused']}", args.out)
     return 0
 
@@ -164,14 +170,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = ExecutorSpec.model_validate(
         {**executor, **{k: v for k, v in given.items() if v is not None}}
     )
-    result = run_sweep(
-        grid,
-        spec,
-        args.out,
-        force=args.force,
-        quiet=args.quiet,
-        command="runner " + shlex.join(args.argv),
-    )
+    with GracefulStop(then=AGAIN) as stop:
+        result = run_sweep(
+            grid,
+            spec,
+            args.out,
+            force=args.force,
+            quiet=args.quiet,
+            command="runner " + shlex.join(args.argv),
+            stop_requested=stop.requested,
+        )
     counts = (
         f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
         f"failed {len(result['failed'])}"

@@ -14,6 +14,7 @@ from acl_llm.runner.artifacts import evaluations, lock, rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.compare import run_config
 from acl_llm.runner.cli.guards import params_file, refuse_unfinished
+from acl_llm.runner.cli.signals import GracefulStop
 from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.experiment.registry import make_learner
@@ -105,7 +106,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     lock.acquire(out)  # until the command ends
     rundir.write_json(out / "config.json", config.model_dump(mode="json"))
     spec = ModelSpec("model", "fixed environment", teacher, 1, steps)
-    model = train_model(config, family, spec, out, quiet=args.quiet)
+    with GracefulStop(then=None):  # no resume for one model: a signal ends it at once
+        model = train_model(config, family, spec, out, quiet=args.quiet)
     records = evaluate_model(config, family, model.learner, out).records
     mean = sum(e["mean_return"] for e in records) / config.test_envs
     print(f"mean test return: {mean:.2f}  ({out / 'eval.json'})")

@@ -8,7 +8,9 @@ so that every run ends exactly as if it had run alone:
   thread pool (an LLM teacher's calls go out concurrently, not one after another);
 * when every run wants training, all of them train for the shortest of the requested
   pieces through ``type(learner).train_together``: learners made by one ``for_envs``
-  call (e.g. `FastDQN`) step in lock-step with batched networks; others in turn.
+  call (e.g. `FastDQN`) step in lock-step with batched networks; others in turn;
+* a run stopped on request (`RunInterrupted`, after its checkpoint) leaves the others to
+  reach their own next safe point (each checkpoints too); then the stop is raised.
 
 Teachers of chunk runs with the same settings reach their decision points at the same
 steps, so they are asked together. Teachers run in threads: one must not share
@@ -23,7 +25,7 @@ from dataclasses import replace
 from typing import Any
 
 from acl_llm.learners import Learner, TrainJob, TrainLog
-from acl_llm.runner.experiment.loop import Plan, TeacherCall
+from acl_llm.runner.experiment.loop import Plan, RunInterrupted, TeacherCall
 
 
 def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> None:
@@ -32,11 +34,19 @@ def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> No
     # What each run's pending `TrainJob` has got so far: done when it has all its steps.
     trained: dict[int, TrainLog] = {}
 
+    # Runs stopped at a safe point on request: the others go on to theirs (each one
+    # checkpoints), then the first stop is raised.
+    stopped: list[RunInterrupted] = []
+
     def advance(i: int, answer: Any) -> None:
         try:
             pending[i] = plans[i].send(answer)
         except StopIteration:
             pending.pop(i, None)
+        except RunInterrupted as stop:
+            pending.pop(i, None)
+            trained.pop(i, None)
+            stopped.append(stop)
 
     for i in range(len(plans)):
         advance(i, None)
@@ -55,6 +65,8 @@ def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> No
             _train_piece(jobs, trained)
             for i in [i for i, job in jobs.items() if trained[i].steps == job.steps]:
                 advance(i, trained.pop(i))
+    if stopped:
+        raise stopped[0]
 
 
 def _train_piece(jobs: dict[int, TrainJob], logs: dict[int, TrainLog]) -> None:

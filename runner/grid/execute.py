@@ -13,6 +13,11 @@ cell to. Every cell ends as a normal ``compare`` run directory with a ``timing.j
 A `Progress` built with ``keep_going`` records a failed cell and lets the others go on
 (``runner sweep``); without it the first failure cancels what has not started and is
 raised (``runner study``, ``runner compare --seeds``): finished runs stay for a restart.
+
+A `Progress` also carries the command's ``stop_requested``: the cells training then stop
+at their next safe point with a checkpoint (the pool's workers hear it through an event),
+no other cell starts, and `RunInterrupted` is raised. A restart resumes a cell that holds
+a run of its own settings (`plan.is_done` has checked them) from its checkpoint.
 """
 
 from __future__ import annotations
@@ -21,10 +26,11 @@ import ipaddress
 import logging
 import multiprocessing
 import shutil
+import signal
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any, Literal
 
@@ -33,7 +39,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import compare_many
+from acl_llm.runner.experiment.config import same_settings
+from acl_llm.runner.experiment.loop import RunInterrupted
 from acl_llm.runner.experiment.progress import CellBar
+from acl_llm.runner.grid.aggregate import is_complete
 from acl_llm.runner.grid.plan import Cell
 
 log = logging.getLogger(__name__)
@@ -72,8 +81,10 @@ class Progress:
         keep_going: bool = False,
         status: bool = False,
         desc: str = "sweep",
+        stop_requested: Callable[[], bool] | None = None,
     ) -> None:
         self.out = out
+        self.stop_requested = stop_requested
         self.total, self.reused = total, reused
         self.keep_going, self.status = keep_going, status
         self.done: list[str] = []
@@ -150,30 +161,77 @@ def _fresh(cells: Sequence[Cell]) -> list[Path]:
     return [rundir.create(cell.out) for cell in cells]
 
 
-def run_cells(cells: Sequence[Cell], threads: int = 1, eval_workers: int = 1) -> None:
+def resumable(cell: Cell) -> bool:
+    """True when ``cell``'s directory holds an unfinished run of its own settings (one
+    stopped or killed): it goes on from its checkpoints instead of from scratch."""
+    path = cell.out / "config.json"
+    if not path.is_file() or is_complete(cell.out):  # a finished one is redone anew
+        return False
+    return same_settings(rundir.read_json(path), cell.config)
+
+
+def run_cells(
+    cells: Sequence[Cell],
+    threads: int = 1,
+    eval_workers: int = 1,
+    stop_requested: Callable[[], bool] | None = None,
+) -> None:
     """Cells trained together in this process (one when they differ in more than the
-    seed), from scratch, each with ``timing.json`` (its share of the wall time)."""
+    seed), each with ``timing.json`` (its share of the wall time): the unfinished runs
+    of their own settings resumed (`resumable`), the others from scratch."""
     import torch
 
     torch.set_num_threads(threads)
-    outs = _fresh(cells)
-    started = time.perf_counter()
-    compare_many([c.config for c in cells], outs, quiet=True, eval_workers=eval_workers)
-    wall = time.perf_counter() - started
-    for cell in cells:
-        rundir.write_json(
-            cell.out / "timing.json",
-            {
-                "wall_seconds": wall / len(cells),
-                "batch_wall_seconds": wall,
-                "runs_in_batch": len(cells),
-            },
+    again = [cell for cell in cells if resumable(cell)]
+    fresh = [cell for cell in cells if cell not in again]
+    for batch, resume in ((again, True), (fresh, False)):
+        if not batch:
+            continue
+        outs = [cell.out for cell in batch] if resume else _fresh(batch)
+        started = time.perf_counter()
+        compare_many(
+            [c.config for c in batch],
+            outs,
+            quiet=True,
+            resume=resume,
+            stop_requested=stop_requested,
+            eval_workers=eval_workers,
         )
+        wall = time.perf_counter() - started
+        for cell in batch:
+            rundir.write_json(
+                cell.out / "timing.json",
+                {
+                    "wall_seconds": wall / len(batch),
+                    "batch_wall_seconds": wall,
+                    "runs_in_batch": len(batch),
+                },
+            )
 
 
 def run_cell(cell: Cell, threads: int = 1) -> None:
     """One cell from scratch in this process (what a pool or a Ray task runs)."""
     run_cells([cell], threads)
+
+
+def _pool_worker(stop: Any) -> None:
+    """A pool worker: Ctrl-C reaches the whole terminal's process group, but the driver
+    alone decides; it asks the workers to stop through ``stop`` (an event)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    global _worker_stop
+    _worker_stop = stop
+
+
+#: In a pool worker: the driver's stop event (`_pool_worker`).
+_worker_stop: Any = None
+
+
+def _stop_asked() -> bool:
+    return _worker_stop is not None and _worker_stop.is_set()
+
+
+def _in_worker(task: Callable[..., None], piece: Sequence[Cell], *args: Any) -> None:
+    task(piece, *args, stop_requested=_stop_asked)
 
 
 def _in_pool(
@@ -184,31 +242,60 @@ def _in_pool(
     *args: Any,
 ) -> None:
     """Each piece a task of ``workers`` fresh processes; every cell reported when its
-    piece ends. A worker that dies breaks the pool: the cells not finished then fail."""
+    piece ends. A worker that dies breaks the pool: the cells not finished then fail.
+    A stop request reaches the workers through an event (they ignore Ctrl-C, which the
+    terminal sends them too); a second signal ends them at once."""
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    stop = context.Event()
+    stopped: list[BaseException] = []  # pieces stopped at a safe point
+    cancelled = False  # pieces that never started
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_pool_worker, initargs=(stop,)
+    ) as pool:
         futures: dict[Future[None], Sequence[Cell]] = {
-            pool.submit(task, piece, *args): piece for piece in pieces
+            pool.submit(_in_worker, task, piece, *args): piece for piece in pieces
         }
         try:
-            for future in as_completed(futures):
-                for cell in futures[future]:
-                    progress.finished(cell, future.exception())
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                if not stop.is_set() and progress.stop_requested and progress.stop_requested():
+                    stop.set()
+                    pool.shutdown(wait=False, cancel_futures=True)  # no new piece starts
+                for future in done:
+                    if future.cancelled():
+                        cancelled = True
+                    elif isinstance(error := future.exception(), RunInterrupted):
+                        stopped.append(error)
+                    else:
+                        for cell in futures[future]:
+                            progress.finished(cell, error)
+        except KeyboardInterrupt:  # a second signal: end the workers now
+            pool.shutdown(wait=False, cancel_futures=True)
+            for child in multiprocessing.active_children():
+                child.terminate()
+            raise
         except BaseException:
             pool.shutdown(cancel_futures=True)  # finished runs stay for a restart
             raise
+    if stopped or cancelled:
+        raise stopped[0] if stopped else RunInterrupted("stopped before the next cells")
 
 
 def _each(pieces: Sequence[Sequence[Cell]], progress: Progress, **kwargs: Any) -> None:
     for piece in pieces:
         try:
-            run_cells(piece, **kwargs)
+            run_cells(piece, stop_requested=progress.stop_requested, **kwargs)
+        except RunInterrupted:
+            raise  # at a safe point: no cell failed, none other starts
         except Exception as exc:
             for cell in piece:
                 progress.finished(cell, exc)
         else:
             for cell in piece:
                 progress.finished(cell)
+        if progress.stop_requested is not None and progress.stop_requested():
+            raise RunInterrupted("stopped between cells")
 
 
 def run_local(cells: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> None:

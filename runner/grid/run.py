@@ -78,12 +78,15 @@ def run_grid(
     reuse: bool = True,
     quiet: bool = False,
     command: str | None = None,
+    stop_requested: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """Run the cells not finished yet, then write the aggregate; returns the result.
 
     ``settings`` is the front end's own record (its marker file and the result's
     ``layout`` key); ``reuse=False`` runs every cell anew. A sweep records failed cells
-    and goes on; the other front ends stop at the first failure.
+    and goes on; the other front ends stop at the first failure. When
+    ``stop_requested()`` turns True the cells in training stop at their next safe point
+    (`RunInterrupted`; a restart resumes them).
     """
     started = time.perf_counter()
     out = Path(out)
@@ -109,6 +112,7 @@ def run_grid(
         keep_going=layout == "sweep",
         status=layout == "sweep",
         desc=f"{layout} runs",
+        stop_requested=stop_requested,
     )
     try:
         if execute is not None:

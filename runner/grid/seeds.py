@@ -11,7 +11,7 @@ anew (no reuse: ``--out`` must be empty, or given with ``--force``).
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,7 @@ def compare_seeds(
     workers: int | None = None,
     quiet: bool = False,
     command: str | None = None,
+    stop_requested: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the aggregate."""
     if not seeds:
@@ -63,4 +64,5 @@ def compare_seeds(
         reuse=False,
         quiet=quiet,
         command=command,
+        stop_requested=stop_requested,
     )

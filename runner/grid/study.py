@@ -10,6 +10,7 @@ run made with other settings stops the study unless ``force`` (then redone).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,7 @@ def run_study(
     force: bool = False,
     quiet: bool = False,
     command: str | None = None,
+    stop_requested: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """Run what is missing, then write study.json, study.md and the plots."""
     return run_grid(
@@ -69,4 +71,5 @@ def run_study(
         force=force,
         quiet=quiet,
         command=command,
+        stop_requested=stop_requested,
     )

@@ -11,6 +11,7 @@ others go on; the failures are listed in ``study.json``, ``study.md``, the statu
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,7 @@ def run_sweep(
     force: bool = False,
     quiet: bool = False,
     command: str | None = None,
+    stop_requested: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """Run the cells not finished yet, then write the aggregate; returns the result."""
     settings = {
@@ -53,5 +55,13 @@ def run_sweep(
         "executor": executor.model_dump(mode="json"),
     }
     return run_grid(
-        grid, "sweep", executor, out, settings=settings, force=force, quiet=quiet, command=command
+        grid,
+        "sweep",
+        executor,
+        out,
+        settings=settings,
+        force=force,
+        quiet=quiet,
+        command=command,
+        stop_requested=stop_requested,
     )

@@ -329,12 +329,21 @@ class Serving:
         timeout = timeout if given else timeout * sharers
         kept = {k: v for k, v in options.items() if k not in LOCAL_SETTINGS}
         return {
+            "label": self.label(),
             **kept,
             "model": self.server.model,
             "api_base": self.server.api_base,
             "response_format": "json_object_schema" if fmt == "auto" else fmt,
             "timeout": timeout,
         }
+
+    def label(self) -> str:
+        """The served model as messages and figures name it: ``gemma-3-270m (local)``
+        for the shipped file, else the GGUF file's name."""
+        path = getattr(self.server, "model_path", None)
+        if path is not None and not getattr(self.server, "shipped", False):
+            return f"{Path(path).stem} (local)"
+        return f"{LOCAL_ALIAS} (local)"
 
     def resolved(self, name: str, options: dict[str, Any]) -> dict[str, Any] | None:
         """The model teacher ``name`` with ``options`` reaches, for config.json: None for a

@@ -55,6 +55,12 @@ def test_the_shipped_model_gets_the_measured_answer_mode_and_timeout(tmp_path):
     assert serving(tmp_path).options({"model": "local"}, sharers=2)["timeout"] == 1200.0
 
 
+def test_messages_and_figures_name_the_served_file(tmp_path):
+    assert serving(tmp_path).options({"model": "local"})["label"] == "gemma-3-270m (local)"
+    own = serving(tmp_path, shipped=False).options({"model": "local"})
+    assert own["label"] == "model (local)"  # the GGUF file's name (model.gguf here)
+
+
 def test_an_own_gguf_file_keeps_the_teachers_defaults(tmp_path):
     own = serving(tmp_path, shipped=False).options({"model": "local"})
     assert "answer" not in own and LLMConfig.model_validate(own).answer == "params"

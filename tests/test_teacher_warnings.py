@@ -52,7 +52,9 @@ def test_fallback_share() -> None:
     two = [{"params": A, "steps": 500}, {"params": B, "steps": 500}]
     half = warnings(two, {"llm_decisions": 4, "llm_fallbacks": 2}, 500, "m")
     assert kinds(half) == ["fallbacks"] and "2 of 4 decisions (50%)" in half[0]["message"]
-    assert warnings(two, {"llm_decisions": 4, "llm_fallbacks": 1}, 500, "m") == []
+    assert warnings(two, {"llm_decisions": 20, "llm_fallbacks": 1}, 500, "m") == []  # 5 %
+    tenth = warnings(two, {"llm_decisions": 20, "llm_fallbacks": 2}, 500, "m")
+    assert kinds(tenth) == ["fallbacks"] and "2 of 20 decisions (10%)" in tenth[0]["message"]
     assert warnings(two, {"llm_decisions": 0, "llm_fallbacks": 0}, 500, "m") == []
 
 
@@ -167,7 +169,7 @@ def test_help_names_the_defaults(capsys: pytest.CaptureFixture[str]) -> None:
         "(default: local)",
         "(default: 0.2)",
         "(default: 512)",
-        "(default: 60.0)",
+        "(default: 600 for the shipped model local, else 60.0)",
         "(default: auto)",
         "(default: 4096)",
         "(default: rules)",

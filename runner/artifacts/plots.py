@@ -91,12 +91,36 @@ def title_line(config: Mapping[str, Any], labels: Mapping[str, str]) -> str:
     return f"preset {config.get('preset')}, seed {config.get('seed')}: {models}"
 
 
+def add_banner(fig: Figure, lines: Sequence[str]) -> None:
+    """``lines`` (the run's warnings) in dark red below the panels, which make room; the
+    text's ``gid`` is ``"warnings"``. No lines: a plain ``tight_layout``."""
+    if not lines:
+        fig.tight_layout()
+        return
+    height = fig.get_figheight()
+    share = min(0.4, (0.18 * len(lines) + 0.1) / height)  # about 0.18 inch a line
+    fig.text(
+        0.01,
+        0.01,
+        "\n".join(lines),
+        ha="left",
+        va="bottom",
+        fontsize=8,
+        color="darkred",
+        wrap=True,
+        gid="warnings",
+    )
+    fig.tight_layout(rect=(0.0, share, 1.0, 1.0))
+
+
 def training_figure(
     runs: Mapping[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]],
     labels: Mapping[str, str],
     config: Mapping[str, Any],
+    banner: Sequence[str] = (),
 ) -> Figure:
-    """Training curves; ``runs`` maps a model to its (metrics rows, curriculum)."""
+    """Training curves; ``runs`` maps a model to its (metrics rows, curriculum); ``banner``:
+    warnings written below the panels (`add_banner`)."""
     names = [m for m, (rows, _) in runs.items() if rows]
     every = [r["eval_return_mean"] for m in names for r in runs[m][0]]
     lo, hi = robust_range(every)
@@ -108,7 +132,7 @@ def training_figure(
         _curve(ax, name, labels.get(name, ""), rows, curriculum, (lo, hi))
     axes[-1, 0].set_xlabel("training step")
     fig.suptitle(f"Evaluation return during training\n{title_line(config, labels)}", fontsize=10)
-    fig.tight_layout()
+    add_banner(fig, banner)
     return fig
 
 
@@ -192,8 +216,10 @@ def test_figure(
     labels: Mapping[str, str],
     config: Mapping[str, Any],
     solved: float | None,
+    banner: Sequence[str] = (),
 ) -> Figure:
-    """Mean (with std over episodes) and max test return of each model on each test env."""
+    """Mean (with std over episodes) and max test return of each model on each test env;
+    ``banner``: warnings written below the panels (`add_banner`)."""
     names = [m for m in labels if m in summary]
     per_env = summary[names[0]]["per_env"]
     x = np.arange(len(per_env))
@@ -231,7 +257,7 @@ def test_figure(
     key = ", ".join(f"{initials(k)} = {k}" for k in per_env[0]["params"])
     axes[1].set_xlabel(f"test environment: index and parameters ({key})", fontsize=9)
     fig.suptitle(f"Test-set returns\n{title_line(config, labels)}", fontsize=10)
-    fig.tight_layout()
+    add_banner(fig, banner)
     return fig
 
 

@@ -18,6 +18,10 @@ MODELS = ("model1", "model2")
 EVAL_DEFAULT = "eval_default.json"
 #: What summary.json keeps of each record of eval.json (and of `EVAL_DEFAULT`).
 RECORD_KEYS = ("params", "mean_return", "max_return", "min_return", "std_return", "episodes")
+#: summary.json keys report.md gives elsewhere than in its "teacher figures" lines: the
+#: table's, and for an LLM-taught model those of its `llm_line` (with its decisions).
+SAID = ("mean_return", "max_return", "per_env")
+LLM_SAID = ("decisions", "llm_decisions", "llm_fallbacks", "llm_label")
 #: Curricula longer than this (episode teachers: one entry per episode) are summarised
 #: rather than drawn or listed entry by entry.
 LONG_CURRICULUM = 40
@@ -98,33 +102,53 @@ def default_env_line(summary: dict[str, Any]) -> list[str]:
     ]
 
 
-def plot_training(out: Path, labels: dict[str, str], config: dict[str, Any] | None = None) -> Path:
+def plot_training(
+    out: Path,
+    labels: dict[str, str],
+    config: dict[str, Any] | None = None,
+    banner: list[str] | None = None,
+) -> Path:
     """``training_curves.png`` (see `plots.training_figure`)."""
     runs = {
         m: (read_jsonl(out / m / "metrics.jsonl"), read_json(out / m / "curriculum.json"))
         for m in MODELS
         if (out / m / "metrics.jsonl").exists()
     }
-    fig = plots.training_figure(runs, labels, config or {})
+    fig = plots.training_figure(runs, labels, config or {}, banner or [])
     return plots.save(fig, out / "training_curves.png")
 
 
 def plot_test(
     out: Path, summary: dict[str, Any], labels: dict[str, str], config: dict[str, Any] | None = None
 ) -> Path:
-    """``test_returns.png`` (see `plots.test_figure`)."""
+    """``test_returns.png`` (see `plots.test_figure`), with the summary's warnings."""
     solved = get_family(config["env"]).solved_return if config else None
     fig = plots.test_figure(
-        summary, {m: labels.get(m, "") for m in MODELS if m in summary}, config or {}, solved
+        summary,
+        {m: labels.get(m, "") for m in MODELS if m in summary},
+        config or {},
+        solved,
+        teacher_warnings.banner(summary),
     )
     return plots.save(fig, out / "test_returns.png")
 
 
 def llm_line(model: dict[str, Any] | None) -> str | None:
-    """``llm: N decisions, K fallbacks`` for a model taught by an LLM teacher."""
+    """``llm: gemma-3-270m (local), 20 decisions (the first environment and 19 after it),
+    0 fallbacks`` for a model taught by an LLM teacher: the counts of summary.json, both
+    of them (its ``decisions`` are those after the first environment)."""
     if not model or "llm_fallbacks" not in model:
         return None
-    return f"llm: {model['llm_decisions']} decisions, {model['llm_fallbacks']} fallbacks"
+    name = model.get("llm_label") or model.get("llm_model")
+    after = (
+        f" (the first environment and {model['decisions']} after it)"
+        if "decisions" in model
+        else ""
+    )
+    return (
+        f"llm: {name}, {model['llm_decisions']} decisions{after}, "
+        f"{model['llm_fallbacks']} fallbacks"
+    )
 
 
 def write_report(
@@ -134,8 +158,12 @@ def write_report(
     labels: dict[str, str],
     wall_seconds: float | None = None,
 ) -> Path:
-    """``report.md``: settings, the comparison table, per-env results and both plots."""
-    plot_training(out, labels, config)
+    """``report.md``: settings, the comparison table, per-env results and both plots.
+
+    The figures name each LLM a model asked (`teacher_warnings.model_label`) and carry the
+    run's warnings (`teacher_warnings.banner`)."""
+    labels = {m: teacher_warnings.model_label(labels.get(m, ""), summary.get(m)) for m in labels}
+    plot_training(out, labels, config, teacher_warnings.banner(summary))
     plot_test(out, summary, labels, config)
     lines = [
         "# Curriculum comparison",
@@ -166,7 +194,8 @@ def write_report(
         extra = {
             k: v
             for k, v in summary.get(name, {}).items()
-            if k not in ("mean_return", "max_return", "per_env") and not isinstance(v, list | dict)
+            if k not in (*SAID, *(LLM_SAID if "llm_fallbacks" in summary.get(name, {}) else ()))
+            and not isinstance(v, list | dict)
         }
         if extra:
             lines += [

@@ -29,8 +29,9 @@ from typing import IO, Any
 
 #: Share of decision points on one environment from which a teacher counts as constant.
 SAME_SHARE = 0.9
-#: Share of an LLM teacher's decisions that were fallbacks from which it is flagged.
-FALLBACK_SHARE = 0.5
+#: Share of an LLM teacher's decisions that were fallbacks from which it is flagged (one
+#: in ten: the curriculum is then the teacher's only in part).
+FALLBACK_SHARE = 0.1
 #: What study.md and the final line write in place of a difference.
 SAME_RUN = "none: Model 2 is Model 1"
 MARK = "⚠"
@@ -121,6 +122,26 @@ def delta_text(summary: Mapping[str, Any]) -> str:
             f"is the same run)"
         )
     return f"delta: {summary['delta_mean_return']:+.2f}"
+
+
+def banner(summary: Mapping[str, Any]) -> list[str]:
+    """What a comparison's figures must say beside their data: Model 2 being Model 1, then
+    every warning (none: no lines)."""
+    same = (
+        [
+            "Model 2 is Model 1: one environment in random order is the same run, so the "
+            "two models show one run twice"
+        ]
+        if summary.get("model2_is_model1")
+        else []
+    )
+    return [f"{MARK} {text}" for text in [*same, *messages(summary)]]
+
+
+def model_label(label: str, model: Mapping[str, Any] | None) -> str:
+    """A model's teacher label with the LLM it asked: ``llm: gemma-3-270m (local)``."""
+    name = (model or {}).get("llm_label") or (model or {}).get("llm_model")
+    return f"{label}: {name}" if name else label
 
 
 def messages(summary: Mapping[str, Any]) -> list[str]:

@@ -352,7 +352,7 @@ class LLMClient:
         wait = state.next_action.sleep if state.next_action else 0.0
         log.warning(
             "LLM call to %s failed (%s); retry %d/%d in %.2f s",
-            self.settings.model,
+            self.settings.label or self.settings.model,
             type(exc).__name__,
             state.attempt_number,
             self.settings.retry_attempts,

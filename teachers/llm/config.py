@@ -64,6 +64,11 @@ class ClientSettings(BaseModel):
     backoff_max: float = Field(30.0, ge=0, description="largest backoff ceiling, seconds")
     retry_after_max: float = Field(120.0, ge=0, description="cap on a Retry-After wait")
     seed: int | None = Field(None, description="seed sent to the model (mocks: drawn if unset)")
+    label: str | None = Field(
+        None,
+        description="how messages, reports and figures name the model (default: the model "
+        "string; model 'local': its file's, e.g. gemma-3-270m (local))",
+    )
 
     @field_validator("api_base")
     @classmethod

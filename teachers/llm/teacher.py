@@ -161,7 +161,7 @@ class LLMTeacher(Teacher[LLMConfig]):
         fallback = feedback.params if feedback else self._default()
         log.warning(
             "LLM teacher (%s), decision %d: %s; keeping %s",
-            cfg.model,
+            cfg.label or cfg.model,
             decision,
             reason,
             "the current environment" if feedback else "default parameters",
@@ -350,6 +350,7 @@ class LLMTeacher(Teacher[LLMConfig]):
                 {
                     "type": "header",
                     "model": cfg.model,
+                    "label": cfg.label or cfg.model,
                     "api_base": redact_url(cfg.api_base),
                     "family": self.family.name,
                     "response_format": self.client.format_kind,

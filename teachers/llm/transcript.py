@@ -158,6 +158,7 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
             failures[kind] = failures.get(kind, 0) + 1
     return {
         "llm_model": header.get("model"),
+        "llm_label": header.get("label") or header.get("model"),
         "llm_calls": len(exchanges),
         "llm_decisions": len(decisions),
         "llm_fallbacks": sum(d["source"] == "fallback" for d in decisions),

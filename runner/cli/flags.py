@@ -71,13 +71,13 @@ def preset_defaults() -> RunConfig:
     return RunConfig.model_validate({**PRESETS[DEFAULT_PRESET], "preset": DEFAULT_PRESET})
 
 
-def field_help(config: type[BaseModel], name: str, default: Any = None) -> str:
-    """A field's description with its default: ``default`` when given, else the field's
-    own (none when it is None), escaped for argparse."""
+def field_help(config: type[BaseModel], name: str, default: Any = None, example: str = "") -> str:
+    """A field's description (and ``example``) with its default: ``default`` when given,
+    else the field's own (none when it is None or False), escaped for argparse."""
     field = config.model_fields[name]
-    text = field.description or name.replace("_", " ")
+    text = (field.description or name.replace("_", " ")) + example
     shown = field.default if default is None else default
-    if shown is not None and "default" not in text:
+    if shown is not None and shown is not False and "default" not in text:
         text += f" (default: {shown})"
     return text.replace("%", "%%")
 

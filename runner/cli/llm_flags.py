@@ -13,6 +13,7 @@ from pathlib import Path
 from types import NoneType
 from typing import Any, get_args
 
+from acl_llm.runner.cli.flags import field_help
 from acl_llm.runner.local_llm import SHIPPED_DEFAULTS
 from acl_llm.teachers.llm import LLMConfig
 from acl_llm.teachers.replay import ReplayConfig
@@ -91,17 +92,14 @@ class DefaultsFormatter(argparse.HelpFormatter):
 
 
 def _help(config: type[Any], name: str) -> str:
-    field = config.model_fields[name]
-    text = (field.description or name) + _EXAMPLES.get(name, "")
-    if field.default is not None and field.default is not False and "default" not in text:
-        local = SHIPPED_DEFAULTS.get(name) if config is LLMConfig else None
-        shown = f"{local:g}" if isinstance(local, float) else local
-        text += (
-            f" (default: {shown} for the shipped model local, else {field.default})"
-            if local is not None
-            else f" (default: {field.default})"
-        )
-    return text.replace("%", "%%")
+    """`flags.field_help`, naming the default of the shipped model local where it has one."""
+    local = SHIPPED_DEFAULTS.get(name) if config is LLMConfig else None
+    shown = f"{local:g}" if isinstance(local, float) else local
+    field_default = config.model_fields[name].default
+    default = (
+        f"{shown} for the shipped model local, else {field_default}" if local is not None else None
+    )
+    return field_help(config, name, default, _EXAMPLES.get(name, ""))
 
 
 def add_llm_flags(parser: argparse.ArgumentParser, *, replay: bool = True) -> None:

@@ -126,3 +126,15 @@ def test_select_skips_counts_without_enough_points() -> None:
     assert gmm.select(x, range(1, 8), np.random.default_rng(0)).k <= 3
     with pytest.raises(ValueError, match="too few points"):
         gmm.select(x[:2], [2], np.random.default_rng(0))
+
+
+def test_em_starts_from_kmeans_clusters_unless_told_random() -> None:
+    rng = np.random.default_rng(4)
+    x = np.vstack([rng.normal([0.0, 0.0], 0.05, (200, 2)), rng.normal([1.0, 1.0], 0.05, (20, 2))])
+    start = gmm.fit(x, 2, np.random.default_rng(0), max_iter=1)  # the k-means start, one EM step
+    order = np.argsort(start.means[:, 0])
+    np.testing.assert_allclose(start.means[order], [[0.0, 0.0], [1.0, 1.0]], atol=0.05)
+    np.testing.assert_allclose(start.weights[order], [200 / 220, 20 / 220], atol=0.01)
+    assert AlpGmmConfig().init == "kmeans"
+    random = gmm.fit(x, 2, np.random.default_rng(0), max_iter=1, init="random")
+    assert np.abs(random.means - start.means[order]).max() > 0.05  # random points, one step

@@ -168,19 +168,56 @@ def label(head: str, options: dict[str, Any]) -> str:
     return head + "".join(f", {k}={json.dumps(v)}" for k, v in options.items()) + ")"
 
 
-def table(results: dict[str, dict[str, list[list[float | None]]]], phases: list[tuple]) -> str:
-    head = "| teacher | " + " | ".join(f"{a}-{b}" for a, b in phases) + " |"
-    lines = [head, "|---|" + "---:|" * len(phases)]
-    for label, per_seed in results.items():
+def table(results: dict[str, dict[str, Any]], phases: list[tuple]) -> str:
+    """One row per teacher: its seeds, then the mean share per phase (min-max over seeds)."""
+    head = "| teacher | seeds | " + " | ".join(f"{a}-{b}" for a, b in phases) + " |"
+    lines = [head, "|---|---:|" + "---:|" * len(phases)]
+    for name, result in results.items():
         cells = []
         for j in range(len(phases)):
-            values = np.array([s[j] for s in per_seed["shares"] if s[j] is not None])
+            values = np.array([s[j] for s in result["shares"] if s[j] is not None])
             if len(values) == 0:
                 cells.append("")
                 continue
             cells.append(f"{values.mean():.2f} ({values.min():.2f}-{values.max():.2f})")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        seeds = ",".join(map(str, result["seeds"]))
+        lines.append(f"| {name} | {seeds} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def write(out: Path, record: dict[str, Any]) -> str:
+    """``OUT.json`` (the record) and ``OUT.md`` (commands, note, table); returns the table."""
+    text = table(record["results"], record["phases"])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
+    commands = "\n".join(f"    {c}" for c in record["commands"])
+    note = (
+        f"Share of proposed tasks inside the learnable region (area {record['area']:.2f}) per"
+        " phase of episodes: mean over seeds (min-max). Made by:\n\n"
+    )
+    out.with_suffix(".md").write_text(note + commands + "\n\n" + text + "\n")
+    return text
+
+
+def merge(paths: list[Path]) -> dict[str, Any]:
+    """The records of runs of one setting (episodes, phases, student) as one record."""
+    records = [json.loads(p.read_text()) for p in paths]
+    first = records[0]
+    for r in records[1:]:
+        for key in ("episodes", "phases", "student"):
+            if r[key] != first[key]:
+                raise SystemExit(f"--merge: the runs differ in {key}")
+    merged = {**first, "commands": [], "results": {}, "options": {}, "reference_options": {}}
+    for r in records:
+        merged["commands"] += r["commands"]
+        merged["options"].update(r["options"])
+        merged["reference_options"].update(r["reference_options"])
+        for name, result in r["results"].items():
+            into = merged["results"].setdefault(name, {"shares": [], "seeds": [], "cpu_seconds": 0})
+            into["shares"] += result["shares"]
+            into["seeds"] += result["seeds"]
+            into["cpu_seconds"] = round(into["cpu_seconds"] + result["cpu_seconds"], 1)
+    return merged
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -197,7 +234,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reference-only", action="store_true", help="skip our teachers")
     parser.add_argument("--phases", help="episode ranges, e.g. 0-250,250-500 (default: PHASES)")
     parser.add_argument("--out", type=Path, help="writes OUT.md and OUT.json")
+    parser.add_argument("--merge", type=Path, nargs="+", help="OUT.json files to join into --out")
     args = parser.parse_args(argv)
+    if args.merge:
+        if args.out is None:
+            raise SystemExit("--merge needs --out")
+        print(write(args.out, merge(args.merge)))
+        return 0
 
     family = unit_family(args.dim)
     student_values = parse_options([f"student.{s}" for s in args.student]).get("student", {})
@@ -234,36 +277,27 @@ def main(argv: list[str] | None = None) -> int:
             started = time.process_time()
             inside = [run_one(make, student_cfg, s, args.episodes) for s in seeds]
             results[run_label] = {
+                "seeds": seeds,
                 "shares": [phase_shares(x, phases) for x in inside],
                 "cpu_seconds": round(time.process_time() - started, 1),
             }
             print(f"{run_label}: {results[run_label]['cpu_seconds']} CPU-s", file=sys.stderr)
 
-    text = table(results, phases)
-    print(text)
-    if args.out is not None:
-        record = {
-            "command": command(argv or sys.argv[1:], args.reference),
-            "seeds": seeds,
-            "episodes": args.episodes,
-            "phases": phases,
-            "student": student_cfg.model_dump(),
-            "area": student_cfg.area,
-            "options": ours,
-            "reference_options": {
-                n: {**reference_defaults(n, args.dim), **theirs.get(n, {})}
-                for n in names
-                if n in REFERENCES
-            },
-            "results": results,
-        }
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
-        note = (
-            f"Share of proposed tasks inside the learnable region (area {student_cfg.area:.2f}),"
-            f" mean over seeds {args.seeds} (min-max), per phase of episodes.\n\n"
-        )
-        args.out.with_suffix(".md").write_text(f"`{record['command']}`\n\n" + note + text + "\n")
+    record = {
+        "commands": [command(argv or sys.argv[1:], args.reference)],
+        "episodes": args.episodes,
+        "phases": phases,
+        "student": student_cfg.model_dump(),
+        "area": student_cfg.area,
+        "options": ours,
+        "reference_options": {
+            n: {**reference_defaults(n, args.dim), **theirs.get(n, {})}
+            for n in names
+            if n in REFERENCES
+        },
+        "results": results,
+    }
+    print(write(args.out, record) if args.out else table(results, phases))
     return 0
 
 

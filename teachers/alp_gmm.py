@@ -17,36 +17,22 @@ value in the window, so it spans [0, 1] like the parameters whatever the return 
 from __future__ import annotations
 
 import logging
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from acl_llm.envs import EnvParams
 
 from . import gmm
-from .base import Feedback, Teacher, TeacherConfig, TeacherError
+from .base import Feedback, Teacher, TeacherError
 
 log = logging.getLogger(__name__)
 
 
-class AlpGmmConfig(TeacherConfig):
-    bootstrap: int = Field(250, ge=1, description="uniform episodes before the first fit")
-    fit_every: int = Field(250, ge=1, description="episodes between two fits")
+class AlpGmmConfig(gmm.MixtureConfig):
     window: int = Field(250, ge=2, description="latest (params, ALP) points a fit uses")
-    random_share: float = Field(0.2, ge=0, le=1, description="share of uniform draws")
-    k_min: int = Field(2, ge=1, description="fewest mixture components tried")
-    k_max: int = Field(10, ge=1, description="most mixture components tried")
-    criterion: Literal["aic", "bic"] = Field("aic", description="picks the component count")
     diagonal: bool = Field(False, description="diagonal instead of full covariances")
-    em_iterations: int = Field(100, ge=1, description="EM iterations per fit at most")
-    init: gmm.Init = Field("kmeans", description="EM's start: k-means clusters or random points")
-
-    @model_validator(mode="after")
-    def _k_range(self) -> AlpGmmConfig:
-        if self.k_min > self.k_max:
-            raise ValueError(f"k_min ({self.k_min}) must not exceed k_max ({self.k_max})")
-        return self
 
 
 class AlpGmmTeacher(Teacher[AlpGmmConfig]):

@@ -21,34 +21,21 @@ the same but makes the k-means start weigh return like the other columns).
 from __future__ import annotations
 
 import logging
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from acl_llm.envs import EnvParams
 
 from . import gmm
-from .base import Feedback, Teacher, TeacherConfig, TeacherError
+from .base import Feedback, Teacher, TeacherError
 
 log = logging.getLogger(__name__)
 
 
-class CovarGmmConfig(TeacherConfig):
-    bootstrap: int = Field(250, ge=1, description="uniform episodes before the first fit")
-    fit_every: int = Field(250, ge=2, description="episodes per batch, between two fits")
-    random_share: float = Field(0.2, ge=0, le=1, description="share of uniform draws")
-    k_min: int = Field(2, ge=1, description="fewest mixture components tried")
-    k_max: int = Field(10, ge=1, description="most mixture components tried")
-    criterion: Literal["aic", "bic"] = Field("aic", description="picks the component count")
+class CovarGmmConfig(gmm.MixtureConfig):
     absolute_lp: bool = Field(False, description="|cov(time, return)| instead of its positive part")
-    em_iterations: int = Field(100, ge=1, description="EM iterations per fit at most")
-
-    @model_validator(mode="after")
-    def _k_range(self) -> CovarGmmConfig:
-        if self.k_min > self.k_max:
-            raise ValueError(f"k_min ({self.k_min}) must not exceed k_max ({self.k_max})")
-        return self
 
 
 class CovarGmmTeacher(Teacher[CovarGmmConfig]):
@@ -98,6 +85,7 @@ class CovarGmmTeacher(Teacher[CovarGmmConfig]):
             self.rng,
             criterion=cfg.criterion,
             max_iter=cfg.em_iterations,
+            init=cfg.init,
         )
         self._fits += 1
 

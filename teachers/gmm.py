@@ -13,10 +13,33 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 from scipy.cluster.vq import kmeans2
+
+from .base import TeacherConfig
 
 #: How EM starts: from k-means clusters, or from random data points.
 Init = Literal["kmeans", "random"]
+
+
+class MixtureConfig(TeacherConfig):
+    """The settings of a teacher that refits a mixture every ``fit_every`` episodes and
+    draws uniform tasks before the first fit and for a ``random_share`` after it."""
+
+    bootstrap: int = Field(250, ge=1, description="uniform episodes before the first fit")
+    fit_every: int = Field(250, ge=1, description="episodes between two fits")
+    random_share: float = Field(0.2, ge=0, le=1, description="share of uniform draws")
+    k_min: int = Field(2, ge=1, description="fewest mixture components tried")
+    k_max: int = Field(10, ge=1, description="most mixture components tried")
+    criterion: Literal["aic", "bic"] = Field("aic", description="picks the component count")
+    em_iterations: int = Field(100, ge=1, description="EM iterations per fit at most")
+    init: Init = Field("kmeans", description="EM's start: k-means clusters or random points")
+
+    @model_validator(mode="after")
+    def _k_range(self) -> MixtureConfig:
+        if self.k_min > self.k_max:
+            raise ValueError(f"k_min ({self.k_min}) must not exceed k_max ({self.k_max})")
+        return self
 
 
 @dataclass

@@ -6,7 +6,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Generic, Self, TypeVar, cast
+from typing import Any, ClassVar, Generic, Protocol, Self, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
@@ -15,9 +15,30 @@ from pydantic import BaseModel
 from . import serial
 from .evaluate import Policy, run_episodes
 
-#: Called at the end of every training episode with (episode return, episode length).
-#: Returning an environment switches training to it from the next episode on.
-EpisodeHook = Callable[[float, int], "gym.Env | None"]
+
+class EpisodeHook(Protocol):
+    """Called at the end of every training episode with its return and length, and with
+    its score when the training asked for one (``score_episodes``; see `Learner.train`).
+    Returning an environment switches training to it from the next episode on."""
+
+    def __call__(
+        self, episode_return: float, length: int, score: float | None = None, /
+    ) -> gym.Env | None: ...
+
+
+def episode_scorer(env: gym.Env) -> Callable[[float], None] | None:
+    """The ``report_score`` of a curriculum env (found through gymnasium's wrappers) whose
+    teacher needs a learner-side score (``needs_score``), else None.
+
+    A learner trained directly on a ``CurriculumEnv`` hands it each episode's score this
+    way, after the step that ended the episode; it never imports the curriculum.
+    """
+    try:
+        if env.get_wrapper_attr("needs_score"):
+            return cast(Callable[[float], None], env.get_wrapper_attr("report_score"))
+    except AttributeError:
+        pass
+    return None
 
 
 @dataclass
@@ -129,11 +150,18 @@ class TrainJob:
     steps: int
     eval_envs: Sequence[gym.Env] = ()
     on_episode_end: EpisodeHook | None = None
+    #: Pass each episode's score to ``on_episode_end`` (see `Learner.train`).
+    score_episodes: bool = False
 
     def run(self) -> TrainLog:
         """``learner.train(env, steps, ...)``: this job alone."""
+        extra = {"score_episodes": True} if self.score_episodes else {}
         return self.learner.train(
-            self.env, self.steps, eval_envs=self.eval_envs, on_episode_end=self.on_episode_end
+            self.env,
+            self.steps,
+            eval_envs=self.eval_envs,
+            on_episode_end=self.on_episode_end,
+            **extra,
         )
 
 
@@ -152,6 +180,9 @@ class Learner(ABC, Generic[ConfigT]):
 
     #: The config class `make_config` builds and `for_env` takes.
     Config: ClassVar[type[BaseModel]]
+    #: The learner scores its episodes (`train`'s ``score_episodes``): a teacher that
+    #: needs a learner-side score (PLR) can be used with it.
+    scores_episodes: ClassVar[bool] = False
     config: ConfigT
 
     @classmethod
@@ -215,6 +246,7 @@ class Learner(ABC, Generic[ConfigT]):
         *,
         eval_envs: Sequence[gym.Env] = (),
         on_episode_end: EpisodeHook | None = None,
+        score_episodes: bool = False,
     ) -> TrainLog:
         """Take exactly ``steps`` environment steps on ``env``, learning as configured.
 
@@ -226,6 +258,13 @@ class Learner(ABC, Generic[ConfigT]):
         (`metrics_row`) is logged. The DQN learners evaluate after that step's update,
         the SB3 ones from their callback, before SB3's update of that step. At each
         training episode end ``on_episode_end`` is called; it may switch the env.
+
+        With ``score_episodes`` (only for a class with `scores_episodes`; others raise
+        ValueError), ``on_episode_end`` also gets the episode's score: for the DQN
+        learners the mean absolute TD error of its transitions, each taken with the
+        networks of its step (before that step's update). A learner with
+        `scores_episodes` also scores, without being asked, when ``env`` is a curriculum
+        env whose teacher needs the score, and hands it over through `episode_scorer`.
         """
 
     @abstractmethod

@@ -21,7 +21,14 @@ import torch
 from torch import nn
 
 from . import serial
-from .base import EpisodeHook, Learner, TrainLog, box_discrete_sizes, evaluation_row
+from .base import (
+    EpisodeHook,
+    Learner,
+    TrainLog,
+    box_discrete_sizes,
+    episode_scorer,
+    evaluation_row,
+)
 from .dqn_config import DQNConfig
 from .replay import ReplayMemory
 
@@ -55,6 +62,7 @@ class DoubleDQN(Learner[DQNConfig]):
     """Double DQN for Box observations and Discrete actions."""
 
     Config = DQNConfig
+    scores_episodes = True
 
     def __init__(self, obs_dim: int, n_actions: int, config: DQNConfig | None = None) -> None:
         self.config = config = config or DQNConfig()
@@ -74,6 +82,7 @@ class DoubleDQN(Learner[DQNConfig]):
         self._obs: np.ndarray | None = None
         self._ep_return = 0.0
         self._ep_length = 0
+        self._td_sum = 0.0  # |TD error| summed over the running episode, when scoring
         self._stats: list[tuple[float, float, float, float]] = []
         self._saved_episode: dict[str, Any] | None = None
 
@@ -101,9 +110,12 @@ class DoubleDQN(Learner[DQNConfig]):
         *,
         eval_envs: Sequence[gym.Env] = (),
         on_episode_end: EpisodeHook | None = None,
+        score_episodes: bool = False,
     ) -> TrainLog:
         cfg = self.config
         log = TrainLog()
+        report = episode_scorer(env)
+        scoring = score_episodes or report is not None
         if self._saved_episode is not None:
             self._continue_episode(env)
         elif env is not self._env:
@@ -118,6 +130,8 @@ class DoubleDQN(Learner[DQNConfig]):
             next_obs, reward, term, trunc, _ = self._env.step(action)
             next_obs = np.asarray(next_obs, dtype=np.float32)
             self.memory.add(obs, action, float(reward), next_obs, bool(term))
+            if scoring:
+                self._td_sum += self._td_error(obs, action, float(reward), next_obs, bool(term))
             self._ep_return += float(reward)
             self._ep_length += 1
             self._obs = next_obs
@@ -130,8 +144,13 @@ class DoubleDQN(Learner[DQNConfig]):
             if term or trunc:
                 log.episodes.append((self._ep_return, self._ep_length))
                 switch = None
-                if on_episode_end is not None:
-                    switch = on_episode_end(self._ep_return, self._ep_length)
+                ret, length = self._ep_return, self._ep_length
+                if on_episode_end is not None and scoring:
+                    switch = on_episode_end(ret, length, self._td_sum / length)
+                elif on_episode_end is not None:
+                    switch = on_episode_end(ret, length)
+                elif report is not None:
+                    report(self._td_sum / length)
                 self._start_episode(switch if switch is not None else self._env)
             if self._step % cfg.eval_every == 0 and eval_envs:
                 log.rows.append(self._evaluate(eval_envs))
@@ -142,7 +161,7 @@ class DoubleDQN(Learner[DQNConfig]):
         self._env = env
         obs, _ = env.reset()
         self._obs = np.asarray(obs, dtype=np.float32)
-        self._ep_return, self._ep_length = 0.0, 0
+        self._ep_return, self._ep_length, self._td_sum = 0.0, 0, 0.0
 
     def _continue_episode(self, env: gym.Env) -> None:
         """After `load`: carry on the saved episode on ``env``, rebuilt in the same state."""
@@ -151,6 +170,7 @@ class DoubleDQN(Learner[DQNConfig]):
         self._env = env
         self._obs = np.asarray(saved["obs"], dtype=np.float32)
         self._ep_return, self._ep_length = float(saved["return"]), int(saved["length"])
+        self._td_sum = float(saved.get("td_sum", 0.0))
         self._stats = [tuple(s) for s in saved["stats"]]
 
     def end_episode(self) -> None:
@@ -158,6 +178,17 @@ class DoubleDQN(Learner[DQNConfig]):
             self._stats = [tuple(s) for s in self._saved_episode["stats"]]
             self._saved_episode = None
         self._env, self._obs = None, None
+
+    def _td_error(
+        self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, term: bool
+    ) -> float:
+        """|Double-DQN target - Q(obs, action)| of one transition, with the networks now."""
+        with torch.no_grad():
+            both = self.q(torch.from_numpy(np.stack([obs, next_obs])))
+            best = int(both[1].argmax())
+            next_q = float(self.target(torch.from_numpy(next_obs[None]))[0, best])
+        y = reward + self.config.gamma * (0.0 if term else next_q)
+        return abs(y - float(both[0, action]))
 
     def _update(self) -> tuple[float, float, float, float]:
         cfg = self.config
@@ -204,6 +235,8 @@ class DoubleDQN(Learner[DQNConfig]):
                 "length": self._ep_length,
                 "stats": list(self._stats),
             }
+            if self._td_sum:
+                state["episode"]["td_sum"] = self._td_sum
         if include_memory:
             state["memory"] = self.memory.state_dict()
         return state

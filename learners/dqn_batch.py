@@ -16,7 +16,7 @@ array call; any other env steps in a Python loop.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
@@ -27,7 +27,7 @@ import torch
 from acl_llm.envs.vector import VectorEnv, slot_of
 
 from . import flat_mlp
-from .base import TrainJob, TrainLog, evaluation_row
+from .base import TrainJob, TrainLog, episode_scorer, evaluation_row
 from .batch_replay import BatchReplay
 from .dqn import DQNConfig, QNetwork
 
@@ -79,6 +79,12 @@ class DQNBatch:
         self.obs = self.obs_aug[:, :obs_dim]
         self.ep_return = np.zeros(self.k)
         self.ep_length = np.zeros(self.k, dtype=np.int64)
+        # Episode scores: which runs score their episodes in the current train call, the
+        # |TD error| summed over each running episode, and where a score goes when the
+        # job has no episode hook (a curriculum env's report_score).
+        self.scoring = np.zeros(self.k, dtype=bool)
+        self.td_sum = np.zeros(self.k)
+        self._reporters: dict[int, Callable[[float], None]] = {}
         self._all = np.arange(self.k)
         # After loading a full checkpoint: the running episode to carry on, per row.
         self.saved_episodes: dict[int, dict[str, Any]] = {}
@@ -127,7 +133,13 @@ class DQNBatch:
         and episode hook), all runs together, one step at a time; each job's log."""
         if len(set(rows)) != len(jobs):
             raise ValueError("one train job per run at a time")
+        self.scoring[:] = False
+        self._reporters = {}
         for j, k in zip(jobs, rows, strict=True):
+            report = episode_scorer(j.env)
+            if report is not None:
+                self._reporters[k] = report
+            self.scoring[k] = j.score_episodes or report is not None
             if k in self.saved_episodes:
                 self._continue_episode(k, j.env)
             elif j.env is not self.envs[k]:
@@ -173,7 +185,7 @@ class DQNBatch:
         self._bind(row, env)
         obs, _ = env.reset()
         self.obs[row] = obs
-        self.ep_return[row], self.ep_length[row] = 0.0, 0
+        self.ep_return[row], self.ep_length[row], self.td_sum[row] = 0.0, 0, 0.0
 
     def _continue_episode(self, row: int, env: gym.Env) -> None:
         """After a full load: the saved episode goes on on ``env``, rebuilt in its state."""
@@ -181,6 +193,7 @@ class DQNBatch:
         self._bind(row, env)
         self.obs[row] = saved["obs"]
         self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
+        self.td_sum[row] = saved.get("td_sum", 0.0)
         self._set_stats(row, saved["stats"])
 
     def end_episode(self, row: int) -> None:
@@ -208,12 +221,15 @@ class DQNBatch:
             float(self.q_max[row]),
             float(self.q_min[row]),
         )
-        return {
+        state: dict[str, Any] = {
             "obs": self.obs[row].copy(),
             "return": float(self.ep_return[row]),
             "length": int(self.ep_length[row]),
             "stats": stats,
         }
+        if self.td_sum[row]:
+            state["td_sum"] = float(self.td_sum[row])
+        return state
 
     def _step(
         self,
@@ -235,6 +251,9 @@ class DQNBatch:
                 actions[i] = rng.integers(self.n_actions)
         next_obs, reward, term, done = self._env_step(rows, actions)
         self.memory.add(rows, x, actions, reward, next_obs, term)
+        scoring = self.scoring[rows]
+        if scoring.any():
+            self._add_td(sel, q[:, 0], actions, reward, next_obs, term, rows, scoring)
         self.ep_return[sel] += reward
         self.ep_length[sel] += 1
         self.obs[sel] = next_obs
@@ -254,7 +273,13 @@ class DQNBatch:
                 hook, k = jobs[i].on_episode_end, int(rows[i])
                 ret, length = float(self.ep_return[k]), int(self.ep_length[k])
                 logs[i].episodes.append((ret, length))
-                switch = hook(ret, length) if hook is not None else None
+                switch = None
+                if hook is not None and self.scoring[k]:
+                    switch = hook(ret, length, float(self.td_sum[k]) / length)
+                elif hook is not None:
+                    switch = hook(ret, length)
+                elif k in self._reporters:
+                    self._reporters[k](float(self.td_sum[k]) / length)
                 env = switch if switch is not None else self.envs[k]
                 assert env is not None, "a run's env is set before it trains"
                 self._start_episode(k, env)
@@ -288,6 +313,28 @@ class DQNBatch:
             ob, rew, te, tru, _ = env.step(int(actions[i]))
             next_obs[i], reward[i], term[i], done[i] = ob, float(rew), te, te or tru
         return next_obs, reward, term, done
+
+    def _add_td(
+        self,
+        sel: np.ndarray | slice,
+        q: np.ndarray,
+        actions: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        term: np.ndarray,
+        rows: np.ndarray,
+        scoring: np.ndarray,
+    ) -> None:
+        """Add each scoring run's |Double-DQN target - Q(obs, action)| of this step, with
+        the networks before its update: ``q`` ``(n, A)`` holds Q(obs) of the runs ``rows``."""
+        nxt = self.mlp.augment(next_obs)[:, None, :]
+        q_next, _ = self.mlp.forward(self._net(sel)[1], nxt)
+        q_tgt, _ = self.mlp.forward(self._net(sel, target=True)[1], nxt)
+        n = np.arange(len(rows))
+        best = q_next[:, 0].argmax(axis=1)
+        y = reward + self.config.gamma * (~term) * q_tgt[n, 0, best]
+        td = np.abs(y - q[n, actions])
+        self.td_sum[rows[scoring]] += td[scoring]
 
     def _update(self, rows: np.ndarray, sel: np.ndarray | slice) -> None:
         """One gradient step of the runs ``rows`` on a batch from each one's memory."""

@@ -29,6 +29,7 @@ class FastDQN(Learner[DQNConfig]):
     One run of a `DQNBatch`: runs trained together share its array operations."""
 
     Config = DQNConfig
+    scores_episodes = True
 
     def __init__(self, batch: DQNBatch, row: int) -> None:
         self.batch, self.row = batch, row
@@ -84,8 +85,9 @@ class FastDQN(Learner[DQNConfig]):
         *,
         eval_envs: Sequence[gym.Env] = (),
         on_episode_end: EpisodeHook | None = None,
+        score_episodes: bool = False,
     ) -> TrainLog:
-        job = TrainJob(self, env, steps, eval_envs, on_episode_end)
+        job = TrainJob(self, env, steps, eval_envs, on_episode_end, score_episodes)
         return self.batch.train([job], [self.row])[0]
 
     def network(self) -> QNetwork:

@@ -177,8 +177,12 @@ class SB3Learner(Learner[SB3ConfigT]):
         *,
         eval_envs: Sequence[gym.Env] = (),
         on_episode_end: EpisodeHook | None = None,
+        score_episodes: bool = False,
     ) -> TrainLog:
         from .sb3_callback import RunnerCallback
+
+        if score_episodes:
+            raise ValueError(f"{type(self).__name__} does not score its episodes")
 
         log, slot = TrainLog(), self._slot
         if self._saved_episode is not None:  # after a full load: the saved episode goes on

@@ -60,6 +60,10 @@ class Feedback:
         rows_source: ``"evaluation"`` when the rows are greedy evaluations (the runner,
             or a loop calling ``CurriculumEnv.report``); ``"training episodes"`` when
             they were built from training episodes because the loop reported none.
+        episode_score: for ``"episode"`` teachers, the learner's score of the episode
+            that ended, when the learner reports one (DQN: the mean absolute TD error of
+            its transitions); None otherwise. Teachers that need it say so with
+            `Teacher.needs_score`.
     """
 
     step: int
@@ -71,6 +75,7 @@ class Feedback:
     episode_return: float | None = None
     episode_length: int | None = None
     rows_source: str = "evaluation"
+    episode_score: float | None = None
 
     def current_rows(self) -> list[dict[str, float]]:
         """Metrics rows of the current environment only."""
@@ -150,6 +155,11 @@ class Teacher(ABC, Generic[ConfigT]):
     def horizon(self, default: int) -> int:
         """Steps to train before the next ``"chunk"`` decision (``default``: P_feedback)."""
         return default
+
+    def needs_score(self) -> bool:
+        """True when the teacher reads ``Feedback.episode_score`` (a learner-side score,
+        e.g. PLR's): the runner then refuses, before any work, a learner reporting none."""
+        return False
 
     def done(self) -> bool:
         """True when the teacher has nothing more to give (the run then ends)."""

@@ -150,9 +150,22 @@ class CurriculumCore:
         seed = self.switch(proposal)
         return Decision("switch", self.current.params, seed)
 
-    def episode_end(self, step: int, episode_return: float, episode_length: int) -> Decision:
-        """Ask an episode teacher at the end of an episode; a switch plays from the next one."""
-        fb = self.feedback(step, episode_return=episode_return, episode_length=episode_length)
+    def episode_end(
+        self,
+        step: int,
+        episode_return: float,
+        episode_length: int,
+        episode_score: float | None = None,
+    ) -> Decision:
+        """Ask an episode teacher at the end of an episode (with the learner's score of it,
+        when there is one); a switch plays from the next one."""
+        episode: dict[str, float | int] = {
+            "episode_return": episode_return,
+            "episode_length": episode_length,
+        }
+        if episode_score is not None:
+            episode["episode_score"] = episode_score
+        fb = self.feedback(step, **episode)
         proposal = self.teacher.next(fb)
         self.decisions += 1
         if proposal == self.current.params:

@@ -9,13 +9,16 @@ the same `CurriculumCore` as the runner's loop:
   (``switch="episode_end"``, the default) or at once (``switch="now"``): that step then
   returns ``truncated=True``, as the runner cuts the running episode;
 * an ``"episode"`` teacher (ALP-GMM, domain randomization) at every episode end, with
-  its return and length; its proposal plays from the next `reset`.
+  its return and length; its proposal plays from the next `reset`. One that needs the
+  learner's score (`Teacher.needs_score`: PLR) is asked once `report_score` brings it
+  (the DQN learners call it), or else at the next `reset`, without it.
 
 The info of `reset` and of the step that ends an episode carry ``params`` (of the
 environment just played, or about to be), ``env_index`` and ``decision``: ``"switch"``
 when the next episode (for `reset`: this one) plays a new environment, ``"keep"``
 otherwise, ``"stop"`` once the curriculum is over (`done`: ``total_steps`` reached,
-``n_envs`` exhausted, or the teacher done); the env then goes on with its last one.
+``n_envs`` exhausted, or the teacher done); the env then goes on with its last one, or
+``"pending"`` when the teacher waits for the score (`reset` then says which it was).
 
 `report` takes a metrics row from the training loop (the keys of ``metrics.jsonl``:
 eval_return_mean, loss, q_mean, ...); chunk teachers read the rows as ``Feedback.rows``.
@@ -168,6 +171,7 @@ class CurriculumEnv(gym.Env):
         self._ep_return, self._ep_length = 0.0, 0
         self._first = True
         self._needs_reset = True
+        self._pending: tuple[int, float, int] | None = None  # step, return, length
 
     # -- the curriculum ----------------------------------------------------------------
     @property
@@ -215,6 +219,24 @@ class CurriculumEnv(gym.Env):
         """The metrics rows the teacher reads (reported, or built from training episodes)."""
         return list(self._schedule.core.rows)
 
+    @property
+    def needs_score(self) -> bool:
+        """The teacher reads the learner's score of each episode (see `report_score`)."""
+        return self.teacher.needs_score()
+
+    def report_score(self, score: float) -> None:
+        """The learner's score of the episode just ended (DQN: its mean absolute TD error):
+        a teacher waiting for it decides now; otherwise it is ignored."""
+        self._decide_pending(float(score))
+
+    def _decide_pending(self, score: float | None) -> None:
+        if self._pending is None:
+            return
+        (step, ret, length), self._pending = self._pending, None
+        decision = self._schedule.core.episode_end(step, ret, length, score)
+        if decision.seed is not None:
+            self._schedule.seeds.append(decision.seed)
+
     def report(self, row: dict[str, Any]) -> None:
         """A metrics row from the training loop; the first one replaces the rows built
         from training episodes. ``step`` defaults to the steps taken, ``env_index`` to
@@ -237,6 +259,7 @@ class CurriculumEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
+        self._decide_pending(None)  # no score came: the teacher says whether it needs one
         switched = self._first or self._schedule.core.index != self._playing
         if self._schedule.core.index != self._playing:
             self._take_current()
@@ -263,9 +286,9 @@ class CurriculumEnv(gym.Env):
         if decides == "chunk" and not s.done and s.steps >= s.chunk_end:
             s.chunk_decision()
         if ended and decides == "episode" and not s.done:
-            decision = core.episode_end(s.steps, self._ep_return, self._ep_length)
-            if decision.seed is not None:
-                s.seeds.append(decision.seed)
+            self._pending = (s.steps, self._ep_return, self._ep_length)
+            if not core.teacher.needs_score():
+                self._decide_pending(None)
         if decides == "episode" and s.total_steps is not None and s.steps >= s.total_steps:
             s.done = True
         switched = core.index != self._playing
@@ -274,6 +297,7 @@ class CurriculumEnv(gym.Env):
         if ended:
             self._needs_reset = True
             kind = "switch" if switched else ("stop" if s.done else "keep")
+            kind = "pending" if self._pending is not None else kind
             info = {**info, **self._info(kind)}
         return obs, float(reward), bool(terminated), bool(truncated), info
 
@@ -323,6 +347,7 @@ class CurriculumEnv(gym.Env):
             "playing": self._playing,
             "env_seed": self._env_seed,
             "generator": self._env.unwrapped.np_random.bit_generator.state,
+            **({"pending": list(self._pending)} if self._pending is not None else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -337,6 +362,8 @@ class CurriculumEnv(gym.Env):
         self._env = s.core.family.make(s.core.entries[self._playing].params, self._env_seed)
         self._env.unwrapped.np_random.bit_generator.state = state["generator"]
         self._needs_reset, self._first = True, False
+        p = state.get("pending")  # an ended episode whose score the teacher waits for
+        self._pending = (int(p[0]), float(p[1]), int(p[2])) if p else None
 
 
 def _new_schedule(

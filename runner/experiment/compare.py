@@ -23,14 +23,18 @@ from acl_llm.runner.artifacts import (
 from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
 from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set
 from acl_llm.runner.experiment.models import ModelSpec, check_resume, train_models
+from acl_llm.runner.experiment.registry import LEARNERS
 from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
 
 log = logging.getLogger(__name__)
 
 
-def check_teacher(family: EnvFamily, name: str, options: dict[str, Any]) -> None:
-    """Fail now on options teacher ``name`` would refuse later (the local model: its extra).
+def check_teacher(
+    family: EnvFamily, name: str, options: dict[str, Any], learner: str | None = None
+) -> None:
+    """Fail now on options teacher ``name`` would refuse later (the local model: its extra),
+    and, with ``learner``, on a learner that lacks the episode score the teacher needs.
 
     A teacher asking for the runner's local LLM cannot be built before its server runs,
     so only its options are validated and the ``[local]`` extra is looked for.
@@ -39,7 +43,20 @@ def check_teacher(family: EnvFamily, name: str, options: dict[str, Any]) -> None
         if not local_llm.local_model_installed():
             raise local_llm.LocalModelError(local_llm.EXTRA_HINT)
         return
-    build_teacher(family, name, options, 0)
+    teacher = build_teacher(family, name, options, 0)
+    if learner is not None:
+        check_score(teacher, name, learner)
+
+
+def check_score(teacher: Teacher, name: str, learner: str) -> None:
+    """`UsageError` when ``teacher`` needs the learner's episode score and ``learner``
+    reports none (`Learner.scores_episodes`)."""
+    if teacher.needs_score() and not LEARNERS.get(learner).scores_episodes:
+        scoring = sorted(n for n in LEARNERS.names() if LEARNERS.get(n).scores_episodes)
+        raise UsageError(
+            f"teacher {name} ranks environments by the learner's score of each episode, "
+            f"which learner {learner} does not report; use one that does: {', '.join(scoring)}"
+        )
 
 
 def random_order_options(config: RunConfig, curriculum: list[dict[str, Any]]) -> dict[str, Any]:
@@ -205,6 +222,7 @@ def compare_many(
                 else config.baseline_options
             )
             teacher1 = build_teacher(family, config.teacher, options1, config.seeds()["teacher"])
+            check_score(teacher1, config.teacher, config.learner)
             if config.baseline != "random":
                 get_teacher(config.baseline)  # unknown names fail before anything is written
             elif config.baseline_budget == "fixed" and teacher1.decides == "episode":

@@ -231,7 +231,9 @@ class CurriculumRun:
             if every:
                 piece = min(piece, every - self.steps_done % every)
             assert self._env is not None
-            result = yield TrainJob(self.learner, self._env, piece, self._eval_envs, hook)
+            result = yield TrainJob(
+                self.learner, self._env, piece, self._eval_envs, hook, self.teacher.needs_score()
+            )
             self._env_started = True
             self._core.credit(self.learner.step)
             new_rows = self._core.add_rows(result.rows)
@@ -284,9 +286,12 @@ class CurriculumRun:
         for spec, env_ in zip(s["eval_envs"], self._eval_envs, strict=True):
             set_generator_state(env_, spec["state"])
 
-    def _on_episode_end(self, ret: float, length: int) -> gym.Env | None:
-        """Episode teachers decide here; a new environment starts from the next episode."""
-        decision = self._core.episode_end(self.learner.step, ret, length)
+    def _on_episode_end(
+        self, ret: float, length: int, score: float | None = None, /
+    ) -> gym.Env | None:
+        """Episode teachers decide here (with the learner's ``score`` of the episode, when
+        the teacher needs one); a new environment starts from the next episode."""
+        decision = self._core.episode_end(self.learner.step, ret, length, score)
         if decision.kind == "keep":
             return None
         assert decision.seed is not None

@@ -218,9 +218,9 @@ def _check_teachers(cells: list[Cell], baseline: str) -> None:
     """Each teacher's (and the baseline's) options, once per teacher."""
     family = get_family(cells[0].config.env)
     for cell in {c.teacher: c for c in cells}.values():
-        check_teacher(family, cell.teacher, cell.config.teacher_options)
+        check_teacher(family, cell.teacher, cell.config.teacher_options, cell.config.learner)
         if baseline != "random":
-            check_teacher(family, baseline, cell.config.baseline_options)
+            check_teacher(family, baseline, cell.config.baseline_options, cell.config.learner)
 
 
 def is_done(cell: Cell, *, force: bool = False) -> bool:

@@ -55,14 +55,18 @@ class SpdlConfig(ScaledReturns):
     std_min: float = Field(0.01, ge=0, description="least standard deviation (unit cube)")
 
 
-def gaussian_kl(m0: np.ndarray, c0: np.ndarray, m1: np.ndarray, c1: np.ndarray) -> float:
-    """KL(N(m0, c0) || N(m1, c1))."""
-    d = len(m0)
-    inv1 = np.linalg.inv(c1)
-    diff = m1 - m0
-    _, logdet0 = np.linalg.slogdet(c0)
-    _, logdet1 = np.linalg.slogdet(c1)
-    return 0.5 * float(np.trace(inv1 @ c0) + diff @ inv1 @ diff - d + logdet1 - logdet0)
+class _KlTo:
+    """KL(N(m, L L^T) || N(mean, cov)) for a fixed second Gaussian, from m and L."""
+
+    def __init__(self, mean: np.ndarray, cov: np.ndarray) -> None:
+        self.mean, self.inv = mean, np.linalg.inv(cov)
+        self.log_det = float(np.linalg.slogdet(cov)[1])
+
+    def __call__(self, m: np.ndarray, chol: np.ndarray) -> float:
+        diff = self.mean - m
+        log_det0 = 2.0 * float(np.log(np.abs(np.diag(chol))).sum())
+        trace = float((self.inv * (chol @ chol.T)).sum())
+        return 0.5 * (trace + float(diff @ self.inv @ diff) - len(m) + self.log_det - log_det0)
 
 
 def log_pdf(x: np.ndarray, mean: np.ndarray, chol: np.ndarray) -> np.ndarray:
@@ -105,6 +109,8 @@ class SpdlTeacher(Teacher[SpdlConfig]):
         level = np.full(dim, cfg.initial_difficulty)
         self._mean = np.clip(space.to_unit(space.from_difficulty(level)), 0.0, 1.0)
         self._chol = np.eye(dim) * cfg.initial_std
+        self._lower, self._diag = np.tril_indices(dim, -1), np.diag_indices(dim)
+        self._to_target = _KlTo(self.target_mean, self.target_cov)
         self._scale = ReturnScale(cfg.return_range)
         self._contexts = np.empty((0, dim))  # drawn since the last update (unclipped)
         self._returns = np.empty(0)
@@ -122,7 +128,7 @@ class SpdlTeacher(Teacher[SpdlConfig]):
 
     def target_kl(self) -> float:
         """KL(current distribution || target)."""
-        return gaussian_kl(self._mean, self.cov, self.target_mean, self.target_cov)
+        return self._to_target(self._mean, self._chol)
 
     def initial(self) -> EnvParams:
         return self._draw()
@@ -148,19 +154,18 @@ class SpdlTeacher(Teacher[SpdlConfig]):
     def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = len(self._mean)
         chol = np.zeros((d, d))
-        chol[np.tril_indices(d, -1)] = x[2 * d :]
-        chol[np.diag_indices(d)] = np.exp(x[d : 2 * d])
+        chol[self._lower] = x[2 * d :]
+        chol[self._diag] = np.exp(x[d : 2 * d])
         return x[:d], chol
 
     def _pack(self, mean: np.ndarray, chol: np.ndarray) -> np.ndarray:
-        d = len(mean)
-        return np.concatenate([mean, np.log(np.diag(chol)), chol[np.tril_indices(d, -1)]])
+        return np.concatenate([mean, np.log(np.diag(chol)), chol[self._lower]])
 
     def _update(self) -> None:
         cfg = self.config
         c, r = self._contexts, self._scale(self._returns)
         old_mean, old_chol = self._mean, self._chol
-        old_cov, old_log_q = self.cov, log_pdf(c, old_mean, old_chol)
+        old_log_q, to_old = log_pdf(c, old_mean, old_chol), _KlTo(old_mean, self.cov)
 
         def perf(x: np.ndarray) -> float:
             m, ch = self._unpack(x)
@@ -168,12 +173,10 @@ class SpdlTeacher(Teacher[SpdlConfig]):
             return float(np.mean(w * r))
 
         def step_kl(x: np.ndarray) -> float:
-            m, ch = self._unpack(x)
-            return gaussian_kl(m, ch @ ch.T, old_mean, old_cov)
+            return to_old(*self._unpack(x))
 
         def target_kl(x: np.ndarray) -> float:
-            m, ch = self._unpack(x)
-            return gaussian_kl(m, ch @ ch.T, self.target_mean, self.target_cov)
+            return self._to_target(*self._unpack(x))
 
         trust = {"type": "ineq", "fun": lambda x: cfg.max_kl - step_kl(x)}
         if float(r.mean()) >= cfg.delta:

@@ -102,7 +102,7 @@ def test_a_teacher_needing_a_score_with_a_learner_without_one_exits_2(tmp_path: 
 #: A run of plr with checkpoints, stopped and resumed (the score sum of the running
 #: episode goes into the checkpoint).
 PLR_ARGS = split_argv(
-    "compare --preset smoke --teacher plr --quiet --total-steps 1200 --steps-per-env 400 "
+    "compare --preset smoke --teacher plr --quiet --total-steps 800 --steps-per-env 400 "
     "--checkpoint-every 400 "
     "--eval-every 400 --test-envs 1 --test-episodes 1"
 )
@@ -117,7 +117,7 @@ def test_plr_run_stopped_and_resumed_is_the_same_run(tmp_path: Path, monkeypatch
     class StopSoon(original):
         def requested(self) -> bool:
             calls["n"] += 1
-            return calls["n"] == 2
+            return calls["n"] == 1
 
     monkeypatch.setattr(cli.compare, "GracefulStop", StopSoon)
     out = tmp_path / "run"

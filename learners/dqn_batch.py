@@ -242,7 +242,7 @@ class DQNBatch:
         for ``jobs`` (and into ``logs``), one per row."""
         cfg = self.config
         x = self.obs_aug[sel]
-        q, _ = self.mlp.forward(self._net(sel)[1], x[:, None, :])
+        q, _ = self.mlp.forward(self._net(sel)[1], x[:, None, :], key="act")
         actions = q[:, 0].argmax(axis=1)
         epsilon = self.epsilon[sel]
         for i, k in enumerate(rows.tolist()):
@@ -360,9 +360,9 @@ class DQNBatch:
         B observations (with their bias column) and then the B next observations."""
         cfg, b = self.config, self.config.batch_size
         params, views = self._net(sel)
-        q_both, inputs = self.mlp.forward(views, pair)
+        q_both, inputs = self.mlp.forward(views, pair, key="online")
         best = q_both[:, b:].argmax(axis=2)
-        q_target, _ = self.mlp.forward(self._net(sel, target=True)[1], pair[:, b:])
+        q_target, _ = self.mlp.forward(self._net(sel, target=True)[1], pair[:, b:], key="target")
         base, base_both = self._flat_index(len(rows))
         next_q = np.take(q_target, base + best)
         y = r + F32(cfg.gamma) * (F32(1.0) - d) * next_q
@@ -377,7 +377,7 @@ class DQNBatch:
             g = np.clip(diff, F32(-1.0), F32(1.0)) * F32(1.0 / b)
         grad_q = np.zeros((len(rows), b, self.n_actions), dtype=F32)
         np.put(grad_q, base + a, g)
-        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q)
+        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q, key="online")
         if cfg.max_grad_norm is not None:
             flat_mlp.clip_grad_norm(grad, cfg.max_grad_norm)
         self.adam.step(sel, params, grad)

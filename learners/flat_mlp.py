@@ -45,6 +45,20 @@ class StackedMLP:
             self.layers.append((offset, i, o))
             offset += (i + 1) * o
         self.n_params = offset
+        self._buffers: dict[tuple[str, str], np.ndarray] = {}
+
+    def _buffer(
+        self, key: str | None, tag: str, shape: tuple[int, ...], dtype: type = F32
+    ) -> np.ndarray:
+        """A work array of ``shape``: with a ``key``, the one kept under (key, tag), reused
+        by every call with that key (a fresh array of a few MB costs more in page faults
+        than a 16x16 layer does in arithmetic); without one, a new array."""
+        if key is None:
+            return np.empty(shape, dtype=dtype)
+        buf = self._buffers.get((key, tag))
+        if buf is None or buf.shape != shape or buf.dtype != dtype:
+            buf = self._buffers[(key, tag)] = np.empty(shape, dtype=dtype)
+        return buf
 
     def views(self, flat: np.ndarray) -> list[np.ndarray]:
         """``(..., in + 1, out)`` views of each layer (weight rows, then the bias row)."""
@@ -59,26 +73,37 @@ class StackedMLP:
         return out
 
     def forward(
-        self, views: list[np.ndarray], x: np.ndarray
+        self, views: list[np.ndarray], x: np.ndarray, key: str | None = None
     ) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Outputs for the augmented batch ``x`` and each layer's input (for `backward`)."""
-        z = np.matmul(x, views[0])
+        """Outputs for the augmented batch ``x`` and each layer's input (for `backward`).
+
+        With a ``key`` the results live in work arrays of that key (`_buffer`): the next
+        call with the same key overwrites them."""
+        z = self._buffer(key, "z0", (*x.shape[:-1], views[0].shape[-1]))
+        np.matmul(x, views[0], out=z)
         inputs = [x]
-        for w in views[1:]:
+        for n, w in enumerate(views[1:], 1):
             np.maximum(z, F32(0), out=z)
             inputs.append(z)
-            z = np.matmul(z, w[..., :-1, :])
+            z = self._buffer(key, f"z{n}", (*z.shape[:-1], w.shape[-1]))
+            np.matmul(inputs[-1], w[..., :-1, :], out=z)
             z += w[..., -1:, :]
         return z, inputs
 
     def backward(
-        self, views: list[np.ndarray], inputs: list[np.ndarray], grad_out: np.ndarray
+        self,
+        views: list[np.ndarray],
+        inputs: list[np.ndarray],
+        grad_out: np.ndarray,
+        key: str | None = None,
     ) -> np.ndarray:
         """Gradient ``(K, P)`` of a loss with gradient ``grad_out`` ``(K, B, out)`` w.r.t.
-        the outputs; ``inputs`` are the layers' inputs from `forward` (their first B rows)."""
+        the outputs; ``inputs`` are the layers' inputs from `forward` (their first B rows).
+        With a ``key``, the gradient and the work arrays are kept as in `forward`."""
         k, b = grad_out.shape[:2]
-        grad = np.empty((k, self.n_params), dtype=F32)
-        ones = np.ones((k, 1, b), dtype=F32)
+        grad = self._buffer(key, "grad", (k, self.n_params))
+        ones = self._buffer(key, "ones", (k, 1, b))
+        ones.fill(1.0)
         dz = grad_out
         for n in range(len(views) - 1, -1, -1):
             a, (off, i, o) = inputs[n], self.layers[n]
@@ -88,8 +113,10 @@ class StackedMLP:
                 break
             np.matmul(np.swapaxes(a, -1, -2), dz, out=g[:, :-1])
             np.matmul(ones, dz, out=g[:, -1:])
-            dz = np.matmul(dz, np.swapaxes(views[n][..., :-1, :], -1, -2))
-            np.multiply(dz, a > 0, out=dz)  # ReLU: its output is positive where its input was
+            w = np.swapaxes(views[n][..., :-1, :], -1, -2)
+            dz = np.matmul(dz, w, out=self._buffer(key, f"dz{n}", (k, b, w.shape[-1])))
+            positive = np.greater(a, 0, out=self._buffer(key, f"a{n}", a.shape, np.bool_))
+            np.multiply(dz, positive, out=dz)  # ReLU: its output is positive where its input was
         return grad
 
 

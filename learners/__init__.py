@@ -2,7 +2,8 @@
 
 Knows gymnasium and torch and, behind the ``[sb3]`` extra, Stable-Baselines3
 (``learners/sb3*.py``, imported only when used); not teachers, the runner, or the
-project's env families.
+project's env families (only the vector protocol of ``envs/vector.py``, to step a
+vectorized family's copies in one call).
 
 The names below load on first use (`__getattr__`), so that importing a torch-free
 module of the package (`dqn_config`, `sb3_config`) does not import torch.

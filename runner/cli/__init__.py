@@ -19,14 +19,23 @@ from collections.abc import Sequence
 from importlib import metadata
 
 from acl_llm.runner.artifacts import tensorboard
-from acl_llm.runner.cli import bench, compare, grid, listing, probe, studyfiles, train
+from acl_llm.runner.cli import (
+    bench,
+    benchmark,
+    compare,
+    grid,
+    listing,
+    probe,
+    studyfiles,
+    train,
+)
 from acl_llm.runner.cli.errors import run_command
 from acl_llm.runner.cli.llm_flags import DefaultsFormatter
 
 log = logging.getLogger("acl_llm")
 
 #: The command modules, in the order ``runner --help`` lists their commands.
-MODULES = (compare, train, grid, studyfiles, bench, probe, listing)
+MODULES = (compare, train, grid, benchmark, studyfiles, bench, probe, listing)
 
 
 def version() -> str:

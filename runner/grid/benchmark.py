@@ -1,0 +1,184 @@
+"""The challenge benchmark's table and figure: teachers x challenges, from a sweep.
+
+A benchmark is a sweep (`sweep.run_sweep`) whose presets are challenges
+(`envs.challenge`); this module turns its result (the groups of `aggregate`, one per
+teacher and preset) into a TeachMyAgent-style table: per challenge and teacher, the IQM
+over seeds of the mean test return and of the share of test envs mastered, with 95 %
+bootstrap intervals (`stats.iqm_interval`); rows for each teacher's Model 1, for
+random order (the oracle's curriculum shuffled, its Model 2) and for uniform sampling
+(``dr``). The oracle's gain over its random order is the ceiling of a greedy chunk
+teacher; each teacher's own gain over its random order is reported as a share of it.
+Which differences are resolved comes from the teacher-against-teacher table
+(`versus`, adjusted over the whole benchmark).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from acl_llm.runner.artifacts import plots
+from acl_llm.runner.artifacts.rundir import write_json
+from acl_llm.runner.grid import versus
+from acl_llm.runner.grid.stats import iqm_interval
+
+ORACLE = "oracle"
+#: Per-seed measures of a row: group key -> heading.
+MEASURES = {"mean_return": "mean test return", "mastered_share": "share mastered"}
+FIGURE = "benchmark.png"
+
+
+def _row(label: str, group: Mapping[str, Any], model: str) -> dict[str, Any]:
+    return {
+        "row": label,
+        "seeds": len(group["seeds"]),
+        **{k: iqm_interval(group[model][k]["per_seed"]) for k in MEASURES},
+    }
+
+
+def _gain(group: Mapping[str, Any]) -> float:
+    """Model 1 - Model 2: the teacher's gain over its own random order (mean over seeds)."""
+    return float(group["difference"]["mean_return"]["mean"])
+
+
+def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The rows of one challenge (the groups of one preset)."""
+    rows = [
+        _row(
+            g["teacher"] + (" (uniform sampling)" if g["teacher"] == versus.UNIFORM else ""),
+            g,
+            "model1",
+        )
+        for g in groups
+    ]
+    oracle = next((g for g in groups if g["teacher"] == ORACLE), None)
+    ceiling = None
+    if oracle is not None:
+        rows.append(_row("random order (oracle's curriculum)", oracle, "model2"))
+        ceiling = _gain(oracle)
+    shares = {
+        g["teacher"]: (_gain(g) / ceiling if ceiling else None)
+        for g in groups
+        if g["teacher"] != ORACLE
+    }
+    return {"rows": rows, "oracle_gain": ceiling, "share_of_oracle_gain": shares}
+
+
+def tables(result: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"challenges": {preset: challenge_table}, "versus": ...}`` of a sweep's result."""
+    by_preset: dict[str, list[Mapping[str, Any]]] = {}
+    for g in result["groups"]:
+        by_preset.setdefault(g["config"]["preset"], []).append(g)
+    block = versus.study_block(result["groups"]).get("versus")
+    return {
+        "challenges": {p: challenge_table(gs) for p, gs in by_preset.items()},
+        "versus": block,
+    }
+
+
+def _cell(stat: Mapping[str, Any], fmt: str) -> str:
+    text = fmt.format(stat["iqm"])
+    if stat.get("ci95"):
+        text += " [" + ", ".join(fmt.format(x) for x in stat["ci95"]) + "]"
+    return text
+
+
+def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
+    """benchmark.md: a table per challenge, the oracle's ceiling, the resolved effects."""
+    lines = ["# Challenge benchmark", ""]
+    if command:
+        lines += [f"Command: `{command}`", ""]
+    lines += [
+        "IQM over seeds (interquartile mean) with its 95 % percentile bootstrap interval. "
+        "Random order: the oracle's own curriculum shuffled (its Model 2). Share of the "
+        "oracle's gain: a teacher's gain over its own random order divided by the "
+        "oracle's gain over its random order.",
+        "",
+    ]
+    for preset, table in bench["challenges"].items():
+        lines += [
+            f"## `{preset}`",
+            "",
+            "| row | seeds | IQM mean test return | IQM share mastered |",
+            "|---|---:|---:|---:|",
+        ]
+        for r in table["rows"]:
+            lines.append(
+                f"| {r['row']} | {r['seeds']} | {_cell(r['mean_return'], '{:.1f}')} | "
+                f"{_cell(r['mastered_share'], '{:.2f}')} |"
+            )
+        gain = table["oracle_gain"]
+        if gain is not None:
+            shares = ", ".join(
+                f"{t} {'n/a' if s is None else f'{s:+.2f}'}"
+                for t, s in table["share_of_oracle_gain"].items()
+            )
+            lines += ["", f"Oracle's gain over its random order: {gain:+.1f}; shares: {shares}."]
+        lines.append("")
+    block = bench.get("versus")
+    if block:
+        resolved = [r for r in block["rows"] if r["resolved"]]
+        mdds = [r["robust"]["power"]["mdd"] for r in block["rows"]]
+        known = [m for m in mdds if m is not None]
+        lines += [
+            "## Resolved differences",
+            "",
+            f"Over the {block['tests']} paired comparisons of the study files' "
+            f"teacher-against-teacher table (adjusted together, {block['adjustment']}, "
+            f"alpha {block['alpha']:g}): "
+            + (
+                ", ".join(
+                    f"{r['teacher']} vs {r['against']} ({r['difference']['mean']:+.1f})"
+                    for r in resolved
+                )
+                if resolved
+                else "none is resolved"
+            )
+            + (
+                f". Minimum detectable differences: {min(known):.1f} to {max(known):.1f}."
+                if known
+                else "."
+            ),
+            "",
+        ]
+    lines += [f"![benchmark]({FIGURE})", ""]
+    return "\n".join(lines)
+
+
+def figure(bench: Mapping[str, Any]) -> Any:
+    """One panel per challenge: each row's IQM mean test return with its interval."""
+    items = list(bench["challenges"].items())
+    fig, axes = plt.subplots(1, len(items), figsize=(3.2 * len(items), 3.6), squeeze=False)
+    for ax, (preset, table) in zip(axes[0], items, strict=True):
+        rows = table["rows"]
+        iqm = np.array([r["mean_return"]["iqm"] for r in rows])
+        lo = np.array(
+            [(r["mean_return"]["ci95"] or [v, v])[0] for r, v in zip(rows, iqm, strict=True)]
+        )
+        hi = np.array(
+            [(r["mean_return"]["ci95"] or [v, v])[1] for r, v in zip(rows, iqm, strict=True)]
+        )
+        y = np.arange(len(rows))
+        ax.errorbar(iqm, y, xerr=[iqm - lo, hi - iqm], fmt="o", capsize=3)
+        ax.set_yticks(y, [r["row"].split(" (")[0] for r in rows], fontsize=7)
+        ax.invert_yaxis()
+        ax.set_title(preset.removeprefix("mountain-car-"), fontsize=9)
+        ax.set_xlabel("IQM mean test return", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def write(out: Path, result: Mapping[str, Any], command: str | None = None) -> dict[str, Any]:
+    """benchmark.json, benchmark.md and benchmark.png in ``out``."""
+    bench = tables(result)
+    write_json(out / "benchmark.json", bench)
+    (out / "benchmark.md").write_text(markdown(bench, command))
+    plots.save(figure(bench), out / FIGURE)
+    return bench

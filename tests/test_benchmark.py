@@ -1,0 +1,81 @@
+"""The challenge benchmark's table (runner/grid/benchmark.py) on stored per-seed values."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from acl_llm.runner.cli import main
+from acl_llm.runner.grid import benchmark
+
+
+def group(preset: str, teacher: str, model1: list[float], model2: list[float]) -> dict:
+    seeds = list(range(len(model1)))
+    return {
+        "label": teacher,
+        "teacher": teacher,
+        "baseline": "random order",
+        "config": {"preset": preset, "env": preset, "teacher": teacher},
+        "seeds": seeds,
+        "model1": {
+            "mean_return": {"per_seed": model1},
+            "mastered_share": {"per_seed": [float(v > -110) for v in model1]},
+        },
+        "model2": {
+            "mean_return": {"per_seed": model2},
+            "mastered_share": {"per_seed": [float(v > -110) for v in model2]},
+        },
+        "difference": {"mean_return": {"mean": float(np.mean(model1) - np.mean(model2))}},
+    }
+
+
+def result() -> dict:
+    return {
+        "groups": [
+            group("a", "rules", [-150, -120, -100, -180], [-160, -140, -100, -180]),
+            group("a", "dr", [-200, -150, -140, -160], [-190, -150, -150, -160]),
+            group("a", "oracle", [-100, -90, -105, -120], [-150, -140, -130, -160]),
+            group("b", "rules", [-200, -200, -200, -190], [-200, -200, -200, -200]),
+            group("b", "oracle", [-200, -200, -200, -200], [-200, -200, -200, -200]),
+        ]
+    }
+
+
+def test_rows_iqm_and_the_oracles_ceiling():
+    bench = benchmark.tables(result())
+    a = bench["challenges"]["a"]
+    assert [r["row"] for r in a["rows"]] == [
+        "rules",
+        "dr (uniform sampling)",
+        "oracle",
+        "random order (oracle's curriculum)",
+    ]
+    # IQM of four values: the mean of the middle two
+    assert a["rows"][0]["mean_return"]["iqm"] == pytest.approx((-150 - 120) / 2)
+    assert a["rows"][3]["mean_return"]["iqm"] == pytest.approx((-150 - 140) / 2)
+    assert a["rows"][2]["mastered_share"]["iqm"] == pytest.approx(1.0)
+    assert a["oracle_gain"] == pytest.approx(-103.75 - (-145.0))
+    assert a["share_of_oracle_gain"]["rules"] == pytest.approx(7.5 / 41.25)
+    b = bench["challenges"]["b"]
+    assert b["oracle_gain"] == 0.0 and b["share_of_oracle_gain"] == {"rules": None}
+    # the teacher-against-teacher table is computed within each challenge only
+    pairs = [(r["teacher"], r["against"]) for r in bench["versus"]["rows"]]
+    assert ("rules", "dr") in pairs and ("oracle", "dr") in pairs
+    assert pairs.count(("rules", "oracle")) == 2  # one per challenge, never across them
+    assert pairs.count(("rules", "dr")) == 1  # challenge b has no dr
+
+
+def test_write_gives_the_files(tmp_path):
+    bench = benchmark.write(tmp_path, result(), "runner benchmark --spec s.toml --out d")
+    assert json.loads((tmp_path / "benchmark.json").read_text())["challenges"].keys() == {"a", "b"}
+    page = (tmp_path / "benchmark.md").read_text()
+    assert "## `a`" in page and "| oracle | 4 |" in page and "Oracle's gain" in page
+    assert "## Resolved differences" in page
+    assert (tmp_path / "benchmark.png").read_bytes()[:4] == b"\x89PNG"
+    assert bench["challenges"]["a"]["rows"][1]["seeds"] == 4
+
+
+def test_a_missing_spec_is_refused(tmp_path):
+    assert main(["benchmark", "--spec", str(tmp_path / "no.toml"), "--out", str(tmp_path)]) == 2

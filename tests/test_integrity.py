@@ -15,7 +15,8 @@ import shutil
 from pathlib import Path
 
 import pytest
-from test_resume import ARGS, SAME  # several checkpoints and switches, in seconds
+from cliargs import split_argv
+from test_resume import SAME
 from test_resume_switch import Killed, kill_at
 from wall_time import contents
 
@@ -24,6 +25,12 @@ from acl_llm.runner.cli import main
 from acl_llm.runner.cli.studyfiles import copy_small_files
 from acl_llm.runner.experiment import checkpoint
 from acl_llm.runner.grid.aggregate import find_runs, is_complete
+
+# Several checkpoints per model (one every 500 steps), in a few seconds.
+ARGS = split_argv(
+    "compare --preset smoke --teacher rules --quiet --steps-per-env 1000 "
+    "--total-steps 2000 --checkpoint-every 500 --test-envs 2 --test-episodes 2"
+)
 
 
 def flip(path: Path, count: int = 64) -> None:

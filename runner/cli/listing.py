@@ -60,9 +60,9 @@ def summary(doc: str | None, name: str = "") -> str:
     return sentence[:1].upper() + sentence[1:]
 
 
-def doc_of(ep: EntryPoint) -> str | None:
-    """The docstring of the class (or function) an entry point names, read from its
-    source file without importing the module; None when the source is not at hand."""
+def definition(ep: EntryPoint) -> ast.ClassDef | ast.FunctionDef | None:
+    """The class (or function) an entry point names, parsed from its source file
+    without importing the module; None when the source is not at hand."""
     try:
         spec = importlib.util.find_spec(ep.module)
     except (ImportError, ValueError):
@@ -73,8 +73,42 @@ def doc_of(ep: EntryPoint) -> str | None:
         tree = ast.parse(source.read())
     for node in tree.body:
         if isinstance(node, ast.ClassDef | ast.FunctionDef) and node.name == ep.attr:
-            return ast.get_docstring(node)
+            return node
     return None
+
+
+def doc_of(ep: EntryPoint) -> str | None:
+    """The docstring of the class (or function) an entry point names (`definition`)."""
+    node = definition(ep)
+    return None if node is None else ast.get_docstring(node)
+
+
+def class_constant(node: ast.ClassDef | ast.FunctionDef | None, name: str) -> str | None:
+    """The string a class body assigns to ``name`` (``decides = "episode"``), or None."""
+    for stmt in node.body if isinstance(node, ast.ClassDef) else ():
+        target = stmt.target if isinstance(stmt, ast.AnnAssign) else None
+        if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1:
+            target = stmt.targets[0]
+        value = getattr(stmt, "value", None)
+        if isinstance(target, ast.Name) and target.id == name and isinstance(value, ast.Constant):
+            return str(value.value)
+    return None
+
+
+def _teacher_line(name: str, ep: EntryPoint | None) -> str:
+    """A teacher's line, read from its source (teachers such as the oracle or GoalGAN
+    import torch or scipy); a class defined elsewhere, or whose `decides` comes from
+    another teacher class, is loaded after all (its own module only)."""
+    node = definition(ep) if ep is not None else None
+    doc = None if node is None else ast.get_docstring(node)
+    decides = class_constant(node, "decides")
+    if node is not None and decides is None and isinstance(node, ast.ClassDef):
+        bases = [ast.unparse(b) for b in node.bases]
+        decides = "chunk" if any(b.split("[")[0] == "Teacher" for b in bases) else None
+    if doc is None or decides is None:  # load this teacher's module only, not every one
+        cls = ep.load() if ep is not None else TEACHERS.get(name)
+        doc, decides = cls.__doc__, cls.decides
+    return f"teacher  {name:<18} {decides:<7} {summary(doc, name)}"
 
 
 def _learner_line(name: str, ep: EntryPoint | None) -> str:
@@ -87,9 +121,8 @@ def _learner_line(name: str, ep: EntryPoint | None) -> str:
 def listing() -> list[str]:
     """One line per installed teacher, learner, env family and preset."""
     lines = []
-    for name in TEACHERS.names():
-        cls = TEACHERS.get(name)
-        lines.append(f"teacher  {name:<18} {cls.decides:<7} {summary(cls.__doc__, name)}")
+    teachers = TEACHERS.entry_points()
+    lines += [_teacher_line(name, teachers.get(name)) for name in TEACHERS.names()]
     learners = LEARNERS.entry_points()
     lines += [_learner_line(name, learners.get(name)) for name in LEARNERS.names()]
     for name in FAMILIES.names():

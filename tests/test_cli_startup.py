@@ -32,7 +32,7 @@ SCRIPT = textwrap.dedent(
     print(json.dumps({
         "loaded": sorted(m for m in sys.modules if m.split(".")[0] in %r),
         "commands": sorted(helps),
-        "listed": len(lines),
+        "listed": lines,
         "list_code": code,
         "error": err.getvalue(),
     }))
@@ -53,5 +53,10 @@ def test_parser_help_list_and_argument_errors_import_nothing_heavy() -> None:
     result = json.loads(done.stdout.splitlines()[-1])
     assert result["loaded"] == []
     assert {"compare", "train", "evaluate", "probe", "list", "study"} <= set(result["commands"])
-    assert result["listed"] > 10 and result["list_code"] == 0
+    assert len(result["listed"]) > 10 and result["list_code"] == 0
+    # one clean line per entry: a docstring's first sentence, no reST or Markdown markup
+    for line in result["listed"]:
+        assert "`" not in line and "module docstring" not in line and "\n" not in line, line
+    fast = next(ln for ln in result["listed"] if ln.split()[:2] == ["learner", "fast-dqn"])
+    assert fast.endswith("without autograd (the default learner).")
     assert "invalid choice: 'nonsense'" in result["error"]

@@ -216,7 +216,8 @@ class LLMClient:
             log.info(
                 "%s: litellm knows no JSON schema support for this model, so the answer's "
                 "enum is not enforced by the server (answers are checked after; "
-                "--response-format json_schema sends it anyway)",
+                "--response-format json_schema sends it anyway, json_object_schema in "
+                "llama.cpp's form)",
                 s.model,
             )
         return "json_object" if takes_format else "none"

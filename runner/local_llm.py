@@ -35,6 +35,8 @@ from typing import Any
 from acl_llm.teachers import get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL, LOCAL_SETTINGS, LLMConfig
 from acl_llm.teachers.llm.client import redact_url
+from acl_llm.teachers.llm.config import DEFAULTS_FROM, shipped_defaults
+from acl_llm.teachers.llm.config import SHIPPED_REPAIRS as SHIPPED_REPAIRS
 
 log = logging.getLogger(__name__)
 
@@ -96,34 +98,6 @@ def usable_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         return os.cpu_count() or 1
-
-
-#: Repairs asked of the shipped Gemma 3 270M unless ``repair_attempts`` is given: in its
-#: params probe with two repairs (docs/probe/local-params-2-repairs) none of 46 repairs
-#: gave a valid answer, and each one cost a whole prompt more. A ``--gguf`` file keeps
-#: the teacher's default.
-SHIPPED_REPAIRS = 0
-#: What the shipped Gemma 3 270M gets unless the options say otherwise, as measured with
-#: ``runner probe`` (README, "Can your model teach?"): the moves mode (no invalid answer
-#: in 64, where params gave 92 % out of bounds), a 600 s timeout (a decision took up to
-#: 142 s on a loaded machine, past the teacher's 60 s) and no repairs. config.json's
-#: `RESOLVED` record lists those that applied (``defaults``).
-DEFAULTS_FROM = "runner probe --model local (README: Can your model teach?)"
-SHIPPED_DEFAULTS: dict[str, Any] = {
-    "answer": "moves",
-    "timeout": 600.0,
-    "repair_attempts": SHIPPED_REPAIRS,
-}
-
-
-def shipped_defaults(options: dict[str, Any]) -> dict[str, Any]:
-    """The `SHIPPED_DEFAULTS` that apply to ``options`` of an LLM teacher: those not given,
-    when they ask for model 'local' without a ``gguf`` file of their own; else none."""
-    if options.get("model", LLMConfig.model_fields["model"].default) != LOCAL_MODEL:
-        return {}
-    if options.get("gguf") is not None:
-        return {}
-    return {k: v for k, v in SHIPPED_DEFAULTS.items() if k not in options}
 
 
 def file_facts(path: Path) -> dict[str, Any]:
@@ -316,8 +290,7 @@ class Serving:
 
         The server answers one request at a time, so when ``sharers`` teachers use it at
         once a request may wait for all the others: unless the options set ``timeout``,
-        the default is multiplied by ``sharers``. The shipped file gets the
-        `SHIPPED_DEFAULTS` the options leave unset.
+        the default is multiplied by ``sharers``. The shipped file: `shipped_defaults`.
         """
         if self.server is None:
             raise LocalModelError("no local server is running")
@@ -338,18 +311,15 @@ class Serving:
         }
 
     def label(self) -> str:
-        """The served model as messages and figures name it: ``gemma-3-270m (local)``
-        for the shipped file, else the GGUF file's name."""
+        """``gemma-3-270m (local)`` for the shipped file, else the GGUF file's name."""
         path = getattr(self.server, "model_path", None)
-        if path is not None and not getattr(self.server, "shipped", False):
-            return f"{Path(path).stem} (local)"
-        return f"{LOCAL_ALIAS} (local)"
+        own = path is not None and not getattr(self.server, "shipped", False)
+        return f"{Path(str(path)).stem if own else LOCAL_ALIAS} (local)"
 
     def resolved(self, name: str, options: dict[str, Any]) -> dict[str, Any] | None:
         """The model teacher ``name`` with ``options`` reaches, for config.json: None for a
         teacher asking no LLM; for model 'local', the GGUF file served (name, size,
-        sha256), the chat format the server uses and its settings, and the
-        `SHIPPED_DEFAULTS` that applied."""
+        sha256), the chat format the server uses, its settings, the `shipped_defaults`."""
         config = get_teacher(name).Config.model_validate(options)
         if not isinstance(config, LLMConfig):
             return None

@@ -1,5 +1,5 @@
 """Defaults that fit the model: the shipped ``--model local`` runs in the answer mode and
-with the timeout measured best for it (`local_llm.SHIPPED_DEFAULTS`, recorded in
+with the timeout measured best for it (`SHIPPED_DEFAULTS` of teachers/llm/config.py, recorded in
 config.json's ``resolved`` record), so the README's Quick start is the measured run;
 and the moves mode's enum reaches self-hosted servers as a JSON schema."""
 

@@ -14,8 +14,8 @@ from types import NoneType
 from typing import Any, get_args
 
 from acl_llm.runner.cli.flags import field_help
-from acl_llm.runner.local_llm import SHIPPED_DEFAULTS
 from acl_llm.teachers.llm import LLMConfig
+from acl_llm.teachers.llm.config import SHIPPED_DEFAULTS
 from acl_llm.teachers.replay import ReplayConfig
 
 #: LLMConfig fields with a flag of their own (``--api-base`` for ``api_base``), and type.

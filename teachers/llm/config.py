@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -159,3 +159,31 @@ class LLMConfig(ClientSettings, TeacherConfig):
                 f"embedded server), not of {self.model!r}"
             )
         return self
+
+
+#: Repairs asked of the shipped Gemma 3 270M unless ``repair_attempts`` is given: in its
+#: params probe with two repairs (docs/probe/local-params-2-repairs) none of 46 repairs
+#: gave a valid answer, and each one cost a whole prompt more. A ``gguf`` file keeps
+#: the teacher's default.
+SHIPPED_REPAIRS = 0
+#: What the shipped Gemma 3 270M gets unless the options say otherwise, as measured with
+#: ``runner probe`` (README, "Can your model teach?"): the moves mode (no invalid answer
+#: in 64, where params gave 92 % out of bounds), a 600 s timeout (a decision took up to
+#: 142 s on a loaded machine, past the teacher's 60 s) and no repairs. config.json's
+#: ``resolved`` record lists those that applied (``defaults``).
+DEFAULTS_FROM = "runner probe --model local (README: Can your model teach?)"
+SHIPPED_DEFAULTS: dict[str, Any] = {
+    "answer": "moves",
+    "timeout": 600.0,
+    "repair_attempts": SHIPPED_REPAIRS,
+}
+
+
+def shipped_defaults(options: dict[str, Any]) -> dict[str, Any]:
+    """The `SHIPPED_DEFAULTS` that apply to ``options`` of an LLM teacher: those not given,
+    when they ask for model 'local' without a ``gguf`` file of their own; else none."""
+    if options.get("model", ClientSettings.model_fields["model"].default) != LOCAL_MODEL:
+        return {}
+    if options.get("gguf") is not None:
+        return {}
+    return {k: v for k, v in SHIPPED_DEFAULTS.items() if k not in options}

@@ -173,7 +173,8 @@ class VectorSlot(gym.Env):
         self.row = 0
         self.vector.slots[0] = self
         self.vector.set_params(0, params)
-        self.observation_space = self.vector_class.observation_space
+        space = self.vector_class.observation_space  # a copy: each env seeds its own
+        self.observation_space = gym.spaces.Box(space.low, space.high, dtype=space.dtype)
         self.action_space = gym.spaces.Discrete(self.vector_class.action_space_n)
 
     def _move(self, vector: VectorEnv, row: int) -> None:

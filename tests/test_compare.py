@@ -125,8 +125,8 @@ def test_train_one_fixed_environment(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--teacher", "oracle"], "unknown teacher 'oracle'"),
-        (["--baseline", "oracle"], "unknown teacher 'oracle'"),
+        (["--teacher", "no-such-teacher"], "unknown teacher 'no-such-teacher'"),
+        (["--baseline", "no-such-teacher"], "unknown teacher 'no-such-teacher'"),
         (["--preset", "huge"], "unknown preset 'huge'"),
         (["--steps-per-env", "0"], "steps_per_env"),
         (["--steps-per-env", "9000", "--total-steps", "10"], "must not exceed total_steps"),

@@ -33,8 +33,8 @@ def rules(family):
 
 def test_registry_holds_the_builtin_teachers():
     assert {"rules", "random", "replay"} <= set(TEACHERS.names())
-    with pytest.raises(UnknownNameError, match="unknown teacher 'oracle'"):
-        get_teacher("oracle")
+    with pytest.raises(UnknownNameError, match="unknown teacher 'no-such-teacher'"):
+        get_teacher("no-such-teacher")
 
 
 def test_each_teacher_takes_the_settings_of_its_generic_parameter(family):

@@ -38,8 +38,9 @@ class Evil:
 
 
 def poisoned(path: Path, marker: Path) -> None:
-    """``path``'s learner state with one extra key whose object would touch ``marker``."""
-    state = torch.load(path, weights_only=True)
+    """``path``'s learner state with one extra key whose object would touch ``marker``
+    (read back in full: this test's own file, whatever format the learner wrote)."""
+    state = torch.load(path, weights_only=False)
     torch.save({**state, "extra": Evil(marker)}, path)
 
 

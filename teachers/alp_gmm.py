@@ -10,8 +10,14 @@ probability proportional to its mean ALP: its parameter part is sampled and clip
 the cube. Before the first fit (the ``bootstrap`` episodes), and for a ``random_share``
 of the draws afterwards, tasks are uniform over the space.
 
-Our choice, not the paper's: before fitting, the ALP column is divided by its largest
-value in the window, so it spans [0, 1] like the parameters whatever the return scale.
+EM starts from k-means clusters and the ALP column is fitted as measured, as in the
+reference (TeachMyAgent's ``alp_gmm.py``, scikit-learn's mixture): k-means then
+separates points mostly by ALP, so the first fit already has components of high ALP.
+Both matter early: on the synthetic student of ``docs/teachers/comparison.md`` (20
+seeds), the share of tasks drawn in the learnable region over the 250 episodes after
+the first fit is .74 so, .66 with the ALP column divided by its largest value in the
+window (``scale_alp``, this module's earlier choice), .61 with that and a start from
+random points (``init="random"``, the earlier start).
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ log = logging.getLogger(__name__)
 class AlpGmmConfig(gmm.MixtureConfig):
     window: int = Field(250, ge=2, description="latest (params, ALP) points a fit uses")
     diagonal: bool = Field(False, description="diagonal instead of full covariances")
+    scale_alp: bool = Field(False, description="divide the ALP column by its max before fits")
 
 
 class AlpGmmTeacher(Teacher[AlpGmmConfig]):
@@ -83,7 +90,7 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
             )
             return
         top = x[:, -1].max()
-        if top > 0:
+        if cfg.scale_alp and top > 0:
             x[:, -1] /= top
         self._gmm = gmm.select(
             x,

@@ -12,7 +12,10 @@ between the two, read through Kanitscheider et al.'s reweighting with ``p_theta`
 drawn with probability proportional to the sigmoid of its z-scored progress
 (``sampling="sigmoid"``, Kanitscheider et al.) or the arm of largest progress is played
 (``"greedy"``, TSCL's epsilon-greedy), and a ``random_share`` of the draws is uniform
-over the arms.
+over the arms. With the sigmoid, arms showing neither progress nor a scaled average
+above 0 (with a success signal: never a success) get no share beyond the uniform one,
+as in Syllabus's implementation: otherwise a grid of mostly flat arms keeps spreading
+its draws over them (their z-scores sit just below 0, their sigmoids near 0.4).
 """
 
 from __future__ import annotations
@@ -115,10 +118,14 @@ class LpBanditTeacher(Teacher[LpBanditConfig]):
             best = np.flatnonzero(lp == lp.max())
             p = np.zeros(self._n)
             p[best] = 1.0 / len(best)
-        else:
-            std = lp.std()
-            z = (lp - lp.mean()) / std if std > 0 else np.zeros(self._n)
-            p = 1.0 / (1.0 + np.exp(-z))
+        else:  # arms with no progress and nothing above the floor get no share
+            live = (lp > 0) | (self._scale(self._fast) > 0)
+            live = live if live.any() else np.ones(self._n, dtype=bool)
+            part = lp[live]
+            std = part.std()
+            z = (part - part.mean()) / std if std > 0 else np.zeros(len(part))
+            p = np.zeros(self._n)
+            p[live] = 1.0 / (1.0 + np.exp(-z))
             p /= p.sum()
         return (1.0 - cfg.random_share) * p + cfg.random_share / self._n
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from acl_llm.runner.cli import main
-from acl_llm.runner.grid import benchmark, stats_report
+from acl_llm.runner.grid import benchmark
 
 
 def group(preset: str, teacher: str, model1: list[float], model2: list[float]) -> dict:
@@ -73,8 +73,6 @@ def test_write_gives_the_files(tmp_path):
     page = (tmp_path / "benchmark.md").read_text()
     assert "## `a`" in page and "| oracle | 4 |" in page and "Oracle's gain" in page
     assert "## Resolved differences" in page
-    table = "\n".join(stats_report.versus_markdown(bench["versus"]))
-    assert "| preset | teacher |" in table and "| a | rules | dr | 4 |" in table
     assert (tmp_path / "benchmark.png").read_bytes()[:4] == b"\x89PNG"
     assert bench["challenges"]["a"]["rows"][1]["seeds"] == 4
 

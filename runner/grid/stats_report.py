@@ -189,8 +189,6 @@ def versus_markdown(block: dict[str, Any] | None) -> list[str]:
     """study.md's section "Teacher against teacher" (a `versus.study_block`), if any."""
     if not block:
         return []
-    presets = len({r.get("preset") for r in block["rows"]}) > 1  # a sweep: name each row's
-    head = "| preset " if presets else ""
     lines = [
         "## Teacher against teacher",
         "",
@@ -203,9 +201,9 @@ def versus_markdown(block: dict[str, Any] | None) -> list[str]:
         "resampled as pairs); MDD: the minimum detectable difference (80 % power, paired "
         f"t-test at alpha {block['alpha']:g}). **bold**: resolved after the adjustment.",
         "",
-        f"{head}| teacher | against | seeds | teacher | against | difference | p (paired) "
-        "| p (BH) | IQM difference | P(improvement) | MDD |",
-        f"{'|---' if presets else ''}|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| teacher | against | seeds | teacher | against | difference | p (paired) | p (BH) "
+        "| IQM difference | P(improvement) | MDD |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in block["rows"]:
         robust = r["robust"]
@@ -213,8 +211,7 @@ def versus_markdown(block: dict[str, Any] | None) -> list[str]:
         mdd = robust["power"]["mdd"]
         difference = _ci(r["difference"], "mean", "{:+.1f}")
         lines.append(
-            (f"| {r.get('preset')} " if presets else "")
-            + f"| {r['teacher']} | {r['against']} | {len(r['seeds'])} | "
+            f"| {r['teacher']} | {r['against']} | {len(r['seeds'])} | "
             f"{_ci(r['teacher_mean'], 'mean')} | {_ci(r['against_mean'], 'mean')} | "
             f"{f'**{difference}**' if r['resolved'] else difference} | {p} | {p_bh} | "
             f"{_ci(robust['iqm']['difference'], 'iqm', '{:+.1f}')} | "
@@ -223,10 +220,7 @@ def versus_markdown(block: dict[str, Any] | None) -> list[str]:
         )
     resolved = [r for r in block["rows"] if r["resolved"]]
     named = ", ".join(
-        f"{r['teacher']} vs {r['against']}"
-        + (f" on {r.get('preset')}" if presets else "")
-        + f" ({r['difference']['mean']:+.1f})"
-        for r in resolved
+        f"{r['teacher']} vs {r['against']} ({r['difference']['mean']:+.1f})" for r in resolved
     )
     lines += [
         "",

@@ -41,21 +41,16 @@ def _per_seed(group: Mapping[str, Any], model: str) -> dict[int, float]:
 
 
 def compare(
-    group: Mapping[str, Any],
-    against: str,
-    kind: str,
-    a: Mapping[int, float],
-    b: Mapping[int, float],
+    label: str, against: str, kind: str, a: Mapping[int, float], b: Mapping[int, float]
 ) -> dict[str, Any]:
-    """One row: ``a`` (of ``group``) - ``b`` on the seeds both have."""
+    """One row: ``a`` - ``b`` on the seeds both have."""
     seeds = sorted(a.keys() & b.keys())
     xa, xb = [a[s] for s in seeds], [b[s] for s in seeds]
     paired = welch(xa, xb)
     return {
-        "teacher": group["label"],
+        "teacher": label,
         "against": against,
         "kind": kind,
-        "preset": group["config"].get("preset"),
         "seeds": seeds,
         "teacher_mean": mean_interval(xa),
         "against_mean": mean_interval(xb),
@@ -73,7 +68,7 @@ def rows(groups: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         if not teacher_warnings.same_run(g):
             found.append(
                 compare(
-                    g,
+                    g["label"],
                     g["baseline"],
                     "baseline",
                     _per_seed(g, "model1"),
@@ -89,7 +84,9 @@ def rows(groups: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         pairs.append((b["teacher"] != UNIFORM, a, b))
     for other, a, b in sorted(pairs, key=lambda p: p[0]):  # stable: study order kept
         kind = "teacher" if other else "uniform"
-        found.append(compare(a, b["label"], kind, _per_seed(a, "model1"), _per_seed(b, "model1")))
+        found.append(
+            compare(a["label"], b["label"], kind, _per_seed(a, "model1"), _per_seed(b, "model1"))
+        )
     return found
 
 

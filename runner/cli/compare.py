@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from acl_llm.runner.artifacts import rundir, teacher_warnings
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.errors import message, resume_command
-from acl_llm.runner.cli.guards import naming_damaged_files, say_if_finished
+from acl_llm.runner.cli.guards import say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.runner.cli.signals import GracefulStop
 from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
@@ -146,7 +146,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     if say_if_finished(run_dir):  # nothing is changed
         return 0
     rundir.prepare(run_dir, force=True)  # writable, before any training
-    with GracefulStop(then=_continue_with(run_dir)) as stop, naming_damaged_files(run_dir):
+    with GracefulStop(then=_continue_with(run_dir)) as stop:
         summary = compare(
             config,
             run_dir,

@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import json
-import zipfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from acl_llm.runner.artifacts.rundir import BadFileError, RunDirError, read_json
+from acl_llm.runner.artifacts.rundir import RunDirError, read_json
 from acl_llm.runner.cli.errors import resume_command
 from acl_llm.runner.experiment.config import UsageError
 
 if TYPE_CHECKING:
-    from acl_llm.learners import Learner
+    pass
 
 
 def say_if_finished(run_dir: Path) -> bool:
@@ -63,84 +60,3 @@ def params_file(path: Path, flag: str = "--params") -> dict[str, Any]:
             f"{flag} {path}: expected a JSON object of parameters, got {type(values).__name__}"
         )
     return values
-
-
-#: What a learner file that cannot be read raises from torch (a cut or garbled zip
-#: archive: miniz's RuntimeError, an OSError without a path, EOFError, ...).
-LOAD_ERRORS = (RuntimeError, OSError, EOFError, zipfile.BadZipFile, ValueError)
-
-
-def torch_file_problem(path: Path) -> str | None:
-    """What is wrong with the torch file ``path`` as a file (None: nothing found).
-
-    torch writes a zip archive with a checksum per member; a truncated file lacks the
-    archive's directory at its end, a garbled one fails a checksum."""
-    try:
-        size = path.stat().st_size
-        if size == 0:
-            return "it is empty (0 bytes)"
-        with zipfile.ZipFile(path) as archive:
-            bad = archive.testzip()
-    except zipfile.BadZipFile:
-        return f"it is truncated or not a torch file ({size} bytes, no complete zip archive)"
-    except OSError as exc:
-        return f"it cannot be read ({exc.strerror or exc})"
-    except (zipfile.LargeZipFile, RuntimeError, EOFError, ValueError) as exc:
-        return f"it is damaged ({' '.join(str(exc).split())[:120]})"
-    return None if bad is None else f"it is damaged (part {bad} fails its checksum)"
-
-
-def load_learner(learner: Learner, path: Path) -> None:
-    """``learner.load(path)``; a file torch cannot read is refused naming it."""
-    try:
-        learner.load(path)
-    except LOAD_ERRORS as exc:
-        if type(exc).__module__.startswith("acl_llm"):
-            raise  # our own errors name their file already
-        raise BadFileError(f"{path}: cannot be loaded: {unreadable(path, exc)}") from exc
-
-
-def unreadable(path: Path, exc: BaseException) -> str:
-    """Why the torch file ``path`` did not load (``exc``: what torch raised)."""
-    found = torch_file_problem(path)
-    if found is not None:
-        return found
-    text = " ".join(str(exc).split())[:200]
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-@contextmanager
-def naming_damaged_files(run_dir: Path) -> Iterator[None]:
-    """Turn an error torch raised on loading a file of ``run_dir`` (its text names no
-    file) into `BadFileError` naming the damaged file, when one is found."""
-    try:
-        yield
-    except LOAD_ERRORS as exc:
-        found = None
-        if not type(exc).__module__.startswith("acl_llm"):
-            found = next(
-                (
-                    (path, problem)
-                    for path in run_torch_files(run_dir)
-                    if path.is_file() and (problem := torch_file_problem(path)) is not None
-                ),
-                None,
-            )
-        if found is None:
-            raise
-        raise BadFileError(f"{found[0]}: cannot be loaded: {found[1]}") from exc
-
-
-def run_torch_files(run_dir: Path) -> list[Path]:
-    """The torch files a resume of ``run_dir`` loads: finished models' ``model.pt``,
-    the others' checkpoint files (each model's ``checkpoint/ckpt-*/``)."""
-    from acl_llm.runner.artifacts.report import MODELS
-    from acl_llm.runner.experiment.models import DONE
-
-    files = []
-    for model in MODELS:
-        folder = run_dir / model
-        if (folder / DONE).exists():
-            files.append(folder / "model.pt")
-        files += sorted((folder / "checkpoint").glob("ckpt-*/*.pt"))
-    return files

@@ -5,13 +5,10 @@ multiplicative decay, one update per environment step after ``learning_starts`` 
 uniform batch, Double-DQN target (online network picks, target network scores), MSE or
 Huber loss, gradient-norm clipping, Adam, a target copy every ``target_update_every``
 steps. For the same seed it starts from the same initial weights and makes the same
-exploration draws (batch indices come from the same generator, drawn another way).
-What differs is how the arithmetic runs: the K networks of a `DQNBatch` are rows of
-flat arrays (learners/flat_mlp.py), their K environments step together, and each update
-is one batched pass for all of them, without autograd, so per-operation overhead is paid
-once per step of all K runs. Environments of a vectorized family (envs/vector.py: each
-one a `VectorSlot`) are gathered into one vector of the batch's own and stepped in one
-array call; any other env steps in a Python loop.
+exploration draws. What differs is how the arithmetic runs: the K networks are rows of
+flat arrays (learners/flat_mlp.py), their K environments step together (a vectorized
+family's copies, envs/vector.py, in one array call; other envs in a Python loop), and each
+update is one batched pass for all of them without autograd.
 """
 
 from __future__ import annotations

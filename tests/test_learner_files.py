@@ -7,6 +7,8 @@ truncated or garbled, is refused with exit 2 and a message naming the file.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import shutil
 from pathlib import Path
 
@@ -37,14 +39,15 @@ class Evil:
         return (Path.touch, (self.marker,))
 
 
-def poisoned(path: Path, marker: Path) -> None:
+def poisoned(path: Path, marker: Path) -> Path:
     """``path``'s learner state with one extra key whose object would touch ``marker``
     (read back in full: this test's own file, whatever format the learner wrote)."""
     state = torch.load(path, weights_only=False)
     torch.save({**state, "extra": Evil(marker)}, path)
+    return path
 
 
-def damage(path: Path, how: str) -> None:
+def damage(path: Path, how: str) -> Path:
     data = path.read_bytes()
     if how == "truncated":
         path.write_bytes(data[: len(data) // 2])
@@ -55,6 +58,7 @@ def damage(path: Path, how: str) -> None:
         path.write_bytes(b"")
     else:
         path.write_text('{"not": "a torch file"}')
+    return resealed(path)
 
 
 #: What the message says for each kind of damage.
@@ -96,15 +100,29 @@ def finished(stopped, tmp_path_factory):
 
 
 def checkpoint_file(run: Path) -> Path:
-    (ckpt,) = (run / "model1" / "checkpoint").glob("ckpt-*")
-    return ckpt / "learner.pt"
+    """The learner file of model 1's latest checkpoint (the one a resume loads)."""
+    folder = run / "model1" / "checkpoint"
+    return folder / json.loads((folder / "latest.json").read_text())["checkpoint"] / "learner.pt"
+
+
+def resealed(path: Path) -> Path:
+    """``path`` with its sha256 forged into the record beside it (a checkpoint's
+    manifest.json, a model's done.json), so the file gets past the run's integrity
+    check and reaches the loader, as one made by someone who also rewrote the record."""
+    for record in (path.parent / "manifest.json", path.parent / "done.json"):
+        data = json.loads(record.read_text()) if record.exists() else {}
+        if path.name in data.get("files", {}):
+            data["files"][path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+            record.write_text(json.dumps(data))
+            return path
+    raise AssertionError(f"no record of {path}")
 
 
 def test_a_poisoned_checkpoint_is_refused_on_resume_and_runs_nothing(stopped, tmp_path, capsys):
     run = tmp_path / "run"
     shutil.copytree(stopped, run)
     target, marker = checkpoint_file(run), tmp_path / "ran-code"
-    poisoned(target, marker)
+    resealed(poisoned(target, marker))
     capsys.readouterr()
     assert main(["resume", str(run), "--quiet"]) == 2
     err = capsys.readouterr().err
@@ -116,7 +134,7 @@ def test_a_poisoned_model_is_refused_by_evaluate_and_runs_nothing(finished, tmp_
     run = tmp_path / "run"
     shutil.copytree(finished, run)
     target, marker = run / "model2" / "model.pt", tmp_path / "ran-code"
-    poisoned(target, marker)
+    resealed(poisoned(target, marker))
     capsys.readouterr()
     assert main(["evaluate", str(run), "--out", str(tmp_path / "eval"), "--quiet"]) == 2
     err = capsys.readouterr().err
@@ -158,6 +176,7 @@ def test_a_learner_file_of_another_learner_is_refused_naming_it(finished, tmp_pa
     shutil.copytree(finished, run)
     learner = DoubleDQN.for_env(family.make(family.default(), 0), DQNConfig())
     learner.save(run / "model1" / "model.pt")  # valid tensors, not an sb3-dqn state
+    resealed(run / "model1" / "model.pt")
     capsys.readouterr()
     assert main(["evaluate", str(run), "--out", str(tmp_path / "eval"), "--quiet"]) == 2
     err = capsys.readouterr().err

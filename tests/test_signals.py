@@ -61,14 +61,17 @@ def test_sigterm_stops_compare_at_a_safe_point_then_resume_finishes(tmp_path, ca
     pointer = json.loads((out / "model1" / "checkpoint" / "latest.json").read_text())
     assert 0 < pointer["step"] < 3000 and not (out / "summary.json").exists()
 
-    # a truncated checkpoint is named (reproduction 9), not miniz's text
+    # truncated checkpoints are named (reproduction 9), not miniz's text: every one kept,
+    # so that no older checkpoint can stand in for the newest
     damaged = Path(shutil.copytree(out, tmp_path / "damaged"))
-    learner = damaged / "model1" / "checkpoint" / pointer["checkpoint"] / "learner.pt"
-    learner.write_bytes(learner.read_bytes()[:1000])
+    learners = sorted((damaged / "model1" / "checkpoint").glob("ckpt-*/learner.pt"))
+    for learner in learners:
+        learner.write_bytes(learner.read_bytes()[:1000])
     capsys.readouterr()
     assert main(["resume", str(damaged), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert f"{learner}: cannot be loaded: it is truncated" in err and "miniz" not in err, err
+    assert any(str(learner) in err for learner in learners), err
+    assert "miniz" not in err and "Errno" not in err, err
 
     assert main(["resume", str(out), "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())

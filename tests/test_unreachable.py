@@ -66,6 +66,7 @@ def test_a_later_outage_keeps_the_current_env_and_is_counted(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())["model1"]
     n, k = summary["llm_decisions"], summary["llm_fallbacks"]
     assert n >= 2 and k == n - 1
-    line = f"llm: {n} decisions, {k} fallbacks"
+    line = f"llm: openai/fake, {n} decisions (the first environment and {n - 1} after it), "
+    line += f"{k} fallbacks"
     assert line in capsys.readouterr().out
     assert f"model1: {line}" in (out / "report.md").read_text()

@@ -15,9 +15,9 @@ reference (TeachMyAgent's ``alp_gmm.py``, scikit-learn's mixture): k-means then
 separates points mostly by ALP, so the first fit already has components of high ALP.
 Both matter early: on the synthetic student of ``docs/teachers/comparison.md`` (20
 seeds), the share of tasks drawn in the learnable region over the 250 episodes after
-the first fit is .74 so, .66 with the ALP column divided by its largest value in the
-window (``scale_alp``, this module's earlier choice), .61 with that and a start from
-random points (``init="random"``, the earlier start).
+the first fit is .75 so (the reference's: .74), .66 with the ALP column divided by its
+largest value in the window (``scale_alp``, this module's earlier choice), .61 with that
+and a start from random points (``init="random"``, the earlier start).
 """
 
 from __future__ import annotations

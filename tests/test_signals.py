@@ -24,7 +24,7 @@ ARGS = split_argv(
     "--checkpoint-every 500 --test-envs 1 --test-episodes 2"
 )
 STUDY = split_argv(
-    "study --preset smoke --total-steps 1000 --steps-per-env 500 --n-envs 2 --eval-every 500 "
+    "study --preset smoke --total-steps 4000 --steps-per-env 1000 --n-envs 4 --eval-every 500 "
     "--eval-episodes 1 --test-envs 2 --test-episodes 2 --quiet --teachers rules --seeds 0-1"
 )
 
@@ -78,8 +78,9 @@ def test_sigterm_stops_compare_at_a_safe_point_then_resume_finishes(tmp_path, ca
     assert {"model1", "model2", "delta_mean_return"} <= summary.keys()
 
 
-def signal_when_training(metrics: Path, times: int = 1) -> threading.Thread:
-    """Send this process SIGTERM ``times`` (0.3 s apart) once ``metrics`` holds a row."""
+def signal_when_training(metrics: Path, times: int = 1, gap: float = 0.3) -> threading.Thread:
+    """Send this process SIGTERM ``times`` (``gap`` seconds apart) once ``metrics`` holds
+    a row."""
 
     def watch() -> None:
         deadline = time.monotonic() + 120
@@ -89,7 +90,7 @@ def signal_when_training(metrics: Path, times: int = 1) -> threading.Thread:
             time.sleep(0.05)
         for _ in range(times):
             os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(0.3)
+            time.sleep(gap)
 
     thread = threading.Thread(target=watch, daemon=True)
     thread.start()
@@ -98,8 +99,12 @@ def signal_when_training(metrics: Path, times: int = 1) -> threading.Thread:
 
 def test_a_second_sigterm_aborts_at_once(tmp_path, capsys):
     out = tmp_path / "run"
-    signal_when_training(out / "model1" / "metrics.jsonl", times=2)
-    assert main(["compare", *ARGS, "--out", str(out)]) == 143
+    # the second signal comes well before the next safe point (a checkpoint every 2000
+    # steps), however fast the machine trains
+    signal_when_training(out / "model1" / "metrics.jsonl", times=2, gap=0.02)
+    argv = [*ARGS[: ARGS.index("--checkpoint-every") + 1], "2000"]
+    argv += ARGS[ARGS.index("--checkpoint-every") + 2 :]
+    assert main(["compare", *argv, "--out", str(out)]) == 143
     err = capsys.readouterr().err
     assert "stopping at the next safe point" in err and "interrupted (SIGTERM)" in err, err
     assert "Continue with" not in err

@@ -18,10 +18,11 @@ from acl_llm.runner.artifacts.rundir import read_json, write_json
 
 #: A run's record of its files, beside its summary.json.
 MANIFEST = "manifest.json"
-#: Folders of a run directory its manifest leaves out: TensorBoard's event files
+#: What of a run directory its manifest leaves out: TensorBoard's event files
 #: (appended to, and purged on resume, by their writer), checkpoints (removed once a
-#: model is done; each has its own manifest) and later evaluations (their own folders).
-UNRECORDED = ("tb", "checkpoint", "evaluations")
+#: model is done; each has its own manifest), later evaluations (their own folders) and
+#: a grid's ``timing.json`` (the executor's wall time, written after the run is done).
+UNRECORDED = ("tb", "checkpoint", "evaluations", "timing.json")
 
 
 class IntegrityError(ValueError):

@@ -18,9 +18,12 @@ validation:
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
+# run outputs kept as data (a study's own study.md, a probe's report): read, not pages
 exclude_docs: |
   /studies/**/*.md
   /probe/**/*.md
+  /benchmark/*.md
+  /teachers/comparison-*.md
 plugins:
   - search
   - mkdocstrings:
@@ -63,6 +66,12 @@ nav:
       - Layout of the code: guides/layout.md
   - Results:
       - Results of the studies: results.md
+      - Challenges: challenges.md
+      - The challenge benchmark: benchmark.md
+      - Teachers against their references: teachers/comparison.md
+      - SPDL, GoalGAN, PLR, LP-bandit against theirs: teachers/field.md
+      - The synthetic student: teachers/synthetic-student.md
+      - ALP-GMM's first fit: teachers/alp-gmm-start.md
   - API reference:
       - Teachers: reference/teachers.md
       - CurriculumEnv: reference/curriculum-env.md

@@ -13,7 +13,8 @@ from typing import Any
 import pytest
 from llm_server import FakeLLMServer
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
 
 
 def run_example(name: str, monkeypatch: pytest.MonkeyPatch, *argv: str) -> dict[str, Any]:
@@ -119,3 +120,17 @@ def test_own_teacher_package_registers_by_entry_point(tmp_path: Path) -> None:
     subprocess.run(cmd, env=env, check=True, capture_output=True, cwd=tmp_path)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["model1"]["teacher"] == "ladder"
+
+
+def test_the_readme_example_runs(capsys: Any) -> None:
+    pytest.importorskip("stable_baselines3")
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    (block,) = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    assert "total_timesteps=20_000" in block
+    namespace: dict[str, Any] = {"__name__": "readme_example"}
+    exec(compile(block.replace("20_000", "512"), "README.md", "exec"), namespace)
+    env, steps = namespace["env"], namespace["model"].num_timesteps  # one rollout at least
+    assert sum(c["steps"] for c in env.curriculum) == steps >= 512 and len(env.curriculum) > 1
+    assert str(env.curriculum[-1]["params"]) in capsys.readouterr().out

@@ -86,7 +86,7 @@ def doc_of(ep: EntryPoint) -> str | None:
 def class_constant(node: ast.ClassDef | ast.FunctionDef | None, name: str) -> str | None:
     """The string a class body assigns to ``name`` (``decides = "episode"``), or None."""
     for stmt in node.body if isinstance(node, ast.ClassDef) else ():
-        target = stmt.target if isinstance(stmt, ast.AnnAssign) else None
+        target: ast.expr | None = stmt.target if isinstance(stmt, ast.AnnAssign) else None
         if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1:
             target = stmt.targets[0]
         value = getattr(stmt, "value", None)

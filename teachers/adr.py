@@ -85,9 +85,7 @@ class AdrTeacher(Teacher[AdrConfig]):
         return self._draw()
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("adr decides per episode: its feedback needs episode_return")
-        self.observe(feedback.params, feedback.episode_return)
+        self.observe(feedback.params, feedback.require_return("adr"))
         return self._draw()
 
     def observe(self, params: EnvParams, episode_return: float) -> None:

@@ -31,7 +31,7 @@ from pydantic import Field
 from acl_llm.envs import EnvParams
 
 from . import gmm
-from .base import Feedback, Teacher, TeacherError
+from .base import Feedback, Teacher
 
 log = logging.getLogger(__name__)
 
@@ -60,9 +60,7 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
         return self._draw()
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("alp-gmm decides per episode: its feedback needs episode_return")
-        self.observe(feedback.params, feedback.episode_return)
+        self.observe(feedback.params, feedback.require_return("alp-gmm"))
         return self._draw()
 
     def observe(self, params: EnvParams, episode_return: float) -> float:

@@ -77,6 +77,13 @@ class Feedback:
     rows_source: str = "evaluation"
     episode_score: float | None = None
 
+    def require_return(self, teacher: str) -> float:
+        """``episode_return``, which an ``"episode"`` teacher needs; `TeacherError`
+        (naming ``teacher``) when the feedback has none."""
+        if self.episode_return is None:
+            raise TeacherError(f"{teacher} decides per episode: its feedback needs episode_return")
+        return self.episode_return
+
     def current_rows(self) -> list[dict[str, float]]:
         """Metrics rows of the current environment only."""
         return [r for r in self.rows if int(r["env_index"]) == self.env_index]

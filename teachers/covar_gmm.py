@@ -29,7 +29,7 @@ from pydantic import Field
 from acl_llm.envs import EnvParams
 
 from . import gmm
-from .base import Feedback, Teacher, TeacherError
+from .base import Feedback, Teacher
 
 log = logging.getLogger(__name__)
 
@@ -55,9 +55,7 @@ class CovarGmmTeacher(Teacher[CovarGmmConfig]):
         return self._draw()
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("covar-gmm decides per episode: its feedback needs episode_return")
-        self.observe(feedback.params, feedback.episode_return)
+        self.observe(feedback.params, feedback.require_return("covar-gmm"))
         return self._draw()
 
     def observe(self, params: EnvParams, episode_return: float) -> None:

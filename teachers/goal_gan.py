@@ -28,7 +28,7 @@ from pydantic import Field, model_validator
 
 from acl_llm.envs import EnvParams
 
-from .base import Feedback, Teacher, TeacherError
+from .base import Feedback, Teacher
 from .returns import ReturnScale, ScaledReturns
 
 if TYPE_CHECKING:
@@ -139,9 +139,7 @@ class GoalGanTeacher(Teacher[GoalGanConfig]):
         return self._propose()
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("goal-gan decides per episode: its feedback needs episode_return")
-        self.observe(feedback.episode_return)
+        self.observe(feedback.require_return("goal-gan"))
         return self._propose()
 
     def observe(self, episode_return: float) -> None:

@@ -83,9 +83,7 @@ class LpBanditTeacher(Teacher[LpBanditConfig]):
         return self._params(self._choose())
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("lp-bandit decides per episode: its feedback needs episode_return")
-        self.observe(feedback.params, feedback.episode_return)
+        self.observe(feedback.params, feedback.require_return("lp-bandit"))
         return self._params(self._choose())
 
     def observe(self, params: EnvParams, episode_return: float) -> None:

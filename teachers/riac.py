@@ -107,9 +107,7 @@ class RiacTeacher(Teacher[RiacConfig]):
         return self._draw()
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("riac decides per episode: its feedback needs episode_return")
-        self.observe(feedback.params, feedback.episode_return)
+        self.observe(feedback.params, feedback.require_return("riac"))
         return self._draw()
 
     def observe(self, params: EnvParams, episode_return: float) -> None:

@@ -134,9 +134,7 @@ class SpdlTeacher(Teacher[SpdlConfig]):
         return self._draw()
 
     def next(self, feedback: Feedback) -> EnvParams:
-        if feedback.episode_return is None:
-            raise TeacherError("spdl decides per episode: its feedback needs episode_return")
-        self.observe(feedback.episode_return)
+        self.observe(feedback.require_return("spdl"))
         return self._draw()
 
     def observe(self, episode_return: float) -> None:

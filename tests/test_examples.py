@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from cliargs import split_argv
 from llm_server import FakeLLMServer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,29 +95,12 @@ def test_own_teacher_package_registers_by_entry_point(tmp_path: Path) -> None:
     )
     assert out.stdout.strip() == "ladder_teacher"
     run = tmp_path / "run"
-    cmd = [
-        sys.executable,
-        "-m",
-        "acl_llm.runner",
-        "compare",
-        "--preset",
-        "smoke",
-        "--teacher",
-        "ladder",
-        "--baseline",
-        "random",
-        "--teacher-option",
-        "step=0.5",
-        "--total-steps",
-        "1500",
-        "--steps-per-env",
-        "500",
-        "--test-episodes",
-        "1",
-        "--out",
-        str(run),
-        "--quiet",
-    ]
+    cmd = [sys.executable, "-m", "acl_llm.runner"]
+    cmd += split_argv(
+        "compare --preset smoke --teacher ladder --baseline random --teacher-option step=0.5 "
+        "--total-steps 1500 --steps-per-env 500 --test-episodes 1 --quiet"
+    )
+    cmd += ["--out", str(run)]
     subprocess.run(cmd, env=env, check=True, capture_output=True, cwd=tmp_path)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["model1"]["teacher"] == "ladder"

@@ -13,6 +13,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from cliargs import split_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -80,29 +81,11 @@ def test_wheel_runs_in_a_fresh_venv(dist: Path, tmp_path: Path) -> None:
     for name in ("rules", "llm", "fast-dqn", "lunar-lander", "mountain-car", "smoke"):
         assert name in listing, name
     out = tmp_path / "run"
-    run(
-        runner,
-        "compare",
-        "--preset",
-        "smoke",
-        "--teacher",
-        "llm",
-        "--model",
-        "mock/rules",
-        "--baseline",
-        "random",
-        "--total-steps",
-        "1500",
-        "--steps-per-env",
-        "500",
-        "--test-episodes",
-        "1",
-        "--out",
-        out,
-        "--quiet",
-        env=env,
-        cwd=tmp_path,
+    argv = split_argv(
+        "compare --preset smoke --teacher llm --model mock/rules --baseline random "
+        "--total-steps 1500 --steps-per-env 500 --test-episodes 1 --quiet"
     )
+    run(runner, *argv, "--out", out, env=env, cwd=tmp_path)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["model1"]["teacher"] == "llm" and summary["model1"]["decisions"] >= 1
     # the prompts came from the installed package's templates

@@ -8,6 +8,10 @@ whole array at once. Every network of the stack gets exactly the arithmetic it w
 get alone: products run network by network, reductions run along each network's own
 axis, so a network's result does not depend on K or on its neighbours.
 
+Elementwise steps (ReLU, bias rows, the ReLU mask) run as torch operations on the same
+memory (`torch.from_numpy`): the same IEEE arithmetic as numpy's, in vectorized loops
+several times faster on these shapes; products stay numpy's stacked ``matmul``.
+
 Layout of one row, layer after layer: the weight as ``(in, out)`` (the transpose of
 `torch.nn.Linear.weight`) followed by the bias. Read together they are one
 ``(in + 1, out)`` matrix, so a layer is ``[x, 1] @ W``: inputs carry a trailing
@@ -83,11 +87,11 @@ class StackedMLP:
         np.matmul(x, views[0], out=z)
         inputs = [x]
         for n, w in enumerate(views[1:], 1):
-            np.maximum(z, F32(0), out=z)
+            torch.from_numpy(z).relu_()
             inputs.append(z)
             z = self._buffer(key, f"z{n}", (*z.shape[:-1], w.shape[-1]))
             np.matmul(inputs[-1], w[..., :-1, :], out=z)
-            z += w[..., -1:, :]
+            torch.from_numpy(z).add_(torch.from_numpy(w[..., -1:, :]))
         return z, inputs
 
     def backward(
@@ -115,8 +119,9 @@ class StackedMLP:
             np.matmul(ones, dz, out=g[:, -1:])
             w = np.swapaxes(views[n][..., :-1, :], -1, -2)
             dz = np.matmul(dz, w, out=self._buffer(key, f"dz{n}", (k, b, w.shape[-1])))
-            positive = np.greater(a, 0, out=self._buffer(key, f"a{n}", a.shape, np.bool_))
-            np.multiply(dz, positive, out=dz)  # ReLU: its output is positive where its input was
+            # ReLU: its output is positive where its input was (autograd's own kernel)
+            t = torch.from_numpy(dz)
+            torch.ops.aten.threshold_backward.grad_input(t, torch.from_numpy(a), 0, grad_input=t)
         return grad
 
 

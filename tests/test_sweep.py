@@ -13,6 +13,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -356,3 +357,33 @@ def test_ray_sweep_survives_a_killed_worker_and_restarts_without_training(
     assert (again["ran"], again["reused"], again["failed"]) == (0, 4, [])
     assert stamps(out) == before
     assert again["groups"] == result["groups"]
+
+
+def test_batches_hold_every_teacher_of_a_preset(tmp_path: Path) -> None:
+    """The batched executor trains cells of several teachers together (one batch per
+    env family and learner config, cut at ``batch`` runs), and each cell comes out as it
+    does trained alone: the same curriculum and the same training curve (and, with its
+    plots left out, complete without them)."""
+    data = tomllib.loads(SPEC)
+    data.pop("executor")
+    grid = plan.Grid.model_validate(
+        {**data, "teachers": ["rules", "alp-gmm"], "presets": ["mountain-car-smoke"]}
+    )
+    cells = plan.plan(grid, tmp_path / "together")
+    pieces = execute.batch_pieces(cells, workers=1, batch=256)
+    assert [len(p) for p in pieces] == [4]  # 2 teachers x 2 seeds, one batch
+    assert {c.teacher for c in pieces[0]} == {"rules", "alp-gmm"}
+    assert [len(p) for p in execute.batch_pieces(cells, workers=2, batch=256)] == [2, 2]
+    assert [len(p) for p in execute.batch_pieces(cells, workers=1, batch=3)] == [2, 2]
+    execute.run_cells(pieces[0], plots=False)  # as `run_plots = false` in [executor]
+    for cell in cells:
+        assert json.loads((cell.out / "timing.json").read_text())["runs_in_batch"] == 4
+        assert not list(cell.out.glob("*.png")) and aggregate.is_complete(cell.out)
+        assert "Plots not drawn" in (cell.out / "report.md").read_text()
+        alone = tmp_path / "alone" / cell.out.relative_to(tmp_path / "together")
+        execute.run_cells([plan.Cell(cell.teacher, cell.seed, cell.config, alone)])
+        assert (alone / "test_returns.png").exists()
+        for model in ("model1", "model2"):
+            for name in ("curriculum.json", "metrics.jsonl"):
+                got = (cell.out / model / name).read_text()
+                assert got == (alone / model / name).read_text(), (cell.out, model, name)

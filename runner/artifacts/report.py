@@ -102,6 +102,13 @@ def default_env_line(summary: dict[str, Any]) -> list[str]:
     ]
 
 
+#: Where a run's numbers are when a grid left its plots out.
+NO_PLOTS = (
+    "The curves are in `model1/metrics.jsonl` and `model2/metrics.jsonl`, "
+    "the test returns in `summary.json`."
+)
+
+
 def plot_training(
     out: Path,
     labels: dict[str, str],
@@ -157,14 +164,17 @@ def write_report(
     summary: dict[str, Any],
     labels: dict[str, str],
     wall_seconds: float | None = None,
+    plots: bool = True,
 ) -> Path:
-    """``report.md``: settings, the comparison table, per-env results and both plots.
+    """``report.md``: settings, the comparison table, per-env results and both plots
+    (without ``plots``, the report says how to draw them: a large grid skips them).
 
     The figures name each LLM a model asked (`teacher_warnings.model_label`) and carry the
     run's warnings (`teacher_warnings.banner`)."""
     labels = {m: teacher_warnings.model_label(labels.get(m, ""), summary.get(m)) for m in labels}
-    plot_training(out, labels, config, teacher_warnings.banner(summary))
-    plot_test(out, summary, labels, config)
+    if plots:
+        plot_training(out, labels, config, teacher_warnings.banner(summary))
+        plot_test(out, summary, labels, config)
     lines = [
         "# Curriculum comparison",
         "",
@@ -238,13 +248,10 @@ def write_report(
             if m in summary
         )
         lines.append(f"| {i} | {params} | {cells} |")
-    lines += [
-        "",
-        "![training curves](training_curves.png)",
-        "",
-        "![test returns](test_returns.png)",
-        "",
-    ]
+    figures = ["![training curves](training_curves.png)", "", "![test returns](test_returns.png)"]
+    if not plots:
+        figures = [f"Plots not drawn (the grid's executor has `run_plots = false`). {NO_PLOTS}"]
+    lines += ["", *figures, ""]
     path = out / "report.md"
     write_text(path, "\n".join(lines))
     return path

@@ -52,6 +52,14 @@ def add_parsers(sub: Any) -> None:
     ex.add_argument("--address", help="ray: the cluster to join (default: start a local Ray)")
     ex.add_argument("--num-cpus", type=float, help="ray: CPUs per cell (default 1)")
     ex.add_argument("--max-retries", type=int, help="ray: reruns of a cell whose worker died")
+    ex.add_argument("--batch", type=int, help="batched: most runs one process trains together")
+    ex.add_argument(
+        "--no-run-plots",
+        action="store_const",
+        const=False,
+        dest="run_plots",
+        help="draw no figures of each run (about a second of CPU each); the grid's are drawn",
+    )
     w.add_argument("--force", action="store_true", help="redo cells run with other settings")
     w.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
     w.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
@@ -166,6 +174,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "address": args.address,
         "num_cpus": args.num_cpus,
         "max_retries": args.max_retries,
+        "batch": args.batch,
+        "run_plots": args.run_plots,
     }
     spec = ExecutorSpec.model_validate(
         {**executor, **{k: v for k, v in given.items() if v is not None}}

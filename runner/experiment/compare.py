@@ -176,12 +176,15 @@ def compare_many(
     resume: bool = False,
     stop_requested: Callable[[], bool] | None = None,
     eval_workers: int = 1,
+    plots: bool = True,
 ) -> list[dict[str, Any]]:
     """`compare` for K configs (e.g. seeds) of one env family, trained together.
 
     All Model 1 runs train side by side, then all Model 2 runs (`lockstep.run_together`);
     each config's run directory ends as `compare` alone would write it (wall time
     aside). One local LLM server, if any teacher asks for it, serves all of them.
+    Without ``plots`` the runs' figures are not drawn (a large grid: about a second of
+    CPU per figure).
     """
     started = time.perf_counter()
     if len({c.env for c in configs}) != 1:
@@ -306,7 +309,12 @@ def compare_many(
         )
         labels = {"model1": spec1.label, "model2": spec2.label}
         report.write_report(
-            out, config.model_dump(), summary, labels, wall_seconds=time.perf_counter() - started
+            out,
+            config.model_dump(),
+            summary,
+            labels,
+            wall_seconds=time.perf_counter() - started,
+            plots=plots,
         )
         report.finish(out, summary)  # last: the run is finished
         summaries.append(summary)

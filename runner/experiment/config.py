@@ -111,10 +111,10 @@ def _text(config: RunConfig) -> str:
     return json.dumps(config.model_dump(mode="json"), sort_keys=True)
 
 
-def seedless_key(config: RunConfig) -> str:
-    """``config``'s settings but the seed, as text: runs with the same key differ only
-    in their seed (a study's group, what batching can share)."""
-    return json.dumps(config.model_dump(mode="json", exclude={"seed"}), sort_keys=True)
+def seedless_key(config: RunConfig, also: tuple[str, ...] = ()) -> str:
+    """``config``'s settings but the seed (and the fields ``also``), as text: runs with
+    the same key differ only in their seed (a study's group) and those fields."""
+    return json.dumps(config.model_dump(mode="json", exclude={"seed", *also}), sort_keys=True)
 
 
 def settings_of(data: dict[str, Any]) -> dict[str, Any]:

@@ -5,9 +5,10 @@ cell to. Every cell ends as a normal ``compare`` run directory with a ``timing.j
 
 * ``local``: one cell after the other in this process (``workers=1``) or one cell per
   task in a pool of ``workers`` fresh processes of ``threads`` torch threads;
-* ``batched``: cells that differ only in their seed (`Cell.batch_key`) train together
-  (`experiment.compare.compare_many`), the groups cut into pieces over ``workers``
-  processes (``runner compare --seeds`` and ``runner study``);
+* ``batched``: cells that differ only in their seed and teacher (`Cell.batch_key`: one
+  env family, one learner config) train together (`experiment.compare.compare_many`,
+  each run with its own teacher), the groups cut into pieces of at most ``batch`` runs
+  over ``workers`` processes (``runner compare --seeds``, ``runner study``, sweeps);
 * ``ray``: each cell a Ray task (`sweep_ray`, imported by `run.EXECUTORS` only then).
 
 A `Progress` built with ``keep_going`` records a failed cell and lets the others go on
@@ -59,6 +60,8 @@ class ExecutorSpec(BaseModel):
     kind: Literal["local", "batched", "ray"] = "local"
     workers: int = Field(1, ge=1, description="local, batched: processes; ray: CPUs of a local Ray")
     threads: int = Field(1, ge=1, description="local: torch threads per cell")
+    batch: int = Field(256, ge=1, description="batched: most runs one process trains together")
+    run_plots: bool = Field(True, description="draw each run's own figures (not the grid's)")
     address: str | None = Field(None, description="ray: cluster address (none: start one)")
     num_cpus: float = Field(1.0, gt=0, description="ray: CPUs per cell (also its threads)")
     max_retries: int = Field(3, ge=0, description="ray: reruns of a cell whose worker died")
@@ -175,10 +178,12 @@ def run_cells(
     threads: int = 1,
     eval_workers: int = 1,
     stop_requested: Callable[[], bool] | None = None,
+    plots: bool = True,
 ) -> None:
     """Cells trained together in this process (one when they differ in more than the
-    seed), each with ``timing.json`` (its share of the wall time): the unfinished runs
-    of their own settings resumed (`resumable`), the others from scratch."""
+    seed and teacher), each with ``timing.json`` (its share of the wall time): the
+    unfinished runs of their own settings resumed (`resumable`), the others from
+    scratch; without ``plots``, the runs' own figures are not drawn."""
     import torch
 
     torch.set_num_threads(threads)
@@ -196,6 +201,7 @@ def run_cells(
             resume=resume,
             stop_requested=stop_requested,
             eval_workers=eval_workers,
+            plots=plots,
         )
         wall = time.perf_counter() - started
         for cell in batch:
@@ -209,9 +215,9 @@ def run_cells(
             )
 
 
-def run_cell(cell: Cell, threads: int = 1) -> None:
+def run_cell(cell: Cell, threads: int = 1, plots: bool = True) -> None:
     """One cell from scratch in this process (what a pool or a Ray task runs)."""
-    run_cells([cell], threads)
+    run_cells([cell], threads, plots=plots)
 
 
 def _pool_worker(stop: Any) -> None:
@@ -230,8 +236,8 @@ def _stop_asked() -> bool:
     return _worker_stop is not None and _worker_stop.is_set()
 
 
-def _in_worker(task: Callable[..., None], piece: Sequence[Cell], *args: Any) -> None:
-    task(piece, *args, stop_requested=_stop_asked)
+def _in_worker(task: Callable[..., None], piece: Sequence[Cell], *args: Any, **kwargs: Any) -> None:
+    task(piece, *args, stop_requested=_stop_asked, **kwargs)
 
 
 def _in_pool(
@@ -240,6 +246,7 @@ def _in_pool(
     progress: Progress,
     task: Callable[..., None],
     *args: Any,
+    **kwargs: Any,
 ) -> None:
     """Each piece a task of ``workers`` fresh processes; every cell reported when its
     piece ends. A worker that dies breaks the pool: the cells not finished then fail.
@@ -253,7 +260,7 @@ def _in_pool(
         max_workers=workers, mp_context=context, initializer=_pool_worker, initargs=(stop,)
     ) as pool:
         futures: dict[Future[None], Sequence[Cell]] = {
-            pool.submit(_in_worker, task, piece, *args): piece for piece in pieces
+            pool.submit(_in_worker, task, piece, *args, **kwargs): piece for piece in pieces
         }
         try:
             pending = set(futures)
@@ -302,26 +309,36 @@ def run_local(cells: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> 
     """One cell after another in this process, or one per task in a process pool."""
     pieces = [[cell] for cell in cells]
     if spec.workers == 1:
-        _each(pieces, progress, threads=spec.threads)
+        _each(pieces, progress, threads=spec.threads, plots=spec.run_plots)
     else:
-        _in_pool(pieces, spec.workers, progress, run_cells, spec.threads)
+        _in_pool(pieces, spec.workers, progress, run_cells, spec.threads, 1, plots=spec.run_plots)
 
 
-def run_batched(cells: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> None:
-    """Cells differing only in their seed train together, cut over ``workers``."""
+def batch_pieces(cells: Sequence[Cell], workers: int, batch: int) -> list[list[Cell]]:
+    """The cells cut into batches: cells differing only in their seed and teacher
+    (`Cell.batch_key`) go together, each group cut into equal pieces of at most
+    ``batch`` cells, and into at least ``workers`` pieces in all where it can."""
     groups: dict[str, list[Cell]] = {}
     for cell in cells:
         groups.setdefault(cell.batch_key, []).append(cell)
-    cuts = max(1, -(-spec.workers // len(groups)))  # ceil(workers / groups)
-    pieces = [
+    cuts = max(1, -(-workers // len(groups)))  # ceil(workers / groups)
+    return [
         [group[i] for i in part]
         for group in groups.values()
-        for part in np.array_split(np.arange(len(group)), min(cuts, len(group)))
+        for part in np.array_split(
+            np.arange(len(group)), min(max(cuts, -(-len(group) // batch)), len(group))
+        )
     ]
+
+
+def run_batched(cells: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> None:
+    """Cells differing only in their seed and teacher train together (`batch_pieces`),
+    the pieces spread over ``workers`` processes."""
+    pieces = batch_pieces(cells, spec.workers, spec.batch)
     if spec.workers == 1:
-        _each(pieces, progress, eval_workers=multiprocessing.cpu_count())
+        _each(pieces, progress, eval_workers=multiprocessing.cpu_count(), plots=spec.run_plots)
     else:
-        _in_pool(pieces, spec.workers, progress, run_cells)
+        _in_pool(pieces, spec.workers, progress, run_cells, plots=spec.run_plots)
 
 
 def is_loopback(address: str) -> bool:

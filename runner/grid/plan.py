@@ -114,8 +114,9 @@ class Cell:
 
     @property
     def batch_key(self) -> str:
-        """Cells with the same key differ only in their seed (what batching can share)."""
-        return seedless_key(self.config)
+        """Cells with the same key differ only in their seed and teacher: what batching
+        can share (one env family, one learner config; each run has its own teacher)."""
+        return seedless_key(self.config, also=("teacher", "teacher_options"))
 
 
 def _refuse_axes(table: str, flat: dict[str, Any]) -> None:

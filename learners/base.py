@@ -311,6 +311,15 @@ class Learner(ABC, Generic[ConfigT]):
                 f"{path}: not a saved state of this {type(self).__name__} learner ({first})"
             ) from exc
 
+    def reseed(self, seed: int) -> None:
+        """Replace the learner's random generators (exploration, replay sampling) with
+        ones seeded from ``seed``, leaving weights, memory and counters as they are: a
+        copy then trains on from the same state with other draws (the oracle's repeats).
+
+        A learner class that cannot do so keeps this default, which raises
+        NotImplementedError naming it."""
+        raise NotImplementedError(f"{type(self).__name__} cannot be reseeded")
+
     @abstractmethod
     def end_episode(self) -> None:
         """End the running episode where it stands, as training on a new env object does:

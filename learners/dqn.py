@@ -241,6 +241,12 @@ class DoubleDQN(Learner[DQNConfig]):
             state["memory"] = self.memory.state_dict()
         return state
 
+    def reseed(self, seed: int) -> None:
+        """New generators from ``seed``, drawn as `__init__` draws them from its seed."""
+        seeds = np.random.SeedSequence(seed).generate_state(2)
+        self.rng = np.random.default_rng(int(seeds[0]))
+        self.torch_gen = torch.Generator().manual_seed(int(seeds[1]))
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         state = dict(state)
         for key in ("memory", "episode"):  # numpy parts, stored as tensors

@@ -116,6 +116,11 @@ class FastDQN(Learner[DQNConfig]):
                 state["episode"] = episode
         return state
 
+    def reseed(self, seed: int) -> None:
+        """This run's generator anew from ``seed``, drawn as `DQNBatch` draws it."""
+        seeds = np.random.SeedSequence(seed).generate_state(2)
+        self.batch.rngs[self.row] = np.random.default_rng(int(seeds[0]))
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         b, k = self.batch, self.row
         state = serial.to_numpy(state)

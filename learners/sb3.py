@@ -234,6 +234,12 @@ class SB3Learner(Learner[SB3ConfigT]):
                 state["episode"] = {"return": self._slot.ep_return, "length": self._slot.ep_length}
         return state
 
+    def reseed(self, seed: int) -> None:
+        """The generators SB3 draws from (`_own_rng`) and the action space's, from
+        ``seed``, as a new learner of that seed has them."""
+        self._rng = _seeded_states(seed)
+        self.model.action_space.seed(seed)
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state.get("name") != self.name:
             raise ValueError(

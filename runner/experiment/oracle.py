@@ -7,13 +7,25 @@ with the same seed, scores each on a validation set drawn apart from the test se
 answers with the best candidate (the first of equal scores: keep before a move). The run
 then trains that chunk itself, from the same state, on its own training env.
 
+With ``repeats`` R > 1, every candidate is trained R times from that same state: the first
+repeat as above, repeat r (1 <= r < R) on environments built with its own seed and with
+the branch's generators reseeded (`Learner.reseed`), both drawn from
+``SeedSequence([env_seed, r])`` (`repeat_seeds`) and recorded in the decision
+(``repeats``). A candidate's ``score`` is then the mean of its ``scores`` (one per repeat)
+and the choice is the best mean: the spread between repeats is the label noise that
+``runner probe --suite outcomes`` (`acl_llm.runner.experiment.outcomes`) weighs each
+decision's margin against. With R = 1 the decisions are the ones made without repeats.
+
 It is privileged: it needs the learner's state, so the runner hands it the learner
 (`OracleTeacher.attach`, from `models`); branches are built together
 (`Learner.for_envs`) from the learner's full state (`state_dict`/`load_state_dict`,
 replay memory included) and trained in one batch (`Learner.train_together`). Every
 decision's candidates and branch scores are kept (``summary.json``'s
-``oracle_decisions``): labels grounded in training. Its state (generator, decisions) is
-in every checkpoint, so a resumed run makes the same decisions.
+``oracle_decisions``): labels grounded in training, with the decision's place in the run
+(``env_index``, ``steps_in_env`` of the `Feedback` it answered; None for the first), from
+which and the run's ``metrics.jsonl`` and ``curriculum.json`` the teacher's view at that
+decision is rebuilt. Its state (generator, decisions) is in every checkpoint, so a
+resumed run makes the same decisions.
 """
 
 from __future__ import annotations
@@ -43,6 +55,20 @@ class OracleConfig(TeacherConfig):
     candidates: int = Field(4, ge=2, description="sample: candidates (keep and K-1 draws)")
     validation_envs: int = Field(5, ge=1, description="environments of the validation set")
     validation_episodes: int = Field(2, ge=1, description="episodes per validation env")
+    repeats: int = Field(
+        1,
+        ge=1,
+        description="trainings of every candidate, each with its own seeds; the choice "
+        "is the best mean score (more than 1 measures the label noise)",
+    )
+
+
+def repeat_seeds(env_seed: int, repeat: int) -> tuple[int, int]:
+    """Repeat ``repeat``'s (env seed, learner seed) at a decision whose first repeat
+    built its environments with ``env_seed``: both drawn from
+    ``SeedSequence([env_seed, repeat])``, below 2**31."""
+    a, b = np.random.SeedSequence([env_seed, repeat]).generate_state(2)
+    return int(a) % 2**31, int(b) % 2**31
 
 
 def validation_seed(test_seed: int) -> int:
@@ -64,6 +90,11 @@ class OracleTeacher(Teacher[OracleConfig]):
     def attach(self, learner: Learner, horizon: int, test_seed: int) -> None:
         """Give the oracle the learner it teaches, the chunk its branches train
         (P_feedback) and the test seed its validation set is derived from."""
+        if self.config.repeats > 1 and type(learner).reseed is Learner.reseed:
+            raise TeacherError(
+                f"oracle repeats={self.config.repeats} needs a learner that can be "
+                f"reseeded; {type(learner).__name__} cannot"
+            )
         self._learner, self._horizon = learner, horizon
         seed = validation_seed(test_seed)
         self._validation = self.family.test_set(self.config.validation_envs, seed)
@@ -79,7 +110,7 @@ class OracleTeacher(Teacher[OracleConfig]):
         else:
             candidates = space.sample(self.rng, self.config.candidates)
             names = [f"draw {i}" for i in range(len(candidates))]
-        return self._lookahead([self.family.params(c) for c in candidates], names)
+        return self._lookahead([self.family.params(c) for c in candidates], names, None)
 
     def next(self, feedback: Feedback) -> EnvParams:
         space, params = self.family.space, feedback.params
@@ -95,33 +126,46 @@ class OracleTeacher(Teacher[OracleConfig]):
             draws = space.sample(self.rng, self.config.candidates - 1)
             candidates = [params, *(self.family.params(d) for d in draws)]
             names = ["keep", *(f"draw {i}" for i in range(len(draws)))]
-        return self._lookahead(candidates, names)
+        return self._lookahead(candidates, names, feedback)
 
-    def _lookahead(self, candidates: list[EnvParams], names: list[str]) -> EnvParams:
+    def _lookahead(
+        self, candidates: list[EnvParams], names: list[str], feedback: Feedback | None
+    ) -> EnvParams:
         learner = self._learner
         if learner is None:
             raise TeacherError("the oracle needs the runner's learner (OracleTeacher.attach)")
         cls = type(learner)
         seed = int(self.rng.integers(2**31))  # every branch's env: the same seed
-        envs = [self.family.make(c, seed) for c in candidates]
-        branches = cls.for_envs(envs[0], [learner.config] * len(candidates))
-        for branch in branches:
-            branch.load_state_dict(learner.state_dict(include_memory=True))
+        extra = [repeat_seeds(seed, r) for r in range(1, self.config.repeats)]
+        env_seeds = [seed, *(e for e, _ in extra)]
+        n = len(candidates)
+        envs = [self.family.make(c, s) for s in env_seeds for c in candidates]
+        branches = cls.for_envs(envs[0], [learner.config] * len(envs))
+        state = learner.state_dict(include_memory=True)
+        for i, branch in enumerate(branches):
+            branch.load_state_dict(state)
+            if i >= n:  # a later repeat: its own draws from the same state
+                branch.reseed(extra[i // n - 1][1])
             branch.end_episode()  # each branch starts a fresh episode on its candidate
         jobs = [TrainJob(b, e, self._horizon) for b, e in zip(branches, envs, strict=True)]
         cls.train_together(jobs)
-        scores = [self._score(b) for b in branches]
+        flat = [self._score(b) for b in branches]
         for env in envs:
             env.close()
-        best = int(np.argmax(scores))
+        scores = [[flat[r * n + c] for r in range(len(env_seeds))] for c in range(n)]
+        means = [float(np.mean(s)) for s in scores]
+        best = int(np.argmax(means))
         self.decisions.append(
             {
                 "decision": len(self.decisions),
                 "step": learner.step,
+                "env_index": None if feedback is None else feedback.env_index,
+                "steps_in_env": None if feedback is None else feedback.steps_in_env,
                 "env_seed": seed,
+                "repeats": [{"env_seed": e, "learner_seed": ls} for e, ls in extra],
                 "candidates": [
-                    {"move": n, "params": c.as_dict(), "score": s}
-                    for n, c, s in zip(names, candidates, scores, strict=True)
+                    {"move": name, "params": c.as_dict(), "score": m, "scores": s}
+                    for name, c, m, s in zip(names, candidates, means, scores, strict=True)
                 ],
                 "chosen": best,
             }

@@ -1,5 +1,8 @@
 """``runner probe``: can a model teach? Its decisions on a fixed suite, before a long run.
 
+``--suite outcomes FILE`` grades teachers on an oracle run's clear decisions instead
+(`probe_outcomes`); without it, the suite is `probe_suite.build_suite`'s.
+
 The LLM teacher is built exactly as ``runner compare --teacher llm`` builds it (the same
 `LLMConfig` options, the same local server for ``--model local``), and asked for a
 decision on every case of `probe_suite.build_suite`. Its transcript, retries, repairs
@@ -15,6 +18,7 @@ import logging
 import re
 import shlex
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +28,7 @@ from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.errors import undone_on_failed_start
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
+from acl_llm.runner.experiment.config import UsageError
 from acl_llm.teachers import build_teacher
 from acl_llm.teachers.llm import LLMConfig, LLMTeacher
 from acl_llm.teachers.llm.probe_suite import (
@@ -33,6 +38,7 @@ from acl_llm.teachers.llm.probe_suite import (
     Outcome,
     ProbeCase,
     build_suite,
+    direction,
     score,
 )
 
@@ -52,11 +58,41 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--quiet", action="store_true", help="warnings only")
     add_llm_flags(p, replay=False)  # --model, --answer, --gguf, ...: as compare's
+    p.add_argument(
+        "--suite",
+        choices=("reports", "outcomes"),
+        default="reports",
+        help="reports: the fixed synthetic reports, LLM only; outcomes: the clear "
+        "decisions of oracle runs (FILE), labelled by training (default %(default)s)",
+    )
+    p.add_argument(
+        "file",
+        nargs="?",
+        type=Path,
+        metavar="FILE",
+        help="--suite outcomes: an oracle run's directory or summary.json, or a "
+        "directory holding oracle runs (a study, a benchmark)",
+    )
+    p.add_argument(
+        "--grade",
+        action="append",
+        default=[],
+        metavar="TEACHER",
+        help="--suite outcomes: a teacher to grade, with its defaults (repeatable; "
+        "default rules; llm: the LLM teacher of the flags above)",
+    )
     p.set_defaults(run=cmd_probe)
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
     from acl_llm.runner.experiment.compare import check_teacher
+
+    if args.suite == "outcomes":
+        from acl_llm.runner.cli.probe_outcomes import cmd_outcomes
+
+        return cmd_outcomes(args)
+    if args.file is not None or args.grade:
+        raise UsageError("FILE and --grade are for --suite outcomes")
 
     options = {**flags.options(args.teacher_option), **llm_options(args)}
     family = get_family(args.env)
@@ -73,15 +109,22 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
 
 def probe(
-    family: EnvFamily, options: dict[str, Any], out: Path, *, seed: int = 0, command: str = ""
+    family: EnvFamily,
+    options: dict[str, Any],
+    out: Path,
+    *,
+    seed: int = 0,
+    command: str = "",
+    cases: Sequence[ProbeCase] | None = None,
 ) -> dict[str, Any]:
-    """Run the suite through the LLM teacher built from ``options``; write and return
-    ``probe.json``'s content. Interrupted (Ctrl-C), it writes the figures of the cases
-    answered so far (``complete`` false) and raises KeyboardInterrupt again."""
+    """Run the suite (``cases``; default `build_suite`'s) through the LLM teacher built
+    from ``options``; write and return ``probe.json``'s content. Interrupted (Ctrl-C),
+    it writes the figures of the cases answered so far (``complete`` false) and raises
+    KeyboardInterrupt again."""
     from acl_llm.runner.experiment.compare import uses_local_model
 
     started = time.perf_counter()
-    cases = build_suite(family, seed)
+    cases = build_suite(family, seed) if cases is None else list(cases)
     local = uses_local_model("llm", options)
     settings = local_llm.ServerSettings.common([LLMConfig.model_validate(options)] * local)
     with local_llm.serving(local, out, settings) as server:
@@ -115,7 +158,13 @@ def probe(
         "served_model": teacher.client.settings.model,
         "command": command,
         "cases": [
-            {"name": c.name, "kind": c.kind, "expected": c.expected, "answer": o.raw}
+            {
+                "name": c.name,
+                "kind": c.kind,
+                "expected": c.expected,
+                "answer": o.raw,
+                "answered": answered(family, c, o),
+            }
             for c, o in zip(done, outcomes, strict=True)
         ],
     }
@@ -125,6 +174,11 @@ def probe(
         print(f"interrupted after {len(done)} of {len(cases)} cases: {summary_line(result)}")
         raise KeyboardInterrupt
     return result
+
+
+def answered(family: EnvFamily, case: ProbeCase, outcome: Outcome) -> str:
+    """The direction of ``outcome``'s answer to ``case`` (`INVALID` for none)."""
+    return INVALID if outcome.answer is None else direction(family, case.reference, outcome.answer)
 
 
 def ask(teacher: LLMTeacher, case: ProbeCase, index: int, total: int) -> Outcome:

@@ -53,7 +53,16 @@ from acl_llm.teachers.llm.probe_suite import KEEP_BAND, Outcome, ProbeCase, dire
 Status = Literal["clear", "close", "flat", "unmeasured"]
 STATUSES: tuple[Status, ...] = ("clear", "close", "flat", "unmeasured")
 
-__all__ = ["KEEP_BAND", "STATUSES", "Judged", "OutcomeSuite", "grade", "judge", "load_suite"]
+__all__ = [
+    "KEEP_BAND",
+    "STATUSES",
+    "Judged",
+    "OutcomeSuite",
+    "check_gradable",
+    "grade",
+    "judge",
+    "load_suite",
+]
 
 
 @dataclass(frozen=True)
@@ -246,22 +255,27 @@ def load_suite(path: Path) -> OutcomeSuite:
     return suite
 
 
+def check_gradable(name: str) -> None:
+    """`UsageError` for a teacher that cannot be graded on chunk decisions: the episode
+    teachers (they decide at every episode end, from that episode's return, and answer
+    with a draw, not a move from the current environment) and the oracle (it needs the
+    learner: it is what makes the labels). Unknown names raise the registry's error."""
+    if name == "oracle":
+        raise UsageError("the oracle needs the learner: it is what makes the labels")
+    if get_teacher(name).decides == "episode":
+        raise UsageError(
+            f"teacher {name} decides at every episode end, from the episode's return: "
+            "it cannot be graded on chunk decisions"
+        )
+
+
 def grade(
     family: EnvFamily, name: str, options: dict[str, Any], cases: Sequence[ProbeCase], seed: int = 0
 ) -> list[Outcome]:
     """The answers of teacher ``name`` (built with ``options``, afresh for every case:
     its view is the case's `Feedback` alone) to ``cases``: ``initial`` for the first
-    decision, else ``next``. `UsageError` for teachers that cannot be graded so: the
-    episode teachers (they decide from an episode's return, not from a chunk's report)
-    and the oracle (it needs the learner)."""
-    cls = get_teacher(name)
-    if cls.decides == "episode":
-        raise UsageError(
-            f"teacher {name} decides at every episode end, from the episode's return: "
-            "it cannot be graded on chunk decisions"
-        )
-    if name == "oracle":
-        raise UsageError("the oracle needs the learner: it is what makes the labels")
+    decision, else ``next`` (after ``initial``, as in a run). `check_gradable` first."""
+    check_gradable(name)
     outcomes = []
     for case in cases:
         teacher = build_teacher(family, name, options, seed)

@@ -15,9 +15,9 @@ from cliargs import split_argv
 
 from acl_llm.envs import EnvParams, get_family
 from acl_llm.runner.cli import main
-from acl_llm.runner.experiment import outcomes
 from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.experiment.oracle import OracleTeacher, repeat_seeds
+from acl_llm.runner.grid import outcomes
 from acl_llm.teachers import Feedback
 from acl_llm.teachers.llm.moves import start_params
 from acl_llm.teachers.llm.probe_suite import ProbeCase, score

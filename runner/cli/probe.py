@@ -37,8 +37,8 @@ from acl_llm.teachers.llm.probe_suite import (
     KEEP_BAND,
     Outcome,
     ProbeCase,
+    answered,
     build_suite,
-    direction,
     score,
 )
 
@@ -90,7 +90,7 @@ def cmd_probe(args: argparse.Namespace) -> int:
     if args.suite == "outcomes":
         from acl_llm.runner.cli.probe_outcomes import cmd_outcomes
 
-        return cmd_outcomes(args)
+        return cmd_outcomes(args, probe)
     if args.file is not None or args.grade:
         raise UsageError("FILE and --grade are for --suite outcomes")
 
@@ -174,11 +174,6 @@ def probe(
         print(f"interrupted after {len(done)} of {len(cases)} cases: {summary_line(result)}")
         raise KeyboardInterrupt
     return result
-
-
-def answered(family: EnvFamily, case: ProbeCase, outcome: Outcome) -> str:
-    """The direction of ``outcome``'s answer to ``case`` (`INVALID` for none)."""
-    return INVALID if outcome.answer is None else direction(family, case.reference, outcome.answer)
 
 
 def ask(teacher: LLMTeacher, case: ProbeCase, index: int, total: int) -> Outcome:

@@ -1,10 +1,10 @@
 """``runner probe --suite outcomes FILE``: teachers graded on the oracle's clear decisions.
 
-The suite is `acl_llm.runner.experiment.outcomes.load_suite`'s: the decisions of the
+The suite is `acl_llm.runner.grid.outcomes.load_suite`'s: the decisions of the
 oracle runs at FILE whose winner beat every other candidate by more than the spread
 between repeats, each labelled with the winner's direction and holding the `Feedback`
 the oracle answered. Every ``--grade`` teacher answers every case: the LLM teacher as
-``runner probe`` asks it (`probe.probe`, into ``llm/``: its probe.json, probe.md and
+``runner probe`` asks it (`probe.probe`, handed in, into ``llm/``: its probe.json, probe.md and
 transcript), the others built afresh per case (`outcomes.grade`). Each is scored by
 `probe_suite.score`. The directory gets ``outcomes.json`` and ``outcomes.md``; one line
 is printed.
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import re
 import shlex
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -32,9 +33,11 @@ from acl_llm.runner.experiment.config import UsageError
 LLM = "llm"
 
 
-def cmd_outcomes(args: argparse.Namespace) -> int:
+def cmd_outcomes(args: argparse.Namespace, probe: Callable[..., dict[str, Any]]) -> int:
+    """The command; ``probe`` asks the LLM teacher (`probe.probe`, handed in by the
+    ``probe`` command)."""
     from acl_llm.runner.experiment.compare import check_teacher
-    from acl_llm.runner.experiment.outcomes import check_gradable, load_suite
+    from acl_llm.runner.grid.outcomes import check_gradable, load_suite
 
     if args.file is None:
         raise UsageError("--suite outcomes needs FILE: an oracle run, or a directory of runs")
@@ -51,7 +54,7 @@ def cmd_outcomes(args: argparse.Namespace) -> int:
     with undone_on_failed_start(out):  # a model that never answered: out as it was
         rundir.prepare(out, force=args.force)
         command = "runner " + shlex.join(args.argv)
-        result = run(suite, grades, llm, out, seed=args.seed, command=command)
+        result = run(suite, grades, llm, out, probe, seed=args.seed, command=command)
     print(summary_line(result))
     print(f"report: {out / 'outcomes.md'}")
     return 0
@@ -62,15 +65,15 @@ def run(
     grades: list[str],
     llm: dict[str, Any],
     out: Path,
+    probe: Callable[..., dict[str, Any]],
     *,
     seed: int = 0,
     command: str = "",
 ) -> dict[str, Any]:
     """Grade every teacher of ``grades`` on ``suite`` (an `outcomes.OutcomeSuite`); write
-    and return ``outcomes.json``'s content."""
-    from acl_llm.runner.cli.probe import answered, probe
-    from acl_llm.runner.experiment.outcomes import grade
-    from acl_llm.teachers.llm.probe_suite import KEEP_BAND, score
+    and return ``outcomes.json``'s content; ``probe`` asks the LLM teacher."""
+    from acl_llm.runner.grid.outcomes import grade
+    from acl_llm.teachers.llm.probe_suite import KEEP_BAND, answered, score
 
     family, cases = suite.family, list(suite.cases)
     rundir.create(out)

@@ -13,7 +13,7 @@ the branch's generators reseeded (`Learner.reseed`), both drawn from
 ``SeedSequence([env_seed, r])`` (`repeat_seeds`) and recorded in the decision
 (``repeats``). A candidate's ``score`` is then the mean of its ``scores`` (one per repeat)
 and the choice is the best mean: the spread between repeats is the label noise that
-``runner probe --suite outcomes`` (`acl_llm.runner.experiment.outcomes`) weighs each
+``runner probe --suite outcomes`` (`acl_llm.runner.grid.outcomes`) weighs each
 decision's margin against. With R = 1 the decisions are the ones made without repeats.
 
 It is privileged: it needs the learner's state, so the runner hands it the learner

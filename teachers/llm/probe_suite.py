@@ -248,6 +248,11 @@ class Outcome:
     completion_tokens: int
 
 
+def answered(family: EnvFamily, case: ProbeCase, outcome: Outcome) -> str:
+    """The direction of ``outcome``'s answer to ``case`` (`INVALID` for none)."""
+    return INVALID if outcome.answer is None else direction(family, case.reference, outcome.answer)
+
+
 def score(
     family: EnvFamily, cases: Sequence[ProbeCase], outcomes: Sequence[Outcome]
 ) -> dict[str, Any]:
@@ -255,10 +260,7 @@ def score(
     from scipy import stats  # here, not at import: ``runner probe --help`` needs no scipy
 
     n = len(cases)
-    got = [
-        INVALID if o.answer is None else direction(family, c.reference, o.answer)
-        for c, o in zip(cases, outcomes, strict=True)
-    ]
+    got = [answered(family, c, o) for c, o in zip(cases, outcomes, strict=True)]
     labels = (*DECISIONS, INVALID)
     confusion = {e: {g: 0 for g in labels} for e in DECISIONS}
     kinds: dict[str, list[bool]] = {}

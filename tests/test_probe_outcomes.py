@@ -16,9 +16,9 @@ from cliargs import split_argv
 from acl_llm.envs import EnvParams, get_family
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment.config import UsageError
-from acl_llm.runner.experiment.oracle import OracleTeacher, repeat_seeds
+from acl_llm.runner.experiment.oracle import OracleConfig, OracleTeacher, repeat_seeds
 from acl_llm.runner.grid import outcomes
-from acl_llm.teachers import Feedback
+from acl_llm.teachers import Feedback, TeacherError
 from acl_llm.teachers.llm.moves import start_params
 from acl_llm.teachers.llm.probe_suite import ProbeCase, score
 
@@ -213,3 +213,12 @@ def test_refused_input_is_exit_2_before_anything_is_written(runs, tmp_path, caps
         assert not out.exists()
     with pytest.raises(UsageError, match="no clear decision among 3 \\(3 unmeasured\\)"):
         outcomes.load_suite(Path(r1))
+
+
+def test_repeats_need_a_learner_that_can_be_reseeded():
+    from test_oracle import Student, StudentConfig
+
+    oracle = OracleTeacher(CAR, OracleConfig(repeats=2))
+    with pytest.raises(TeacherError, match="cannot"):
+        oracle.attach(Student(StudentConfig()), horizon=100, test_seed=2024)
+    OracleTeacher(CAR, OracleConfig()).attach(Student(StudentConfig()), 100, 2024)  # R = 1

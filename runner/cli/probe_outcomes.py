@@ -22,13 +22,16 @@ import shlex
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import flags
 from acl_llm.runner.cli.errors import undone_on_failed_start
 from acl_llm.runner.cli.llm_flags import llm_options
 from acl_llm.runner.experiment.config import UsageError
+
+if TYPE_CHECKING:  # imported in the command: scipy, torch and litellm load there
+    from acl_llm.runner.grid.outcomes import OutcomeSuite
 
 LLM = "llm"
 
@@ -61,7 +64,7 @@ def cmd_outcomes(args: argparse.Namespace, probe: Callable[..., dict[str, Any]])
 
 
 def run(
-    suite: Any,
+    suite: OutcomeSuite,
     grades: list[str],
     llm: dict[str, Any],
     out: Path,
@@ -70,7 +73,7 @@ def run(
     seed: int = 0,
     command: str = "",
 ) -> dict[str, Any]:
-    """Grade every teacher of ``grades`` on ``suite`` (an `outcomes.OutcomeSuite`); write
+    """Grade every teacher of ``grades`` on ``suite``; write
     and return ``outcomes.json``'s content; ``probe`` asks the LLM teacher."""
     from acl_llm.runner.grid.outcomes import grade
     from acl_llm.teachers.llm.probe_suite import KEEP_BAND, answered, score

@@ -141,8 +141,9 @@ def markdown(r: dict[str, Any]) -> str:
         "",
         summary_line(r),
         "",
-        f"- oracle runs: {len(r['runs'])}; decisions: {r['decisions']} "
-        + ", ".join(f"{n} {s}" for s, n in counts.items()),
+        f"- oracle runs: {len(r['runs'])}; decisions: {r['decisions']} ("
+        + ", ".join(f"{n} {s}" for s, n in counts.items())
+        + ")",
         "- clear: the best mean score beats every other candidate's by more than the "
         "largest spread between repeats; only those are cases, labelled with the "
         "winner's direction (" + ", ".join(f"{n} {d}" for d, n in r["labels"].items()) + ")",

@@ -86,8 +86,6 @@ class DQNBatch:
         # After loading a full checkpoint: the running episode to carry on, per row.
         self.saved_episodes: dict[int, dict[str, Any]] = {}
         self._index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._rng_rows: np.ndarray | None = None
-        self._rng_list: list[np.random.Generator] = []
         # Training statistics since the last metrics row: updates, sum of losses,
         # sum of batch-mean Q, max Q, min Q.
         self.n_updates = np.zeros(self.k, dtype=np.int64)
@@ -111,12 +109,6 @@ class DQNBatch:
             return flat, self._target_views if target else self._views
         sub = flat[sel]
         return sub, self.mlp.views(sub)
-
-    def _generators(self, rows: np.ndarray) -> list[np.random.Generator]:
-        """The generators of the runs ``rows``, in their order (kept for the last rows)."""
-        if self._rng_rows is None or not np.array_equal(self._rng_rows, rows):
-            self._rng_rows, self._rng_list = rows.copy(), [self.rngs[k] for k in rows.tolist()]
-        return self._rng_list
 
     def _flat_index(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Offsets of each sample's first Q value in ``(n, B, A)`` and ``(n, 2B, A)``."""
@@ -250,7 +242,7 @@ class DQNBatch:
         q, _ = self.mlp.forward(self._net(sel)[1], x[:, None, :], key="act")
         actions = q[:, 0].argmax(axis=1)
         epsilon = self.epsilon[sel]
-        rngs = self._generators(rows)
+        rngs = [self.rngs[k] for k in rows.tolist()]
         # Each run's own draws in DoubleDQN's order: u, then an action only if u < epsilon.
         explore = np.array([rng.random() for rng in rngs]) < epsilon
         for i in np.flatnonzero(explore).tolist():
@@ -348,7 +340,7 @@ class DQNBatch:
         # Uniform indices floor(u * size), u drawn from each run's own generator (this
         # is cheaper than Generator.integers, which DoubleDQN calls).
         u = np.empty((len(rows), b))
-        for rng, line in zip(self._generators(rows), u, strict=True):
+        for rng, line in zip([self.rngs[k] for k in rows.tolist()], u, strict=True):
             rng.random(out=line)
         idx = (u * self.memory.size[rows, None]).astype(np.int64)
         self._learn(rows, sel, *self.memory.sample(rows, idx))

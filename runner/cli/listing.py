@@ -46,6 +46,15 @@ def add_parsers(sub: Any) -> None:
     c.add_argument("--seed", type=int, default=0, help="seed of the episodes")
     c.add_argument("--json", type=Path, help="also write the maps to this JSON file")
     c.add_argument("--map", action="store_true", help="print each 2-parameter map as text")
+    c.add_argument(
+        "--learn",
+        type=int,
+        metavar="STEPS",
+        help="also train fast-dqn (the challenge preset's settings) on each point of a "
+        "--learn-grid grid for STEPS steps: the steps each class of point takes to learn",
+    )
+    c.add_argument("--learn-grid", type=int, default=5, help="grid points per parameter (5)")
+    c.add_argument("--learn-every", type=int, default=2500, help="steps between checks (2500)")
     c.add_argument("--quiet", action="store_true")
     c.set_defaults(run=cmd_challenges)
 
@@ -152,6 +161,10 @@ LEGEND = "'.' unsolved by the expert, 'X' solved by the expert only, 't' trivial
 def cmd_challenges(args: argparse.Namespace) -> int:
     if args.grid < 1 or args.episodes < 1:
         raise UsageError("--grid and --episodes must be at least 1")
+    if args.learn is not None and not 1 <= args.learn_every <= args.learn:
+        raise UsageError("--learn-every must be between 1 and --learn")
+    if args.learn is not None and args.learn_grid < 1:
+        raise UsageError("--learn-grid must be at least 1")
     names = args.names or [n for n in FAMILIES.names() if FAMILIES.get(n).challenge is not None]
     families = [FAMILIES.get(n) for n in names]  # an unknown name: exit 2 before any work
     plain = [f.name for f in families if f.challenge is None]
@@ -169,8 +182,33 @@ def cmd_challenges(args: argparse.Namespace) -> int:
             first, second = family.space.names
             print(f"  rows: {first} low to high; columns: {second} low to high; {LEGEND}")
             print("\n".join("  " + line for line in map_text(found["points"], args.grid)))
+        if args.learn:
+            found["steps_to_learn"] = _learn(family, args)
         maps.append(found)
     print(f"grid {args.grid} per parameter, {args.episodes} episodes a point, seed {args.seed}")
     if args.json is not None:
         rundir.write_json(args.json, {"challenges": maps})
     return 0
+
+
+def _learn(family: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """`learnability.steps_to_learn` on ``family`` with its preset's learner settings."""
+    from acl_llm.runner.experiment import learnability
+    from acl_llm.runner.experiment.presets import resolve
+
+    dqn = resolve(family.name).dqn if family.name in PRESETS else resolve("mountain-car").dqn
+    result = learnability.steps_to_learn(
+        family,
+        dqn,
+        n=args.learn_grid,
+        steps=args.learn,
+        every=args.learn_every,
+        episodes=args.episodes,
+        seed=args.seed,
+    )
+    print(
+        f"  steps to learn: fast-dqn, {args.learn_grid}^{len(family.space.specs)} points, "
+        f"{args.learn:,} steps each, checked every {args.learn_every:,} ({args.episodes} episodes)"
+    )
+    print("\n".join("  " + line for line in learnability.table(result)))
+    return result

@@ -13,7 +13,9 @@ update is one batched pass for all of them without autograd.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
@@ -23,12 +25,19 @@ import torch
 
 from acl_llm.envs.vector import VectorEnv, slot_of
 
-from . import flat_mlp
+from . import batch_stats, flat_mlp
 from .base import TrainJob, TrainLog, episode_scorer, evaluation_row
 from .batch_replay import BatchReplay
+from .batch_stats import UpdateStats
 from .dqn import DQNConfig, QNetwork
 
 F32 = np.float32
+#: Fewest runs per thread of a split update (`DQNBatch._parts`).
+SPLIT = 64
+
+
+def _every(sel: np.ndarray | slice) -> bool:
+    return isinstance(sel, slice) and sel == slice(None)
 
 
 class DQNBatch:
@@ -86,13 +95,8 @@ class DQNBatch:
         # After loading a full checkpoint: the running episode to carry on, per row.
         self.saved_episodes: dict[int, dict[str, Any]] = {}
         self._index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        # Training statistics since the last metrics row: updates, sum of losses,
-        # sum of batch-mean Q, max Q, min Q.
-        self.n_updates = np.zeros(self.k, dtype=np.int64)
-        self.loss_sum = np.zeros(self.k)
-        self.q_sum = np.zeros(self.k)
-        self.q_max = np.full(self.k, -np.inf)
-        self.q_min = np.full(self.k, np.inf)
+        self._pool: ThreadPoolExecutor | None = None  # the update's threads (`_parts`)
+        self.stats = UpdateStats(self.k)  # training statistics since each metrics row
 
     def _sel(self, rows: np.ndarray) -> np.ndarray | slice:
         """``rows`` as an index: a plain slice (views, no copies) when it is every row."""
@@ -105,7 +109,7 @@ class DQNBatch:
     ) -> tuple[np.ndarray, list[np.ndarray]]:
         """Parameters of the rows ``sel`` (online or target) and their layer views."""
         flat = self.target if target else self.params
-        if isinstance(sel, slice):
+        if _every(sel):
             return flat, self._target_views if target else self._views
         sub = flat[sel]
         return sub, self.mlp.views(sub)
@@ -191,38 +195,25 @@ class DQNBatch:
         self.obs[row] = saved["obs"]
         self.ep_return[row], self.ep_length[row] = saved["return"], saved["length"]
         self.td_sum[row] = saved.get("td_sum", 0.0)
-        self._set_stats(row, saved["stats"])
+        self.stats.set(row, saved["stats"])
 
     def end_episode(self, row: int) -> None:
         """Run ``row``'s next train starts a fresh episode; its statistics carry on."""
         saved = self.saved_episodes.pop(row, None)
         if saved is not None:
-            self._set_stats(row, saved["stats"])
+            self.stats.set(row, saved["stats"])
         self.envs[row] = None
         self.vectored[row] = False
-
-    def _set_stats(self, row: int, stats: Sequence[float]) -> None:
-        """Run ``row``'s training statistics as `episode_state` saved them."""
-        n, loss, q, q_max, q_min = stats
-        self.n_updates[row], self.loss_sum[row], self.q_sum[row] = n, loss, q
-        self.q_max[row], self.q_min[row] = q_max, q_min
 
     def episode_state(self, row: int) -> dict[str, Any] | None:
         """Run ``row``'s running episode and training statistics, or None before any."""
         if self.envs[row] is None:
             return self.saved_episodes.get(row)
-        stats = (
-            int(self.n_updates[row]),
-            float(self.loss_sum[row]),
-            float(self.q_sum[row]),
-            float(self.q_max[row]),
-            float(self.q_min[row]),
-        )
         state: dict[str, Any] = {
             "obs": self.obs[row].copy(),
             "return": float(self.ep_return[row]),
             "length": int(self.ep_length[row]),
-            "stats": stats,
+            "stats": self.stats.get(row),
         }
         if self.td_sum[row]:
             state["td_sum"] = float(self.td_sum[row])
@@ -250,8 +241,12 @@ class DQNBatch:
         next_obs, reward, term, done = self._env_step(rows, actions)
         self.memory.add(rows, x, actions, reward, next_obs, term)
         scoring = self.scoring[rows]
-        if scoring.any():
-            self._add_td(sel, q[:, 0], actions, reward, next_obs, term, rows, scoring)
+        if scoring.any():  # |Double-DQN target - Q(obs, action)|, networks before the update
+            nets = self._net(sel)[1], self._net(sel, target=True)[1]
+            td = batch_stats.td_errors(
+                self.mlp, *nets, self.config.gamma, q[:, 0], actions, reward, next_obs, term
+            )
+            self.td_sum[rows[scoring]] += td[scoring]
         self.ep_return[sel] += reward
         self.ep_length[sel] += 1
         self.obs[sel] = next_obs
@@ -312,28 +307,6 @@ class DQNBatch:
             next_obs[i], reward[i], term[i], done[i] = ob, float(rew), te, te or tru
         return next_obs, reward, term, done
 
-    def _add_td(
-        self,
-        sel: np.ndarray | slice,
-        q: np.ndarray,
-        actions: np.ndarray,
-        reward: np.ndarray,
-        next_obs: np.ndarray,
-        term: np.ndarray,
-        rows: np.ndarray,
-        scoring: np.ndarray,
-    ) -> None:
-        """Add each scoring run's |Double-DQN target - Q(obs, action)| of this step, with
-        the networks before its update: ``q`` ``(n, A)`` holds Q(obs) of the runs ``rows``."""
-        nxt = self.mlp.augment(next_obs)[:, None, :]
-        q_next, _ = self.mlp.forward(self._net(sel)[1], nxt)
-        q_tgt, _ = self.mlp.forward(self._net(sel, target=True)[1], nxt)
-        n = np.arange(len(rows))
-        best = q_next[:, 0].argmax(axis=1)
-        y = reward + self.config.gamma * (~term) * q_tgt[n, 0, best]
-        td = np.abs(y - q[n, actions])
-        self.td_sum[rows[scoring]] += td[scoring]
-
     def _update(self, rows: np.ndarray, sel: np.ndarray | slice) -> None:
         """One gradient step of the runs ``rows`` on a batch from each one's memory."""
         b = self.config.batch_size
@@ -343,7 +316,29 @@ class DQNBatch:
         for rng, line in zip([self.rngs[k] for k in rows.tolist()], u, strict=True):
             rng.random(out=line)
         idx = (u * self.memory.size[rows, None]).astype(np.int64)
-        self._learn(rows, sel, *self.memory.sample(rows, idx))
+        batch = self.memory.sample(rows, idx)
+        parts = self._parts(sel)
+        if not parts:
+            self._learn(rows, sel, *batch)
+            return
+        assert self._pool is not None
+        done = [
+            self._pool.submit(self._learn, rows[p], p, *(x[p] for x in batch), tag=str(i))
+            for i, p in enumerate(parts)
+        ]
+        for future in done:
+            future.result()
+
+    def _parts(self, sel: np.ndarray | slice) -> list[slice]:
+        """Contiguous shares of the rows, one per torch thread, when all K >= 2 * `SPLIT`
+        runs update; else none. A network's arithmetic is the same in any share."""
+        threads = min(torch.get_num_threads(), self.k // SPLIT)
+        if not _every(sel) or threads < 2:
+            return []
+        if self._pool is None or self._pool._max_workers != threads:
+            self._pool = ThreadPoolExecutor(threads, thread_name_prefix="dqn-batch")
+        edges = np.linspace(0, self.k, threads + 1).astype(int)
+        return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
 
     def _learn(
         self,
@@ -353,14 +348,17 @@ class DQNBatch:
         a: np.ndarray,
         r: np.ndarray,
         d: np.ndarray,
+        tag: str = "",
     ) -> None:
         """The gradient step on given batches: ``pair`` ``(n, 2B, obs_dim + 1)`` holds the
-        B observations (with their bias column) and then the B next observations."""
+        B observations (with their bias column) and then the B next observations. Work
+        arrays are those of ``tag`` (one per thread, `_parts`)."""
         cfg, b = self.config, self.config.batch_size
         params, views = self._net(sel)
-        q_both, inputs = self.mlp.forward(views, pair, key="online")
+        q_both, inputs = self.mlp.forward(views, pair, key="online" + tag)
         best = q_both[:, b:].argmax(axis=2)
-        q_target, _ = self.mlp.forward(self._net(sel, target=True)[1], pair[:, b:], key="target")
+        target = self._net(sel, target=True)[1]
+        q_target, _ = self.mlp.forward(target, pair[:, b:], key="target" + tag)
         base, base_both = self._flat_index(len(rows))
         next_q = np.take(q_target, base + best)
         y = r + F32(cfg.gamma) * (F32(1.0) - d) * next_q
@@ -375,26 +373,15 @@ class DQNBatch:
             g = np.clip(diff, F32(-1.0), F32(1.0)) * F32(1.0 / b)
         grad_q = np.zeros((len(rows), b, self.n_actions), dtype=F32)
         np.put(grad_q, base + a, g)
-        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q, key="online")
+        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q, key="online" + tag)
         if cfg.max_grad_norm is not None:
             flat_mlp.clip_grad_norm(grad, cfg.max_grad_norm)
         self.adam.step(sel, params, grad)
         if not isinstance(sel, slice):
             self.params[sel] = params
-        self.n_updates[sel] += 1
-        self.loss_sum[sel] += loss
-        self.q_sum[sel] += qa.mean(axis=1)
-        self.q_max[sel] = np.maximum(self.q_max[sel], qa.max(axis=1))
-        self.q_min[sel] = np.minimum(self.q_min[sel], qa.min(axis=1))
+        self.stats.add(sel, loss, qa)
 
     def _evaluate(self, row: int, eval_envs: Sequence[gym.Env]) -> dict[str, float]:
-        n = self.n_updates[row]
-        stats = (
-            (self.loss_sum[row] / n, self.q_sum[row] / n, self.q_max[row], self.q_min[row])
-            if n
-            else (np.nan,) * 4
-        )
-        self.n_updates[row], self.loss_sum[row], self.q_sum[row] = 0, 0.0, 0.0
-        self.q_max[row], self.q_min[row] = -np.inf, np.inf
+        stats = self.stats.take(row)
         policy = partial(self.act, row)
         return evaluation_row(policy, eval_envs, self.steps[row], stats, self.epsilon[row])

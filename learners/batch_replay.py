@@ -98,7 +98,9 @@ class BatchReplay:
             buf = self._work[(n, b)] = np.ones((n, 2 * b, w), dtype=np.float32)
         return buf
 
-    def sample(self, rows: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    def sample(
+        self, rows: np.ndarray, idx: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Transitions ``idx`` (``(n, B)``, one line per run of ``rows``).
 
         Returns ``(obs_pair, action, reward, terminated)``: ``obs_pair`` is ``(n, 2B, w)``

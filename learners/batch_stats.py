@@ -29,14 +29,15 @@ class UpdateStats:
         self.q_max[sel] = np.maximum(self.q_max[sel], qa.max(axis=1))
         self.q_min[sel] = np.minimum(self.q_min[sel], qa.min(axis=1))
 
-    def take(self, row: int) -> tuple[float, ...]:
+    def take(self, row: int) -> tuple[float, float, float, float]:
         """Run ``row``'s (mean loss, mean Q, max Q, min Q) since the last take (NaNs
         without updates), and a fresh start."""
         n = self.n[row]
+        nan = float("nan")
         stats = (
             (self.loss[row] / n, self.q[row] / n, self.q_max[row], self.q_min[row])
             if n
-            else (np.nan,) * 4
+            else (nan, nan, nan, nan)
         )
         self.set(row, (0, 0.0, 0.0, -np.inf, np.inf))
         return stats

@@ -322,8 +322,9 @@ class DQNBatch:
             self._learn(rows, sel, *batch)
             return
         assert self._pool is not None
+        pair, a, r, d = batch
         done = [
-            self._pool.submit(self._learn, rows[p], p, *(x[p] for x in batch), tag=str(i))
+            self._pool.submit(self._learn, rows[p], p, pair[p], a[p], r[p], d[p], str(i))
             for i, p in enumerate(parts)
         ]
         for future in done:

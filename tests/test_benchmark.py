@@ -79,3 +79,21 @@ def test_write_gives_the_files(tmp_path):
 
 def test_a_missing_spec_is_refused(tmp_path):
     assert main(["benchmark", "--spec", str(tmp_path / "no.toml"), "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize("name", ["small.toml", "full-32.toml"])
+def test_the_documented_specs_plan_their_grids(name, tmp_path):
+    """The spec files docs/benchmark.md runs are valid grids of installed teachers and
+    presets, with a valid executor (nothing trains)."""
+    from pathlib import Path
+
+    from acl_llm.runner.grid import plan, sweep
+    from acl_llm.runner.grid.execute import ExecutorSpec
+
+    path = Path(__file__).parent.parent / "docs" / "benchmark" / name
+    grid, executor = sweep.load_spec(path)
+    ExecutorSpec.model_validate(executor)
+    cells = plan.plan(grid, tmp_path)
+    assert len(cells) == len(grid.teachers) * len(grid.presets) * len(grid.seeds)
+    if name == "full-32.toml":
+        assert len(grid.seeds) >= 32 and "oracle" in grid.teachers

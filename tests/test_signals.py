@@ -127,3 +127,28 @@ def test_sigterm_stops_a_study_and_the_same_command_continues_it(tmp_path, capsy
     assert "ran 2, reused 0" in capsys.readouterr().out
     assert caplog.text.count("model1: resuming from ckpt-") == 2, caplog.text
     assert len(json.loads((out / "study.json").read_text())["groups"][0]["seeds"]) == 2
+
+
+def test_sigterm_stops_a_benchmark_and_its_workers(tmp_path, capsys):
+    """``runner benchmark`` stops as ``runner sweep`` does: its pool's workers checkpoint
+    and end (before, the command died at once and left them training), exit 143."""
+    spec = tmp_path / "bench.toml"
+    spec.write_text(
+        'teachers = ["rules"]\npresets = ["smoke"]\nseeds = "0-1"\n'
+        "[set]\ntotal_steps = 4000\nsteps_per_env = 1000\nn_envs = 4\neval_episodes = 1\n"
+        "test_envs = 2\ntest_episodes = 2\ndqn.eval_every = 500\n"
+        '[executor]\nkind = "batched"\nworkers = 2\n'
+    )
+    out = tmp_path / "bench"
+    signal_when_training(out / "runs" / "smoke" / "rules" / "seed-0" / "model1" / "metrics.jsonl")
+    assert main(["benchmark", "--spec", str(spec), "--out", str(out), "--quiet"]) == 143
+    assert "run the same command again to continue" in capsys.readouterr().err
+    import multiprocessing
+
+    for worker in multiprocessing.active_children():  # idle after their checkpoints: ending
+        worker.join(timeout=30)
+        assert not worker.is_alive()
+    for seed in (0, 1):
+        assert (
+            out / "runs" / "smoke" / "rules" / f"seed-{seed}" / "model1" / "checkpoint"
+        ).exists()

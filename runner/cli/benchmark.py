@@ -7,7 +7,8 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from acl_llm.runner.cli.grid import print_result
+from acl_llm.runner.cli.grid import AGAIN, print_result
+from acl_llm.runner.cli.signals import GracefulStop
 
 
 def add_parsers(sub: Any) -> None:
@@ -27,14 +28,16 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
     grid, executor = load_spec(args.spec)
     command = "runner " + shlex.join(args.argv)
-    result = run_sweep(
-        grid,
-        ExecutorSpec.model_validate(executor),
-        args.out,
-        force=args.force,
-        quiet=args.quiet,
-        command=command,
-    )
+    with GracefulStop(then=AGAIN) as stop:  # as runner sweep: a SIGTERM stops the workers too
+        result = run_sweep(
+            grid,
+            ExecutorSpec.model_validate(executor),
+            args.out,
+            force=args.force,
+            quiet=args.quiet,
+            command=command,
+            stop_requested=stop.requested,
+        )
     counts = (
         f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "
         f"failed {len(result['failed'])}"

@@ -55,6 +55,25 @@ _MOUNTAIN_CAR: dict[str, Any] = {
     },
 }
 
+#: CartPole-v1 with pole length and push force: MountainCar's budget (100,000 steps, 10
+#: feedback points of 10,000), since gymnasium's CartPole-v1 itself takes a DQN tens of
+#: thousands of steps to reach the 500-step limit, so 10,000 steps is the scale on which
+#: an environment's return moves. Episodes last up to 500 steps (not 200), so the test
+#: set's 10 x 20 episodes can cost 100,000 steps, still no updates. Epsilon decays faster
+#: (0.05 after about 15,000 steps, not 60,000): balancing needs no long exploration, and
+#: the rest of the budget is for the learner to hold the pole up.
+_CART_POLE: dict[str, Any] = {
+    **_MOUNTAIN_CAR,
+    "env": "cart-pole",
+    "dqn": {
+        "learning_starts": 1_000,
+        "eval_every": 2_500,
+        "eps_decay": 0.9998,
+        "buffer_size": 100_000,
+        "target_update_every": 500,
+    },
+}
+
 
 def challenges(base: str) -> list[str]:
     """The installed challenge variants of the family ``base`` (`envs.challenge`)."""
@@ -73,6 +92,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     "mountain-car": _MOUNTAIN_CAR,
     # The challenge variants of MountainCar (docs/challenges.md): the same budget.
     **{name: {**_MOUNTAIN_CAR, "env": name} for name in challenges("mountain-car")},
+    "cart-pole-smoke": {**_SMOKE, "env": "cart-pole"},
+    "cart-pole": _CART_POLE,
+    # The challenge variants of CartPole (docs/challenges.md): the same budget.
+    **{name: {**_CART_POLE, "env": name} for name in challenges("cart-pole")},
 }
 
 

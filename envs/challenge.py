@@ -28,6 +28,10 @@ Kind = Literal["infeasible", "trivial", "target", "rugged", "forgetting"]
 SHARES = ("solvable", "trivial", "target_solvable", "target_trivial")
 #: A region of the space: parameter name -> (lowest, highest) value.
 Region = Mapping[str, tuple[float, float]]
+#: What a successful episode is: the goal reached (it terminates before the time limit,
+#: MountainCar's flag) or the limit survived (truncated, never terminated: CartPole's pole
+#: kept up).
+Goal = Literal["reach", "survive"]
 
 
 @dataclass(frozen=True)
@@ -39,13 +43,15 @@ class Challenge:
         base: the family it varies (its physics).
         summary: one line for ``runner list`` and the docs.
         experts: params -> the scripted expert policies for those parameters; a point
-            is solvable when one of them reaches the goal in every episode.
-        trivial: params -> a policy with no skill (e.g. always push right).
+            is solvable when one of them succeeds (`goal`) in every episode.
+        trivial: params -> a policy with no skill (e.g. always push right); called once
+            per grid point, so a policy may keep a state (a step count) of its own.
         target: the region the test set (and validation set) is drawn from; None: the
             whole space.
         documented: measured share -> the range `solvability.solvability` falls in on the test's
             small grid and on the documented calibration grid (docs/challenges.md);
             keys among ``solvable``, ``trivial``, ``target_solvable``, ``target_trivial``.
+        goal: what an episode must do to succeed (`Goal`).
     """
 
     kind: Kind
@@ -55,3 +61,4 @@ class Challenge:
     trivial: Callable[[BaseModel], Policy]
     target: Region | None = None
     documented: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    goal: Goal = "reach"

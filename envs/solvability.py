@@ -1,9 +1,11 @@
 """The solvability map of a challenge (`envs.challenge`): scripted policies on a grid.
 
-A point is *solvable* when one of the challenge's expert policies reaches the goal (the
-episode terminates before its time limit) in every episode, and *trivial* when its
-trivial policy does. Grid points are cell centres, so each stands for the same share of
-the space and the shares estimate shares of the space.
+A point is *solvable* when one of the challenge's expert policies succeeds in every
+episode, and *trivial* when its trivial policy does. An episode succeeds as the
+challenge's `Challenge.goal` says: ``reach`` (MountainCar), it terminates before its time
+limit; ``survive`` (CartPole), it runs to the time limit without terminating. Grid
+points are cell centres, so each stands for the same share of the space and the shares
+estimate shares of the space.
 """
 
 from __future__ import annotations
@@ -33,8 +35,10 @@ def grid(family: EnvFamily, n: int, region: Region | None = None) -> list[EnvPar
 def reaches_goal(
     family: EnvFamily, params: EnvParams, policy: Policy, seeds: Sequence[int]
 ) -> bool:
-    """True when ``policy`` ends every episode (one per seed) by reaching the goal, that
-    is, by termination before the family's time limit truncates it."""
+    """True when ``policy`` succeeds in every episode (one per seed): for a ``reach`` goal
+    (the default, and a family that is no challenge) the episode terminates before the
+    family's time limit truncates it; for ``survive`` it is truncated, never terminated."""
+    survive = family.challenge is not None and family.challenge.goal == "survive"
     env = family.make(params, seeds[0])
     try:
         for seed in seeds:
@@ -42,9 +46,13 @@ def reaches_goal(
             while True:
                 obs, _, terminated, truncated, _ = env.step(policy(obs))
                 if terminated:
+                    if survive:
+                        return False
                     break
                 if truncated:
-                    return False
+                    if not survive:
+                        return False
+                    break
         return True
     finally:
         env.close()

@@ -1,5 +1,6 @@
-"""Challenge variants (envs/challenge.py, envs/mountain_car_challenges.py): each one's
-solvability on a small grid lies in its documented range (docs/challenges.md)."""
+"""Challenge variants (envs/challenge.py, envs/mountain_car_challenges.py,
+envs/cart_pole_challenges.py): each one's solvability on a small grid lies in its
+documented range (docs/challenges.md)."""
 
 import pytest
 
@@ -16,10 +17,17 @@ def test_every_kind_has_a_mountain_car_challenge():
     assert kinds == {"infeasible", "trivial", "target", "rugged", "forgetting"}
 
 
+def small_grid_episodes(name: str) -> int:
+    """Episodes a point of the tests' small grid: 3, and 10 where the pole must be kept
+    up (CartPole): whether a weak push can hold it depends on the start drawn, and 3
+    lucky starts call much of the infeasible space solvable (docs/challenges.md)."""
+    return 10 if get_family(name).challenge.goal == "survive" else 3
+
+
 @pytest.mark.parametrize("name", CHALLENGES)
 def test_solvable_share_on_a_small_grid_is_the_documented_one(name):
     family = get_family(name)
-    found = solvability(family, n=4, episodes=3, seed=0)
+    found = solvability(family, n=4, episodes=small_grid_episodes(name), seed=0)
     assert set(family.challenge.documented) <= set(found)
     assert outside(found, family.challenge.documented) == []
     assert len(found["points"]) == 4 ** len(family.space.specs)

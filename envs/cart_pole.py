@@ -106,17 +106,15 @@ class CartPoleVector(VectorEnv):
             length * (4.0 / 3.0 - MASSPOLE * np.square(costheta) / self.total_mass)
         )
         xacc = temp - polemass_length * thetaacc * costheta / self.total_mass
-        x = x + TAU * x_dot
-        x_dot = x_dot + TAU * xacc
-        theta = theta + TAU * theta_dot
-        theta_dot = theta_dot + TAU * thetaacc
-        terminated = (
-            (x < -self.x_threshold)
-            | (x > self.x_threshold)
-            | (theta < -self.theta_threshold_radians)
-            | (theta > self.theta_threshold_radians)
+        new = np.empty_like(state)
+        new[:, 0] = x + TAU * x_dot
+        new[:, 1] = x_dot + TAU * xacc
+        new[:, 2] = theta = theta + TAU * theta_dot
+        new[:, 3] = theta_dot + TAU * thetaacc
+        # gymnasium's x < -2.4 or x > 2.4 (and the same of the angle), in fewer operations
+        terminated = (np.abs(new[:, 0]) > self.x_threshold) | (
+            np.abs(theta) > self.theta_threshold_radians
         )
-        new = np.stack([x, x_dot, theta, theta_dot], axis=1)
         return new, np.ones(len(rows)), terminated
 
     def _initial(self, rng: np.random.Generator, options: dict[str, Any] | None) -> np.ndarray:

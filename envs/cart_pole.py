@@ -36,10 +36,11 @@ MASSCART, MASSPOLE, TAU, GRAVITY = 1.0, 0.1, 0.02, 9.8
 class CartPoleParams(EnvParams):
     """Parameters of CartPole-v1. Gymnasium's defaults: length 0.5, force_mag 10.
 
-    Bounds chosen from the scripted LQR expert's solvability (docs/challenges.md,
-    ``cart-pole-target``, whose space this is): the whole box is balanced by the expert
-    for 500 steps; towards the short-pole, weak-push corner the pole falls faster than a
-    push can bring it back from large angles, so fewer mistakes are forgiven.
+    Bounds: the scripted LQR expert of the challenges (envs/cart_pole_challenges.py)
+    keeps the pole up for 500 steps on the whole box, so every environment can be
+    solved; towards the short-pole, weak-push corner the pole falls faster and a push
+    brings it back more slowly. The preset's learner (docs/guides/environments.md) was
+    measured on its corners.
     """
 
     length: float = Field(

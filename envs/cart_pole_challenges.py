@@ -40,6 +40,10 @@ Physics = Callable[[BaseModel], CartPolePhysics]
 #: the force's weight is `_FORCE_WEIGHT`.
 WEIGHTS = ((0.1, 0.1, 10.0, 1.0), (1.0, 1.0, 10.0, 1.0))
 _FORCE_WEIGHT = 1e-3
+#: The least gravity the regulator's model assumes: at 0 the cart's position and the
+#: pole's angle, moved by the one force alike, cannot both be held, and the regulator
+#: has no solution; the expert of a weaker gravity is that of this one.
+MIN_MODEL_GRAVITY = 0.5
 #: The trivial policy's pushes, repeated: the cart's velocity and the pole's spin they
 #: add cancel over the four.
 SHUFFLE = (0, 1, 1, 0)
@@ -47,11 +51,14 @@ SHUFFLE = (0, 1, 1, 0)
 
 def lqr_gain(physics: CartPolePhysics, weights: Sequence[float]) -> np.ndarray:
     """The gain ``K`` of the discrete LQR (force = -K state) of CartPole linearized about
-    the upright pole, with gymnasium's euler step."""
+    the upright pole, with gymnasium's euler step (gravity at least `MIN_MODEL_GRAVITY`
+    in size)."""
     from scipy.linalg import solve_discrete_are
 
     total = MASSPOLE + MASSCART
     length, gravity = physics.length, physics.gravity
+    if abs(gravity) < MIN_MODEL_GRAVITY:  # no regulator holds both without gravity
+        gravity = MIN_MODEL_GRAVITY if gravity >= 0 else -MIN_MODEL_GRAVITY
     denominator = length * (4.0 / 3.0 - MASSPOLE / total)
     theta_theta = gravity / denominator  # angular acceleration per radian of lean
     theta_force = -1.0 / (total * denominator)  # and per newton of push
@@ -253,7 +260,7 @@ INFEASIBLE = _variant(
     "In this variant most of the space is out of reach: a push too weak for the gravity "
     "cannot bring a leaning pole back, and no policy tried here keeps it up for 500 steps.",
     {"force_mag": 1.0, "gravity": 9.8},
-    {},
+    {"solvable": (0.3, 0.5), "trivial": (0.0, 0.05)},
 )
 TRIVIAL = _variant(
     "cart-pole-trivial",
@@ -264,18 +271,23 @@ TRIVIAL = _variant(
     "In this variant gravity is mostly below 0: it pulls the pole upright, so the pole "
     "stays up whatever the pushes, unless they shake it over.",
     {"gravity": 2.0, "length": 0.3},
-    {},
+    {"solvable": (0.95, 1.0), "trivial": (0.6, 0.9)},
 )
 TARGET = _variant(
     "cart-pole-target",
     TargetParams,
     _physics(force_mag=10.0),
     "target",
-    "CartPole with gravity [-9.8, 9.8], tested on short poles under strong gravity",
+    "CartPole with gravity [-9.8, 9.8], tested on short poles under gravity 7.35 to 9.8",
     "Training may use the whole space; the test environments are all short poles "
     "(length 0.1 to 0.325) under gravity 7.35 to 9.8, gymnasium's.",
     {"gravity": 9.8, "length": 0.5},
-    {},
+    {
+        "solvable": (0.95, 1.0),
+        "trivial": (0.3, 0.5),
+        "target_solvable": (0.9, 1.0),
+        "target_trivial": (0.0, 0.05),
+    },
     target={"gravity": (7.35, 9.8), "length": (0.1, 0.325)},
 )
 RUGGED = _variant(
@@ -288,5 +300,5 @@ RUGGED = _variant(
     "is not monotone: on most of the square gravity pulls the pole upright, but there "
     "are islands with gymnasium's physics, where the pole falls unless it is balanced.",
     {"u": ISLANDS[0][0], "v": ISLANDS[0][1]},
-    {},
+    {"solvable": (0.95, 1.0), "trivial": (0.65, 0.9)},
 )

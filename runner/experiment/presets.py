@@ -56,16 +56,18 @@ _MOUNTAIN_CAR: dict[str, Any] = {
 }
 
 #: CartPole-v1 with pole length and push force: MountainCar's budget (100,000 steps, 10
-#: feedback points of 10,000), since gymnasium's CartPole-v1 itself takes a DQN tens of
-#: thousands of steps to reach the 500-step limit, so 10,000 steps is the scale on which
-#: an environment's return moves. Episodes last up to 500 steps (not 200), so the test
-#: set's 10 x 20 episodes can cost 100,000 steps, still no updates. Epsilon decays faster
-#: (0.05 after about 15,000 steps, not 60,000): balancing needs no long exploration, and
-#: the rest of the budget is for the learner to hold the pole up.
+#: feedback points of 10,000), since the preset's learner takes 30,000 to 70,000 steps to
+#: first hold the pole for 475 on one fixed environment (docs/guides/environments.md),
+#: so 10,000 steps is the scale on which an environment's return moves. Episodes last up
+#: to 500 steps (not 200), so the test set's 10 x 20 episodes may cost 100,000 steps, no
+#: updates. Epsilon decays faster (0.05 after about 15,000 steps, not 60,000): balancing
+#: needs no long exploration. Hidden layers 64 x 64, not 16 x 16: on gymnasium's own
+#: CartPole they reached 475 sooner and more often (same page), at about the same cost.
 _CART_POLE: dict[str, Any] = {
     **_MOUNTAIN_CAR,
     "env": "cart-pole",
     "dqn": {
+        "hidden": (64, 64),
         "learning_starts": 1_000,
         "eval_every": 2_500,
         "eps_decay": 0.9998,

@@ -102,7 +102,8 @@ def _grid(args: argparse.Namespace) -> None:
 
 def _param(args: argparse.Namespace) -> None:
     key, _, value = args.param[0].partition("=")
-    family = next(_family(n) for n in FAMILIES.names() if key in _family(n).default_params)
+    plain = [_family(n) for n in FAMILIES.names() if _family(n).challenge is None]
+    family = next(f for f in plain if key in f.default_params)  # as param_examples: no variants
     family.params({**family.default_params, key: float(value)})
 
 

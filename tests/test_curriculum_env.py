@@ -237,7 +237,7 @@ def test_total_steps_and_n_envs_end_the_curriculum() -> None:
     ("kwargs", "error"),
     [
         ({"teacher": "nope"}, "unknown teacher 'nope'"),
-        ({"family": "nope"}, "unknown env family 'nope' (known: lunar-lander, mountain-car"),
+        ({"family": "nope"}, "unknown env family 'nope' (known: cart-pole, cart-pole-infeasible"),
         ({"teacher_options": {"nope": 1}}, "nope"),
         ({"horizon": 0}, "horizon must be at least 1"),
         ({"switch": "later"}, "switch must be"),

@@ -42,6 +42,7 @@ def read(path: Path) -> dict:
 def test_the_mountain_car_preset_plays_the_default_env_100_times() -> None:
     assert resolve("mountain-car").default_env_episodes == 100
     car_presets = {"mountain-car", *challenges("mountain-car")}  # the challenges: its budget
+    car_presets |= {"cart-pole", *challenges("cart-pole")}  # CartPole-v1's own physics too
     assert all(resolve(p).default_env_episodes == 100 for p in car_presets)
     assert all(resolve(p).default_env_episodes == 0 for p in PRESETS if p not in car_presets)
     car = get_family("mountain-car").default()

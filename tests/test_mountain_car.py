@@ -93,7 +93,7 @@ def test_train_takes_any_familys_parameters(tmp_path):
     [
         (
             ["compare", "--env", "cartpole"],
-            "unknown env family 'cartpole' (known: lunar-lander, mountain-car",
+            "unknown env family 'cartpole' (known: cart-pole, cart-pole-infeasible",
         ),
         (["train", "--env", "mountain-car", "--param", "force=0.5"], "force: Input should be less"),
         (["train", "--env", "mountain-car", "--param", "wind=1"], "wind: Extra inputs"),

@@ -56,10 +56,13 @@ def family_names() -> str:
 
 
 def param_examples() -> str:
-    """``gravity=-10 or force=0.001``: each family's first parameter at its default."""
+    """``gravity=-10 or force=0.001``: each family's first parameter at its default (not
+    the challenge variants': their parameters and defaults are the variant's own)."""
     pairs = []
     for name in FAMILIES.names():
         family = FAMILIES.get(name)
+        if family.challenge is not None:
+            continue
         first = family.space.specs[0].name
         pairs.append(f"{first}={family.default_params[first]:g}")
     return " or ".join(dict.fromkeys(pairs))

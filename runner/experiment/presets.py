@@ -61,8 +61,9 @@ _MOUNTAIN_CAR: dict[str, Any] = {
 #: so 10,000 steps is the scale on which an environment's return moves. Episodes last up
 #: to 500 steps (not 200), so the test set's 10 x 20 episodes may cost 100,000 steps, no
 #: updates. Epsilon decays faster (0.05 after about 15,000 steps, not 60,000): balancing
-#: needs no long exploration. Hidden layers 64 x 64, not 16 x 16: on gymnasium's own
-#: CartPole they reached 475 sooner and more often (same page), at about the same cost.
+#: needs no long exploration. Hidden layers 64 x 64, not 16 x 16: on the family's corners
+#: and default they reached 475 at twice as many evaluation points (same page), for 1.4
+#: times the CPU time of a run.
 _CART_POLE: dict[str, Any] = {
     **_MOUNTAIN_CAR,
     "env": "cart-pole",

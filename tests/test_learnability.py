@@ -68,3 +68,25 @@ def test_cli_learn_flags(tmp_path, capsys) -> None:
     assert "steps to learn: fast-dqn, 1^2 points, 400 steps each" in printed
     found = json.loads(out.read_text())["challenges"][0]["steps_to_learn"]
     assert found["steps"] == 400 and len(found["points"]) == 1
+
+
+@pytest.mark.parametrize(
+    "name, length, learnt",
+    [("cart-pole-trivial", 500, True), ("cart-pole-trivial", 499, False),
+     ("mountain-car-trivial", 199, True), ("mountain-car-trivial", 200, False)],
+)  # fmt: skip
+def test_the_goal_decides_what_counts_as_learnt(monkeypatch, name, length, learnt) -> None:
+    """A ``survive`` challenge (CartPole) counts a check as passed when its episodes lasted
+    to the time limit (500), a ``reach`` one (MountainCar) when they ended before it (200)."""
+    import numpy as np
+
+    family = get_family(name)
+    monkeypatch.setattr(
+        learnability,
+        "run_episodes",
+        lambda policy, envs, n: (np.zeros((1, n)), np.full((1, n), length)),
+    )
+    dqn = DQNConfig(learning_starts=100, batch_size=16, buffer_size=2000, eval_every=10_000)
+    got = learnability.steps_to_learn(family, dqn, n=1, steps=200, every=100, episodes=2)
+    assert [p["learnt_at"] for p in got["points"]] == [100 if learnt else None]
+    assert got["points"][0]["kept"] is learnt

@@ -5,8 +5,9 @@ ones the learner actually learns, and how fast. On every point of the same grid 
 centres, `solvability.grid`) one `fast-dqn` run trains on that point's environment alone
 (all points in one batch, each run on its own seed); every ``every`` steps its greedy
 policy plays ``episodes`` episodes of the point (seeded apart from training). A point is
-*learnt at* the first of those checks in which every episode reached the goal (ended by
-termination before the time limit), and *kept* when the last check did too.
+*learnt at* the first of those checks in which every episode succeeded, as the
+challenge's `Challenge.goal` says (``reach``: it terminated before the time limit;
+``survive``: it lasted to the limit), and *kept* when the last check did too.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ def steps_to_learn(
     train = [family.make(p, seed + 1000 + i) for i, p in enumerate(points)]
     checks = [family.make(p, seed + 5000 + i) for i, p in enumerate(points)]
     limits = [time_limit(env) for env in checks]
+    survive = family.challenge is not None and family.challenge.goal == "survive"
     configs = [dqn.model_copy(update={"seed": seed + i}) for i in range(len(points))]
     learners = FastDQN.for_envs(train[0], configs)
     learnt: list[int | None] = [None] * len(points)
@@ -78,7 +80,7 @@ def steps_to_learn(
         done += chunk
         for i, (ln, env) in enumerate(zip(learners, checks, strict=True)):
             _, lengths = run_episodes(ln.act, [env], episodes)
-            held[i] = bool((lengths < limits[i]).all())
+            held[i] = bool((lengths >= limits[i] if survive else lengths < limits[i]).all())
             if held[i] and learnt[i] is None:
                 learnt[i] = done
         if progress is not None:

@@ -56,7 +56,9 @@ class Tracker:
         return self.attempts
 
 
-def run_cell(job: Cell, name: str, threads: int, tracker: Any) -> dict[str, bytes]:
+def run_cell(
+    job: Cell, name: str, threads: int, tracker: Any, plots: bool = True
+) -> dict[str, bytes]:
     """The Ray task: train ``job`` in a temporary directory, return its files by path."""
     tracker.started.remote(
         name,
@@ -69,7 +71,7 @@ def run_cell(job: Cell, name: str, threads: int, tracker: Any) -> dict[str, byte
     )
     with tempfile.TemporaryDirectory(prefix="acl-llm-cell-") as tmp:
         local = replace(job, out=Path(tmp) / "run")
-        run_here(local, threads)
+        run_here(local, threads, plots)
         return {
             path.relative_to(local.out).as_posix(): path.read_bytes()
             for path in sorted(local.out.rglob("*"))
@@ -123,7 +125,10 @@ def run(jobs: Sequence[Cell], spec: ExecutorSpec, progress: Progress) -> None:
             num_cpus=spec.num_cpus, max_retries=spec.max_retries, retry_exceptions=False
         )
         threads = max(1, int(spec.num_cpus))
-        refs = {task.remote(job, progress.name(job), threads, tracker): job for job in jobs}
+        refs = {
+            task.remote(job, progress.name(job), threads, tracker, spec.run_plots): job
+            for job in jobs
+        }
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=POLL_SECONDS)
             progress.attempts_seen(ray.get(tracker.snapshot.remote()))

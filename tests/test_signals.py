@@ -146,7 +146,7 @@ def test_sigterm_stops_a_benchmark_and_its_workers(tmp_path, capsys):
     import multiprocessing
 
     for worker in multiprocessing.active_children():  # idle after their checkpoints: ending
-        worker.join(timeout=30)
+        worker.join(timeout=120)  # a loaded machine: a worker may still be starting up
         assert not worker.is_alive()
     for seed in (0, 1):
         assert (

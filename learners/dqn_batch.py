@@ -13,9 +13,7 @@ update is one batched pass for all of them without autograd.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
@@ -32,8 +30,6 @@ from .batch_stats import UpdateStats
 from .dqn import DQNConfig, QNetwork
 
 F32 = np.float32
-#: Fewest runs per thread of a split update (`DQNBatch._parts`).
-SPLIT = 64
 
 
 def _every(sel: np.ndarray | slice) -> bool:
@@ -95,7 +91,6 @@ class DQNBatch:
         # After loading a full checkpoint: the running episode to carry on, per row.
         self.saved_episodes: dict[int, dict[str, Any]] = {}
         self._index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._pool: ThreadPoolExecutor | None = None  # the update's threads (`_parts`)
         self.stats = UpdateStats(self.k)  # training statistics since each metrics row
 
     def _sel(self, rows: np.ndarray) -> np.ndarray | slice:
@@ -316,30 +311,7 @@ class DQNBatch:
         for rng, line in zip([self.rngs[k] for k in rows.tolist()], u, strict=True):
             rng.random(out=line)
         idx = (u * self.memory.size[rows, None]).astype(np.int64)
-        batch = self.memory.sample(rows, idx)
-        parts = self._parts(sel)
-        if not parts:
-            self._learn(rows, sel, *batch)
-            return
-        assert self._pool is not None
-        pair, a, r, d = batch
-        done = [
-            self._pool.submit(self._learn, rows[p], p, pair[p], a[p], r[p], d[p], str(i))
-            for i, p in enumerate(parts)
-        ]
-        for future in done:
-            future.result()
-
-    def _parts(self, sel: np.ndarray | slice) -> list[slice]:
-        """Contiguous shares of the rows, one per torch thread, when all K >= 2 * `SPLIT`
-        runs update; else none. A network's arithmetic is the same in any share."""
-        threads = min(torch.get_num_threads(), self.k // SPLIT)
-        if not _every(sel) or threads < 2:
-            return []
-        if self._pool is None or self._pool._max_workers != threads:
-            self._pool = ThreadPoolExecutor(threads, thread_name_prefix="dqn-batch")
-        edges = np.linspace(0, self.k, threads + 1).astype(int)
-        return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
+        self._learn(rows, sel, *self.memory.sample(rows, idx))
 
     def _learn(
         self,
@@ -349,17 +321,15 @@ class DQNBatch:
         a: np.ndarray,
         r: np.ndarray,
         d: np.ndarray,
-        tag: str = "",
     ) -> None:
         """The gradient step on given batches: ``pair`` ``(n, 2B, obs_dim + 1)`` holds the
-        B observations (with their bias column) and then the B next observations. Work
-        arrays are those of ``tag`` (one per thread, `_parts`)."""
+        B observations (with their bias column) and then the B next observations."""
         cfg, b = self.config, self.config.batch_size
         params, views = self._net(sel)
-        q_both, inputs = self.mlp.forward(views, pair, key="online" + tag)
+        q_both, inputs = self.mlp.forward(views, pair, key="online")
         best = q_both[:, b:].argmax(axis=2)
         target = self._net(sel, target=True)[1]
-        q_target, _ = self.mlp.forward(target, pair[:, b:], key="target" + tag)
+        q_target, _ = self.mlp.forward(target, pair[:, b:], key="target")
         base, base_both = self._flat_index(len(rows))
         next_q = np.take(q_target, base + best)
         y = r + F32(cfg.gamma) * (F32(1.0) - d) * next_q
@@ -374,7 +344,7 @@ class DQNBatch:
             g = np.clip(diff, F32(-1.0), F32(1.0)) * F32(1.0 / b)
         grad_q = np.zeros((len(rows), b, self.n_actions), dtype=F32)
         np.put(grad_q, base + a, g)
-        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q, key="online" + tag)
+        grad = self.mlp.backward(views, [x[:, :b] for x in inputs], grad_q, key="online")
         if cfg.max_grad_norm is not None:
             flat_mlp.clip_grad_norm(grad, cfg.max_grad_norm)
         self.adam.step(sel, params, grad)

@@ -148,33 +148,3 @@ def test_batched_configs_must_agree(family):
     env = family.make(family.params(family.default_params), 0)
     with pytest.raises(ValueError, match="lr"):
         FastDQN.for_envs(env, [DQNConfig(), DQNConfig(lr=0.1)])
-
-
-def test_update_split_over_threads_gives_the_same_runs(monkeypatch):
-    """K runs whose update is cut into shares for two threads (`DQNBatch._parts`) end
-    bit for bit where the same runs end updated in one pass."""
-    from acl_llm.envs import get_family
-    from acl_llm.learners import dqn_batch
-
-    car = get_family("mountain-car")
-    cfg = DQNConfig(learning_starts=64, batch_size=16, buffer_size=1000, eval_every=10_000)
-    configs = [cfg.model_copy(update={"seed": s}) for s in range(6)]
-    threads = torch.get_num_threads()
-    monkeypatch.setattr(dqn_batch, "SPLIT", 3)
-    results = []
-    try:
-        for n in (1, 2):
-            torch.set_num_threads(n)
-            envs = [car.make(car.default(), 10 + s) for s in range(6)]
-            learners = FastDQN.for_envs(envs[0], configs)
-            FastDQN.train_together(
-                [TrainJob(ln, e, 300) for ln, e in zip(learners, envs, strict=True)]
-            )
-            batch = learners[0].batch
-            assert bool(batch._parts(slice(None))) == (n == 2)
-            results.append((batch.params.copy(), batch.adam.m.copy(), batch.stats.get(5)))
-    finally:
-        torch.set_num_threads(threads)
-    (p1, m1, s1), (p2, m2, s2) = results
-    assert np.array_equal(p1, p2) and np.array_equal(m1, m2) and s1 == s2
-    assert not np.array_equal(p1[0], p1[1])  # the runs really differ

@@ -3,7 +3,9 @@
 For each K of `BenchConfig.ks`: the family's vector stepping K copies with random
 actions (the limit a batched learner can reach), and K `fast-dqn` runs in lock-step on
 K such copies (one `DQNBatch`, its envs gathered into one vector), as run-steps per
-second of wall time and as a share of the vector's own rate at the same K. The
+second of wall time and as a share of the vector's own rate at the same K, on
+`BenchConfig.vector_threads` torch threads (default 1: more measured slower here, the
+arithmetic of a 16x16 network being too small to share). The
 contenders run in alternating rounds (`bench.interleaved`), so that load from elsewhere
 falls on all of them alike.
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import torch
 
 from acl_llm.envs.vector import VectorSlot, gather, slot_of
 from acl_llm.learners.batch_replay import BatchReplay
@@ -109,7 +112,11 @@ def run_all(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -> 
     if not cfg.ks or not vectorized(cfg):
         return rows
     if progress is not None:
-        progress(f"the vectorized family, K = {', '.join(map(str, cfg.ks))}, interleaved")
+        progress(
+            f"the vectorized family, K = {', '.join(map(str, cfg.ks))}, interleaved, "
+            f"{cfg.vector_threads} torch thread(s)"
+        )
+    torch.set_num_threads(cfg.vector_threads)
     extra = vector_rows(cfg)
     sb3 = next((r for r in rows if r.name.startswith("SB3")), None)
     for r in extra:

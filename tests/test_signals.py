@@ -139,14 +139,16 @@ def test_sigterm_stops_a_benchmark_and_its_workers(tmp_path, capsys):
         "test_envs = 2\ntest_episodes = 2\ndqn.eval_every = 500\n"
         '[executor]\nkind = "batched"\nworkers = 2\n'
     )
+    import multiprocessing
+
     out = tmp_path / "bench"
+    before = set(multiprocessing.active_children())  # other tests' children, if any
     signal_when_training(out / "runs" / "smoke" / "rules" / "seed-0" / "model1" / "metrics.jsonl")
     assert main(["benchmark", "--spec", str(spec), "--out", str(out), "--quiet"]) == 143
     assert "run the same command again to continue" in capsys.readouterr().err
-    import multiprocessing
-
-    for worker in multiprocessing.active_children():  # idle after their checkpoints: ending
-        worker.join(timeout=120)  # a loaded machine: a worker may still be starting up
+    workers = [w for w in multiprocessing.active_children() if w not in before]
+    for worker in workers:  # idle after their checkpoints: ending (a loaded machine: slowly)
+        worker.join(timeout=120)
         assert not worker.is_alive()
     for seed in (0, 1):
         assert (

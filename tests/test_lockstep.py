@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acl_llm.learners import DoubleDQN, DQNConfig
+from acl_llm.learners import DoubleDQN, DQNConfig, FastDQN
 from acl_llm.runner.experiment.lockstep import run_together
 from acl_llm.runner.experiment.loop import CurriculumRun
 from acl_llm.runner.experiment.models import ModelSpec, train_model, train_models
@@ -17,13 +17,13 @@ from acl_llm.runner.experiment.presets import resolve
 from acl_llm.teachers import Feedback, Teacher, build_teacher
 
 
-def _config(seed: int):
+def _config(seed: int, total_steps: int = 1200):
     return resolve(
         "smoke",
         {
             "learner": "fast-dqn",
             "seed": seed,
-            "total_steps": 1200,
+            "total_steps": total_steps,
             "steps_per_env": 400,
             "eval_episodes": 1,
             "dqn": {"eval_every": 200, "learning_starts": 100, "buffer_size": 5000},
@@ -31,8 +31,8 @@ def _config(seed: int):
     )
 
 
-def _spec(family, config, teacher: str) -> ModelSpec:
-    t = build_teacher(family, teacher, {}, config.seeds()["teacher"])
+def _spec(family, config, teacher: str, **options) -> ModelSpec:
+    t = build_teacher(family, teacher, options, config.seeds()["teacher"])
     return ModelSpec("model1", teacher, t, config.n_envs, config.total_steps)
 
 
@@ -112,3 +112,38 @@ def test_teachers_are_asked_concurrently_at_the_same_points(family):
     run_together([r.plan() for r in runs])
     assert [r.teacher.asked_at for r in runs] == [[100, 200]] * k
     assert all(r.learner.step == 300 and r.decisions == 2 for r in runs)
+
+
+def test_oracles_driven_together_train_all_their_branches_in_one_batch(
+    family, tmp_path, monkeypatch
+):
+    """K=2 oracle runs: every decision's 2 x 3 branches come from one ``for_envs`` call
+    (one batch), and each run decides and trains exactly as it does alone."""
+    sizes: list[int] = []
+    build = FastDQN.for_envs.__func__  # type: ignore[attr-defined]
+
+    def counted(cls, env, configs):
+        sizes.append(len(configs))
+        return build(cls, env, configs)
+
+    monkeypatch.setattr(FastDQN, "for_envs", classmethod(counted))
+    configs = [_config(s, total_steps=800) for s in range(2)]
+    small = {"validation_envs": 1, "validation_episodes": 1}  # scoring is not batched
+    alone = [_spec(family, c, "oracle", **small) for c in configs]
+    for c, spec in zip(configs, alone, strict=True):
+        train_model(c, family, spec, tmp_path / f"alone-{c.seed}", quiet=True)
+    assert sizes == [1, 3, 3] * 2  # a run alone: its learner, then 2 decisions' branches
+    sizes.clear()
+    together = [_spec(family, c, "oracle", **small) for c in configs]
+    outs = [tmp_path / f"together-{c.seed}" for c in configs]
+    train_models(configs, family, together, outs, quiet=True)
+    assert sizes == [2, 6, 6]  # the runs' batch, then every decision's branches at once
+    for c, a, t in zip(configs, alone, together, strict=True):
+        assert a.teacher.decisions == t.teacher.decisions
+        for name in ("curriculum.json", "metrics.jsonl"):
+            assert (tmp_path / f"alone-{c.seed}" / name).read_bytes() == (
+                tmp_path / f"together-{c.seed}" / name
+            ).read_bytes()
+    chosen = [[d["chosen"] for d in t.teacher.decisions] for t in together]
+    scores = {d["candidates"][0]["score"] for t in together for d in t.teacher.decisions}
+    assert len(scores) > 1 and chosen  # the branches really trained and were scored

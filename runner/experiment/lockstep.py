@@ -6,6 +6,9 @@ so that every run ends exactly as if it had run alone:
 
 * when some runs wait for their teachers, all those teachers are asked at once in a
   thread pool (an LLM teacher's calls go out concurrently, not one after another);
+  lookahead teachers (`TeacherCall.lookahead`, the oracle) asked at once are the members
+  of one `branches.BranchRound`, in rounds of at most ``max_workers``, so their learner
+  branches train in one batch;
 * when every run wants training, all of them train for the shortest of the requested
   pieces through ``type(learner).train_together``: learners made by one ``for_envs``
   call (e.g. `FastDQN`) step in lock-step with batched networks; others in turn;
@@ -25,6 +28,7 @@ from dataclasses import replace
 from typing import Any
 
 from acl_llm.learners import Learner, TrainJob, TrainLog
+from acl_llm.runner.experiment.branches import BranchRound
 from acl_llm.runner.experiment.loop import Plan, RunInterrupted, TeacherCall
 
 
@@ -50,23 +54,36 @@ def run_together(plans: Sequence[Plan], *, max_workers: int | None = None) -> No
 
     for i in range(len(plans)):
         advance(i, None)
-    with ThreadPoolExecutor(max_workers=max_workers or max(1, len(plans))) as pool:
-        while pending:
-            asks = {i: r for i, r in pending.items() if isinstance(r, TeacherCall)}
-            if asks:
-                futures = {i: pool.submit(r.ask) for i, r in asks.items()}
-                for i, future in futures.items():
-                    advance(i, future.result())
-                continue
-            for i in pending:  # all of them want training now
-                trained.setdefault(i, TrainLog())
-            # in the order the runs began their jobs (the order pieces have always had)
-            jobs = {i: r for i in trained if isinstance(r := pending[i], TrainJob)}
-            _train_piece(jobs, trained)
-            for i in [i for i, job in jobs.items() if trained[i].steps == job.steps]:
-                advance(i, trained.pop(i))
+    while pending:
+        asks = {i: r for i, r in pending.items() if isinstance(r, TeacherCall)}
+        if asks:
+            for i, answer in _ask_all(asks, max_workers or len(asks)).items():
+                advance(i, answer)
+            continue
+        for i in pending:  # all of them want training now
+            trained.setdefault(i, TrainLog())
+        # in the order the runs began their jobs (the order pieces have always had)
+        jobs = {i: r for i in trained if isinstance(r := pending[i], TrainJob)}
+        _train_piece(jobs, trained)
+        for i in [i for i, job in jobs.items() if trained[i].steps == job.steps]:
+            advance(i, trained.pop(i))
     if stopped:
         raise stopped[0]
+
+
+def _ask_all(asks: dict[int, TeacherCall], workers: int) -> dict[int, Any]:
+    """Every call's answer, asked at once in ``workers`` threads: the lookahead calls
+    first, in rounds of at most ``workers`` members (each round's members must all be
+    running to meet), then the others."""
+    ahead = [i for i, call in asks.items() if call.lookahead]
+    rounds = [ahead[n : n + workers] for n in range(0, len(ahead), workers)]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {}
+        for members in rounds:
+            meeting = BranchRound(len(members))
+            futures.update({i: pool.submit(meeting.ask, asks[i].ask) for i in members})
+        futures.update({i: pool.submit(c.ask) for i, c in asks.items() if not c.lookahead})
+        return {i: futures[i].result() for i in asks}
 
 
 def _train_piece(jobs: dict[int, TrainJob], logs: dict[int, TrainLog]) -> None:

@@ -48,9 +48,14 @@ ProgressHook = Callable[[list[dict[str, float]], int], None]
 
 @dataclass
 class TeacherCall:
-    """A run waits for its teacher; ``ask()`` gives the answer (the next parameters)."""
+    """A run waits for its teacher; ``ask()`` gives the answer (the next parameters).
+
+    ``lookahead``: the teacher trains learner branches to answer (the oracle); a driver
+    of many runs asks such teachers in one `branches.BranchRound`.
+    """
 
     ask: Callable[[], EnvParams]
+    lookahead: bool = False
 
 
 #: Algorithm 2 as requests: each yielded call is answered by sending back its result.
@@ -135,6 +140,11 @@ class CurriculumRun:
     def decisions(self) -> int:
         return self._core.decisions
 
+    @property
+    def _lookahead(self) -> bool:
+        """The teacher trains learner branches to decide (`TeacherCall.lookahead`)."""
+        return getattr(self.teacher, "lookahead", False) is True
+
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
         drive(self.plan(progress))
@@ -157,7 +167,7 @@ class CurriculumRun:
                     ]
                 )
             self._first_step = self.learner.step
-            params = yield TeacherCall(self.teacher.initial)
+            params = yield TeacherCall(self.teacher.initial, self._lookahead)
             self._start_env(self._core.begin(self.learner.step, params))
         try:
             yield from self._loop(progress)
@@ -181,7 +191,7 @@ class CurriculumRun:
                 break
             if self.teacher.decides == "chunk":
                 feedback = self._core.feedback(self.learner.step)
-                proposal = yield TeacherCall(partial(self.teacher.next, feedback))
+                proposal = yield TeacherCall(partial(self.teacher.next, feedback), self._lookahead)
                 decision = self._core.apply(proposal, self.learner.step)
                 if decision.kind == "stop":
                     log.info("N_envs=%d environments trained; stopping", self.n_envs)

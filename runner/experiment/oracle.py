@@ -19,7 +19,9 @@ decision's margin against. With R = 1 the decisions are the ones made without re
 It is privileged: it needs the learner's state, so the runner hands it the learner
 (`OracleTeacher.attach`, from `models`); branches are built together
 (`Learner.for_envs`) from the learner's full state (`state_dict`/`load_state_dict`,
-replay memory included) and trained in one batch (`Learner.train_together`). Every
+replay memory included) and trained in one batch (`branches.train_branches`); the
+oracles of runs driven together (`lockstep.run_together`) that decide at the same point
+train all their branches in one batch (`branches.BranchRound`). Every
 decision's candidates and branch scores are kept (``summary.json``'s
 ``oracle_decisions``): labels grounded in training, with the decision's place in the run
 (``env_index``, ``steps_in_env`` of the `Feedback` it answered; None for the first), from
@@ -31,13 +33,14 @@ resumed run makes the same decisions.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
 
 from acl_llm.envs import EnvParams
-from acl_llm.learners import Learner, TrainJob
+from acl_llm.learners import Learner
+from acl_llm.runner.experiment.branches import BranchRequest, current_round, train_branches
 from acl_llm.runner.experiment.evaluation import evaluate_test_set
 from acl_llm.teachers import Feedback, Teacher, TeacherConfig, TeacherError
 
@@ -81,6 +84,8 @@ def validation_seed(test_seed: int) -> int:
 class OracleTeacher(Teacher[OracleConfig]):
     """Lookahead ceiling (privileged): trains a branch per candidate, keeps the best."""
 
+    #: Its decisions train learner branches: drivers batch them across runs.
+    lookahead: ClassVar[bool] = True
     decisions: list[dict[str, Any]] = field(default_factory=list)
     _learner: Learner | None = field(default=None, init=False, repr=False)
     _horizon: int = field(default=0, init=False, repr=False)
@@ -134,21 +139,16 @@ class OracleTeacher(Teacher[OracleConfig]):
         learner = self._learner
         if learner is None:
             raise TeacherError("the oracle needs the runner's learner (OracleTeacher.attach)")
-        cls = type(learner)
         seed = int(self.rng.integers(2**31))  # every branch's env: the same seed
         extra = [repeat_seeds(seed, r) for r in range(1, self.config.repeats)]
         env_seeds = [seed, *(e for e, _ in extra)]
         n = len(candidates)
         envs = [self.family.make(c, s) for s in env_seeds for c in candidates]
-        branches = cls.for_envs(envs[0], [learner.config] * len(envs))
-        state = learner.state_dict(include_memory=True)
-        for i, branch in enumerate(branches):
-            branch.load_state_dict(state)
-            if i >= n:  # a later repeat: its own draws from the same state
-                branch.reseed(extra[i // n - 1][1])
-            branch.end_episode()  # each branch starts a fresh episode on its candidate
-        jobs = [TrainJob(b, e, self._horizon) for b, e in zip(branches, envs, strict=True)]
-        cls.train_together(jobs)
+        # a later repeat: its own draws from the same state
+        reseeds = [None if i < n else extra[i // n - 1][1] for i in range(len(envs))]
+        request = BranchRequest(learner, envs, reseeds, self._horizon)
+        batch = current_round()  # the oracles of runs asked together train together
+        branches = batch.train(request) if batch else train_branches([request])[0]
         flat = [self._score(b) for b in branches]
         for env in envs:
             env.close()

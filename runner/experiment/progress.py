@@ -19,6 +19,7 @@ import contextlib
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -218,7 +219,7 @@ class Watch:
                     self.log.switches()
                 if isinstance(request, TeacherCall):
                     before = self.run.current.params if self.run.curriculum else None
-                    timed = TeacherCall(self._timed(request.ask))
+                    timed = replace(request, ask=self._timed(request.ask))
                     answer = yield timed
                     if self.log is not None:
                         self.log.decision(before, answer, self._last_wait)

@@ -130,8 +130,9 @@ def test_sigterm_stops_a_study_and_the_same_command_continues_it(tmp_path, capsy
 
 
 def test_sigterm_stops_a_benchmark_and_its_workers(tmp_path, capsys):
-    """``runner benchmark`` stops as ``runner sweep`` does: its pool's workers checkpoint,
-    exit 143 (before, the command died at once and left them training)."""
+    """``runner benchmark`` stops as ``runner sweep`` does: its pool's workers checkpoint
+    and are joined before the command exits 143 (before, the command died at once and
+    left them training)."""
     spec = tmp_path / "bench.toml"
     spec.write_text(
         'teachers = ["rules"]\npresets = ["smoke"]\nseeds = "0-1"\n'
@@ -139,10 +140,14 @@ def test_sigterm_stops_a_benchmark_and_its_workers(tmp_path, capsys):
         "test_envs = 2\ntest_episodes = 2\ndqn.eval_every = 500\n"
         '[executor]\nkind = "batched"\nworkers = 2\n'
     )
+    import multiprocessing
+
     out = tmp_path / "bench"
+    before = set(multiprocessing.active_children())  # other tests' children, if any
     signal_when_training(out / "runs" / "smoke" / "rules" / "seed-0" / "model1" / "metrics.jsonl")
     assert main(["benchmark", "--spec", str(spec), "--out", str(out), "--quiet"]) == 143
     assert "run the same command again to continue" in capsys.readouterr().err
+    assert set(multiprocessing.active_children()) <= before  # the pool's workers joined
     for seed in (0, 1):
         assert (
             out / "runs" / "smoke" / "rules" / f"seed-{seed}" / "model1" / "checkpoint"

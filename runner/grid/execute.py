@@ -268,7 +268,8 @@ def _in_pool(
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 if not stop.is_set() and progress.stop_requested and progress.stop_requested():
                     stop.set()
-                    pool.shutdown(wait=False, cancel_futures=True)  # no new piece starts
+                    for future in pending:  # no new piece starts; the pool's exit joins
+                        future.cancel()  # its workers once the running pieces stop
                 for future in done:
                     if future.cancelled():
                         cancelled = True

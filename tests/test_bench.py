@@ -62,3 +62,16 @@ def test_bench_rows_of_the_vectorized_family():
     assert all(r.ratios["of vector env"] > 0 for r in fast)
     table = format_table(rows)
     assert "| 3 |" in table and "MB per run (100,000 transitions)" in table
+
+
+def test_bench_study_row_times_a_whole_study():
+    from acl_llm.runner.experiment.bench_study import STUDY_TEACHERS, study_row
+
+    cfg = BenchConfig(study_preset="mountain-car-smoke", study_seeds=2, study_steps=500, workers=1)
+    row = study_row(cfg)
+    runs = len(STUDY_TEACHERS) * 2 * 2  # teachers x seeds x (Model 1, Model 2)
+    assert row.steps == runs * 500 and row.rate == row.steps / row.seconds
+    assert row.cpu_seconds is not None and row.cpu_seconds > 0
+    assert f"{runs} runs of 500 steps" in row.note
+    table = format_table([row])
+    assert "| study |" in table and "2 teachers x 2 seeds x 2 models, mountain-car-smoke |" in table

@@ -32,6 +32,10 @@ def add_parsers(sub: Any) -> None:
     b.add_argument("--eval-envs", type=int)
     b.add_argument("--eval-episodes", type=int)
     b.add_argument("--no-sb3", action="store_true", help="leave Stable-Baselines3 out")
+    b.add_argument("--no-study", action="store_true", help="leave the study row out")
+    b.add_argument("--study-preset", help="preset of the study row (default mountain-car)")
+    b.add_argument("--study-seeds", type=int, help="seeds of the study row (default 32)")
+    b.add_argument("--study-steps", type=int, help="steps a model of the study row")
     b.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     b.add_argument("--quiet", action="store_true")
     b.set_defaults(run=cmd_bench)
@@ -52,13 +56,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     values: dict[str, Any] = dict(QUICK) if args.quick else {}
     keys = ("env", "steps", "runs", "batched_steps", "workers", "eval_envs", "eval_episodes")
-    for key in (*keys, "vector_steps"):
+    for key in (*keys, "vector_steps", "study_preset", "study_seeds", "study_steps"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
     if args.ks is not None:
         values["ks"] = args.ks
     if args.no_sb3:
         values["sb3"] = False
+    if args.no_study:
+        values["study"] = False
     config = BenchConfig.model_validate(values)
     load = os.getloadavg()
     rows = run_all(config, progress=lambda what: log.info("measuring %s", what))

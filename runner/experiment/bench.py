@@ -64,6 +64,10 @@ class BenchConfig(BaseModel):
     vector_steps: int = Field(1_000, ge=1, description="measured steps of each run of those rows")
     vector_threads: int = Field(1, ge=1, description="torch threads of those rows")
     rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
+    study: bool = Field(True, description="include the study row (bench_study.py)")
+    study_preset: str = Field("mountain-car", description="preset of the study row")
+    study_seeds: int = Field(32, ge=1, description="seeds of the study row")
+    study_steps: int = Field(10_000, ge=5, description="steps a model of the study row")
     seed: int = 0
 
 
@@ -73,6 +77,7 @@ QUICK = {
     "batched_steps": 1_500,
     "eval_episodes": 10,
     "vector_steps": 200,
+    "study_steps": 2_000,
 }
 
 

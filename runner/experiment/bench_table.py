@@ -8,6 +8,7 @@ from dataclasses import asdict
 from typing import Any
 
 from acl_llm.runner.experiment.bench import BenchConfig, Row
+from acl_llm.runner.experiment.bench_study import STUDY
 from acl_llm.runner.experiment.bench_vector import VECTOR_ENV, VECTOR_FAST
 
 
@@ -20,8 +21,9 @@ def format_table(rows: list[Row]) -> str:
     ]
     evals = [r for r in rows if r.name.startswith("eval")]
     vector = [r for r in rows if r.name.startswith("vector")]
+    study = [r for r in rows if r.name.startswith(STUDY)]
     for r in rows:
-        if r in evals or r in vector:
+        if r in evals or r in vector or r in study:
             continue
         sb3 = f"{r.ratios['x SB3']:.1f}" if "x SB3" in r.ratios else "-"
         cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
@@ -44,6 +46,15 @@ def format_table(rows: list[Row]) -> str:
         )
     if vector:
         lines += ["", *vector_table(vector)]
+    for r in study:
+        cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
+        lines += [
+            "",
+            "| study | run-steps/s (wall) | run-steps per CPU-s | processes | notes |",
+            "|---|---:|---:|---:|---|",
+            f"| {r.name.removeprefix(STUDY).strip()} | {r.rate:,.0f} | {cpu} | {r.processes} "
+            f"| {r.note} |",
+        ]
     return "\n".join(lines)
 
 

@@ -107,10 +107,21 @@ def vector_rows(cfg: BenchConfig) -> list[Row]:
 
 def run_all(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -> list[Row]:
     """`run_bench`'s rows, then, for a vectorized family, the `vector_rows` (their x SB3
-    from the SB3 row of the same run)."""
+    from the SB3 row of the same run), then the study row (`bench_study.study_row`)."""
     rows = run_bench(cfg, progress)
-    if not cfg.ks or not vectorized(cfg):
-        return rows
+    if cfg.ks and vectorized(cfg):
+        rows += _vector(cfg, rows, progress)
+    if cfg.study:
+        from acl_llm.runner.experiment.bench_study import study_row
+
+        if progress is not None:
+            progress(f"a study of {cfg.study_seeds} seeds ({cfg.study_preset})")
+        rows.append(study_row(cfg))
+    return rows
+
+
+def _vector(cfg: BenchConfig, rows: list[Row], progress: Callable[[str], None] | None) -> list[Row]:
+    """The `vector_rows`, their x SB3 from the SB3 row among ``rows``."""
     if progress is not None:
         progress(
             f"the vectorized family, K = {', '.join(map(str, cfg.ks))}, interleaved, "
@@ -122,4 +133,4 @@ def run_all(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -> 
     for r in extra:
         if sb3 is not None:
             r.ratios["x SB3"] = r.rate / sb3.rate
-    return rows + extra
+    return extra

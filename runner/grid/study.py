@@ -60,12 +60,14 @@ def run_study(
     quiet: bool = False,
     command: str | None = None,
     stop_requested: Callable[[], bool] | None = None,
+    plots: bool = True,
 ) -> dict[str, Any]:
-    """Run what is missing, then write study.json, study.md and the plots."""
+    """Run what is missing, then write study.json, study.md and the plots (``plots``
+    False: without each run's own figures)."""
     return run_grid(
         study.grid(),
         "study",
-        ExecutorSpec(kind="batched", workers=workers),
+        ExecutorSpec(kind="batched", workers=workers, run_plots=plots),
         out,
         settings=study.model_dump(mode="json"),
         force=force,

@@ -99,3 +99,15 @@ def test_the_documented_specs_plan_their_grids(name, tmp_path):
     assert len(cells) == len(grid.teachers) * len(grid.presets) * len(grid.seeds)
     if name == "full-32.toml":
         assert len(grid.seeds) >= 32 and "oracle" in grid.teachers
+
+
+def test_panel_titles_drop_only_the_words_every_preset_shares():
+    from acl_llm.runner.grid.benchmark import panel_titles
+
+    assert panel_titles(["mountain-car-rugged", "mountain-car-trivial"]) == {
+        "mountain-car-rugged": "rugged",
+        "mountain-car-trivial": "trivial",
+    }
+    mixed = ["mountain-car-rugged", "cart-pole-rugged"]
+    assert panel_titles(mixed) == {p: p for p in mixed}  # two families: names kept whole
+    assert panel_titles(["cart-pole-target"]) == {"cart-pole-target": "target"}

@@ -152,9 +152,20 @@ def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
     return "\n".join(lines)
 
 
+def panel_titles(presets: Sequence[str]) -> dict[str, str]:
+    """Each preset's panel title: its name without the words every preset begins with
+    (``mountain-car-rugged`` -> ``rugged`` among MountainCar challenges only)."""
+    words = [p.split("-") for p in presets]
+    common = 0
+    while all(len(w) > common + 1 and w[common] == words[0][common] for w in words):
+        common += 1
+    return {p: "-".join(w[common:]) for p, w in zip(presets, words, strict=True)}
+
+
 def figure(bench: Mapping[str, Any]) -> Any:
     """One panel per challenge: each row's IQM mean test return with its interval."""
     items = list(bench["challenges"].items())
+    titles = panel_titles([preset for preset, _ in items])
     fig, axes = plt.subplots(1, len(items), figsize=(3.2 * len(items), 3.6), squeeze=False)
     for ax, (preset, table) in zip(axes[0], items, strict=True):
         rows = table["rows"]
@@ -169,7 +180,7 @@ def figure(bench: Mapping[str, Any]) -> Any:
         ax.errorbar(iqm, y, xerr=[iqm - lo, hi - iqm], fmt="o", capsize=3)
         ax.set_yticks(y, [r["row"].split(" (")[0] for r in rows], fontsize=7)
         ax.invert_yaxis()
-        ax.set_title(preset.removeprefix("mountain-car-"), fontsize=9)
+        ax.set_title(titles[preset], fontsize=9)
         ax.set_xlabel("IQM mean test return", fontsize=8)
     fig.tight_layout()
     return fig

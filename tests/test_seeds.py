@@ -33,7 +33,9 @@ def test_compare_seeds_batched_over_workers(tmp_path, capsys):
         assert json.loads((run / "config.json").read_text())["seed"] == seed
     # A seed of the sweep is the run that seed gives alone.
     alone = tmp_path / "alone"
-    assert main(["compare", *TINY, "--out", str(alone), "--seed", "2"]) == 0
+    assert main(["compare", *TINY, "--out", str(alone), "--seed", "2", "--no-run-plots"]) == 0
+    assert not (alone / "training_curves.png").exists()  # the same numbers, no figures
+    assert "Plots not drawn" in (alone / "report.md").read_text()
     for model in ("model1", "model2"):
         for name in ("curriculum.json", "eval.json"):
             assert json.loads((alone / model / name).read_text()) == json.loads(

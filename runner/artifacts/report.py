@@ -250,7 +250,7 @@ def write_report(
         lines.append(f"| {i} | {params} | {cells} |")
     figures = ["![training curves](training_curves.png)", "", "![test returns](test_returns.png)"]
     if not plots:
-        figures = [f"Plots not drawn (the grid's executor has `run_plots = false`). {NO_PLOTS}"]
+        figures = [f"Plots not drawn (`run_plots = false`, `--no-run-plots`). {NO_PLOTS}"]
     lines += ["", *figures, ""]
     path = out / "report.md"
     write_text(path, "\n".join(lines))

@@ -43,6 +43,13 @@ def add_parsers(sub: Any) -> None:
         "OUT/seed-S/ per seed, OUT/study.json and study.md with 95 %% intervals",
     )
     c.add_argument("--workers", type=int, help="processes for --seeds (default: CPU cores)")
+    c.add_argument(
+        "--no-run-plots",
+        action="store_false",
+        dest="run_plots",
+        help="draw no figures of the run (of each seed with --seeds: about a second of CPU "
+        "each; the aggregate's are drawn)",
+    )
     c.set_defaults(run=cmd_compare)
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
@@ -76,6 +83,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             quiet=args.quiet,
             stop_requested=stop.requested,
             eval_workers=os.cpu_count() or 1,
+            plots=args.run_plots,
         )
     print_summary(config, summary, out)
     return 0
@@ -121,6 +129,7 @@ def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
             quiet=args.quiet,
             command="runner " + shlex.join(args.argv),
             stop_requested=stop.requested,
+            plots=args.run_plots,
         )
     print_result(result, f"{len(seeds)} seeds", out)
     return 0
@@ -154,6 +163,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
             resume=True,
             stop_requested=stop.requested,
             eval_workers=os.cpu_count() or 1,
+            plots=args.run_plots,
         )
     print_summary(config, summary, run_dir)
     return 0

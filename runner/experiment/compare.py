@@ -148,8 +148,10 @@ def compare(
     resume: bool = False,
     stop_requested: Callable[[], bool] | None = None,
     eval_workers: int = 1,
+    plots: bool = True,
 ) -> dict[str, Any]:
-    """Run Model 1 and Model 2, evaluate both, write the whole run directory.
+    """Run Model 1 and Model 2, evaluate both, write the whole run directory (without
+    ``plots``: without its figures).
 
     ``resume`` continues a run directory that a stop or a kill left unfinished: finished
     models are reused, an unfinished one goes on from its last checkpoint, once every
@@ -165,6 +167,7 @@ def compare(
         resume=resume,
         stop_requested=stop_requested,
         eval_workers=eval_workers,
+        plots=plots,
     )[0]
 
 

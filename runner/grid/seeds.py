@@ -46,13 +46,15 @@ def compare_seeds(
     quiet: bool = False,
     command: str | None = None,
     stop_requested: Callable[[], bool] | None = None,
+    plots: bool = True,
 ) -> dict[str, Any]:
-    """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the aggregate."""
+    """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the aggregate
+    (without ``plots``: without each seed's own figures; the aggregate's are drawn)."""
     if not seeds:
         raise UsageError("no seeds to run")
     workers = max(1, min(workers or multiprocessing.cpu_count(), len(seeds)))
     grid = seeds_grid(preset, overrides, seeds)
-    executor = ExecutorSpec(kind="batched", workers=workers)
+    executor = ExecutorSpec(kind="batched", workers=workers, run_plots=plots)
     settings = {"grid": grid.model_dump(mode="json", by_alias=True), "workers": workers}
     return run_grid(
         grid,

@@ -5,6 +5,7 @@ study cell. The resumed run directory equals the uninterrupted one."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -212,3 +213,26 @@ def test_study_cell_killed_then_resumed(tmp_path, monkeypatch):
     assert_same(out / cell, whole / cell)
     assert main([*study, "--out", str(out)]) == 0  # the resumed cell is reused
     assert json.loads((out / "study.json").read_text())["reused"] == 1
+
+
+def test_a_curriculum_of_short_entries_checkpoints_once_an_eval_period(tmp_path, monkeypatch):
+    """Model 2 of an episode teacher switches about every episode: it checkpoints at a
+    switch only once ``eval_every`` steps have passed since its last checkpoint (before,
+    at every switch: in the 32-seed benchmark, a checkpoint every few steps of a batch)."""
+    saved: list[int] = []
+    save = checkpoint.save
+
+    def counting(folder: Path, step: int, *args, **kwargs):
+        if folder.parent.name == "model2":
+            saved.append(step)
+        return save(folder, step, *args, **kwargs)
+
+    monkeypatch.setattr(checkpoint, "save", counting)
+    out = tmp_path / "run"
+    assert main(["compare", *BASE, *TEACHERS["dr"], "--out", str(out)]) == 0
+    entries = json.loads((out / "model2/curriculum.json").read_text())
+    config = json.loads((out / "config.json").read_text())
+    every = config["dqn"]["eval_every"]
+    assert len(entries) > 2 * (config["total_steps"] // every + 1)  # many short entries
+    assert 1 <= len(saved) <= config["total_steps"] // every + 1
+    assert all(b - a >= every for a, b in itertools.pairwise(saved))

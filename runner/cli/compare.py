@@ -163,7 +163,6 @@ def cmd_resume(args: argparse.Namespace) -> int:
             resume=True,
             stop_requested=stop.requested,
             eval_workers=os.cpu_count() or 1,
-            plots=args.run_plots,
         )
     print_summary(config, summary, run_dir)
     return 0

@@ -89,9 +89,12 @@ class CurriculumRun:
             (when no ``validation_set`` is given).
         validation_set: fixed environments evaluated at each eval point instead.
         validation_seed: seeds the validation envs (same seed, same episodes).
-        on_checkpoint: called with the run at every environment switch of a chunk
-            teacher, every ``checkpoint_every`` steps and when a stop is requested;
-            `state_dict` (plus the learner's full save) continues the run exactly.
+        on_checkpoint: called with the run at an environment switch of a chunk teacher
+            when ``eval_every`` steps or more have passed since the last checkpoint (a
+            curriculum of short entries, as Model 2 of an episode teacher, switches
+            about every episode), every ``checkpoint_every`` steps and when a stop is
+            requested; `state_dict` (plus the learner's full save) continues the run
+            exactly from any of them.
         stop_requested: polled between pieces of training; when it returns True the run
             checkpoints and raises `RunInterrupted`.
     """
@@ -122,6 +125,8 @@ class CurriculumRun:
     #: The learner has begun an episode on the current env (False from a switch until
     #: the next training: a checkpoint then must not carry the old env's episode on).
     _env_started: bool = field(default=False, init=False, repr=False)
+    #: The learner's step at the last checkpoint (None: none yet in this process).
+    _saved_at: int | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._core = CurriculumCore(
@@ -199,7 +204,9 @@ class CurriculumRun:
                 if decision.kind == "switch":
                     assert decision.seed is not None
                     self._start_env(decision.seed)
-                    self._checkpoint()
+                    since = None if self._saved_at is None else self.learner.step - self._saved_at
+                    if since is None or since >= self.eval_every:
+                        self._checkpoint()
 
     @property
     def steps_done(self) -> int:
@@ -260,6 +267,7 @@ class CurriculumRun:
     def _checkpoint(self) -> None:
         if self.on_checkpoint is not None:
             self.on_checkpoint(self)
+            self._saved_at = self.learner.step
 
     # -- checkpoints ---------------------------------------------------------------------
     def state_dict(self) -> dict[str, object]:
@@ -286,6 +294,7 @@ class CurriculumRun:
         self._core.load_state_dict(s)
         self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
         self._pending = bool(s.get("pending", False))
+        self._saved_at = self.learner.step
         self._env_started = bool(s.get("env_started", True))
         if not self._env_started:  # saved at a switch: the learner's episode was the old env's
             self.learner.end_episode()

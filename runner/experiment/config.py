@@ -52,7 +52,10 @@ class RunConfig(BaseModel):
     )
     seed: int = Field(0, ge=0, description="seed of learners, teachers and training envs")
     checkpoint_every: int | None = Field(
-        None, ge=1, description="also checkpoint every this many steps (always at env switches)"
+        None,
+        ge=1,
+        description="also checkpoint every this many steps (and at env switches, at "
+        "most once an eval period)",
     )
     learner: str = Field("fast-dqn", description="registered learner (double-dqn: autograd)")
     dqn: DQNConfig = Field(default_factory=DQNConfig)

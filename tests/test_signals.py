@@ -130,15 +130,15 @@ def test_sigterm_stops_a_study_and_the_same_command_continues_it(tmp_path, capsy
 
 
 def test_sigterm_stops_a_benchmark_and_its_workers(tmp_path, capsys):
-    """``runner benchmark`` stops as ``runner sweep`` does: its pool's workers checkpoint
-    and are joined before the command exits 143 (before, the command died at once and
-    left them training)."""
+    """``runner benchmark`` stops as ``runner sweep`` does: its pool's running workers
+    checkpoint, a piece not started is dropped, and the workers are joined before the
+    command exits 143 (before, the command died at once and left them training)."""
     spec = tmp_path / "bench.toml"
-    spec.write_text(
-        'teachers = ["rules"]\npresets = ["smoke"]\nseeds = "0-1"\n'
+    spec.write_text(  # 3 pieces of one run for 2 workers: one waits when the stop comes
+        'teachers = ["rules"]\npresets = ["smoke"]\nseeds = "0-2"\n'
         "[set]\ntotal_steps = 4000\nsteps_per_env = 1000\nn_envs = 4\neval_episodes = 1\n"
         "test_envs = 2\ntest_episodes = 2\ndqn.eval_every = 500\n"
-        '[executor]\nkind = "batched"\nworkers = 2\n'
+        '[executor]\nkind = "batched"\nworkers = 2\nbatch = 1\n'
     )
     import multiprocessing
 

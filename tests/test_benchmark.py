@@ -111,3 +111,17 @@ def test_panel_titles_drop_only_the_words_every_preset_shares():
     mixed = ["mountain-car-rugged", "cart-pole-rugged"]
     assert panel_titles(mixed) == {p: p for p in mixed}  # two families: names kept whole
     assert panel_titles(["cart-pole-target"]) == {"cart-pole-target": "target"}
+
+
+def test_shares_of_the_ceiling_only_when_it_reaches_its_mdd():
+    table = {
+        "oracle_gain": 2.6,
+        "oracle_gain_mdd": 11.5,
+        "oracle_gain_p": 0.52,
+        "share_of_oracle_gain": {"rules": 2.12},
+    }
+    line = benchmark._ceiling_line(table)
+    assert "+2.6 (paired p 0.52, MDD 11.5)" in line and "no share" in line
+    assert "rules" not in line
+    line = benchmark._ceiling_line({**table, "oracle_gain": 20.0, "oracle_gain_p": 0.01})
+    assert line.endswith("shares: rules +2.12.")

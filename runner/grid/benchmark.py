@@ -59,16 +59,24 @@ def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         for g in groups
     ]
     oracle = next((g for g in groups if g["teacher"] == ORACLE), None)
-    ceiling = None
+    ceiling = mdd = p = None
     if oracle is not None:
         rows.append(_row("random order (oracle's curriculum)", oracle, "model2"))
         ceiling = _gain(oracle)
+        mdd = oracle.get("robust", {}).get("power", {}).get("mdd")
+        p = oracle["difference"]["mean_return"].get("p_paired")
     shares = {
         g["teacher"]: (_gain(g) / ceiling if ceiling else None)
         for g in groups
         if g["teacher"] != ORACLE
     }
-    return {"rows": rows, "oracle_gain": ceiling, "share_of_oracle_gain": shares}
+    return {
+        "rows": rows,
+        "oracle_gain": ceiling,
+        "oracle_gain_mdd": mdd,
+        "oracle_gain_p": p,
+        "share_of_oracle_gain": shares,
+    }
 
 
 def tables(result: Mapping[str, Any]) -> dict[str, Any]:
@@ -88,6 +96,24 @@ def _cell(stat: Mapping[str, Any], fmt: str) -> str:
     if stat.get("ci95"):
         text += " [" + ", ".join(fmt.format(x) for x in stat["ci95"]) + "]"
     return text
+
+
+def _ceiling_line(table: Mapping[str, Any]) -> str:
+    """The oracle's gain over its random order, with its paired p and MDD; the teachers'
+    shares of it only when the gain is at least its MDD (a ceiling within its own noise
+    makes every ratio to it noise)."""
+    gain, mdd, p = table["oracle_gain"], table.get("oracle_gain_mdd"), table.get("oracle_gain_p")
+    text = f"Oracle's gain over its random order: {gain:+.1f}"
+    extra = [f"paired p {p:.2g}" if p is not None else "", f"MDD {mdd:.1f}" if mdd else ""]
+    if any(extra):
+        text += " (" + ", ".join(e for e in extra if e) + ")"
+    if mdd is not None and abs(gain) < mdd:
+        return text + "; below its MDD, so no share of it is given."
+    shares = ", ".join(
+        f"{t} {'n/a' if s is None else f'{s:+.2f}'}"
+        for t, s in table["share_of_oracle_gain"].items()
+    )
+    return text + f"; shares: {shares}."
 
 
 def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
@@ -114,13 +140,8 @@ def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
                 f"| {r['row']} | {r['seeds']} | {_cell(r['mean_return'], '{:.1f}')} | "
                 f"{_cell(r['mastered_share'], '{:.2f}')} |"
             )
-        gain = table["oracle_gain"]
-        if gain is not None:
-            shares = ", ".join(
-                f"{t} {'n/a' if s is None else f'{s:+.2f}'}"
-                for t, s in table["share_of_oracle_gain"].items()
-            )
-            lines += ["", f"Oracle's gain over its random order: {gain:+.1f}; shares: {shares}."]
+        if table["oracle_gain"] is not None:
+            lines += ["", _ceiling_line(table)]
         lines.append("")
     block = bench.get("versus")
     if block:

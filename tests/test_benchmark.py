@@ -82,7 +82,7 @@ def test_a_missing_spec_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "name", ["small.toml", "full-32.toml", "full-32-rugged.toml", "full-32-trivial-part.toml"]
+    "name", ["small.toml", "full-32.toml", "full-32-finished.toml"]
 )
 def test_the_documented_specs_plan_their_grids(name, tmp_path):
     """The spec files docs/benchmark.md runs are valid grids of installed teachers and

@@ -18,10 +18,12 @@ def test_every_kind_has_a_mountain_car_challenge():
 
 
 def small_grid_episodes(name: str) -> int:
-    """Episodes a point of the tests' small grid: 3, and 10 where the pole must be kept
-    up (CartPole): whether a weak push can hold it depends on the start drawn, and 3
-    lucky starts call much of the infeasible space solvable (docs/challenges.md)."""
-    return 10 if get_family(name).challenge.goal == "survive" else 3
+    """Episodes a point of the tests' small grid: 3, and 10 where weak pushes must keep
+    the pole up (cart-pole-infeasible): whether they can hold it depends on the start
+    drawn, and 3 (or 5) lucky starts call much of that space solvable (docs/challenges.md).
+    CartPole's other challenges hold their ranges with 3, at a third of the time."""
+    challenge = get_family(name).challenge
+    return 10 if (challenge.goal, challenge.kind) == ("survive", "infeasible") else 3
 
 
 @pytest.mark.parametrize("name", CHALLENGES)

@@ -10,7 +10,23 @@ from wall_time import contents
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment.presets import PRESETS, resolve
 
-SMOKE = ["compare", "--preset", "smoke", "--teacher", "rules", "--baseline", "random", "--quiet"]
+#: The smoke preset at under half its training (2 environments of 1000 steps) and fewer
+#: evaluation episodes; its rules move on after 2 evaluations whatever the returns (all
+#: above high_return: harder), so that Model 2's random order is a run of its own. The
+#: run directory's contract is the same, in a third of the time.
+SIZES = {
+    "total_steps": 2000,
+    "steps_per_env": 1000,
+    "n_envs": 2,
+    "eval_episodes": 1,
+    "test_episodes": 2,
+}
+RULES = {"window": 2, "high_return": -1000}
+SMOKE = [
+    *split_argv("compare --preset smoke --teacher rules --baseline random --quiet"),
+    *(arg for key, value in SIZES.items() for arg in (f"--{key.replace('_', '-')}", str(value))),
+    *(arg for key, value in RULES.items() for arg in ("--teacher-option", f"{key}={value}")),
+]
 METRIC_KEYS = {
     "step",
     "env_index",
@@ -39,8 +55,9 @@ def smoke_runs(tmp_path_factory):
 def test_smoke_compare_writes_the_whole_contract(smoke_runs):
     out = smoke_runs[0]
     config = json.loads((out / "config.json").read_text())
-    assert config == resolve("smoke", {"teacher": "rules"}).model_dump(mode="json")
-    smoke = PRESETS["smoke"]
+    overrides = {"teacher": "rules", **SIZES, "teacher_options": RULES}
+    assert config == resolve("smoke", overrides).model_dump(mode="json")
+    smoke = {**PRESETS["smoke"], **SIZES}
     for model in ("model1", "model2"):
         d = out / model
         curriculum = json.loads((d / "curriculum.json").read_text())

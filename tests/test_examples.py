@@ -97,8 +97,9 @@ def test_own_teacher_package_registers_by_entry_point(tmp_path: Path) -> None:
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "acl_llm.runner"]
     cmd += split_argv(
-        "compare --preset smoke --teacher ladder --baseline random --teacher-option step=0.5 "
-        "--total-steps 1500 --steps-per-env 500 --test-episodes 1 --quiet"
+        "compare --preset mountain-car-smoke --teacher ladder --baseline random "
+        "--teacher-option step=0.5 --total-steps 1500 --steps-per-env 500 --test-episodes 1 "
+        "--quiet"
     )
     cmd += ["--out", str(run)]
     subprocess.run(cmd, env=env, check=True, capture_output=True, cwd=tmp_path)

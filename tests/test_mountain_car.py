@@ -29,8 +29,9 @@ def test_compare_on_mountain_car_writes_the_whole_run_directory(tmp_path):
     assert (
         main(
             [
-                *split_argv(
-                    "compare --env mountain-car --preset mountain-car-smoke --teacher rules --out"
+                *split_argv(  # a third of the preset's training: the same files
+                    "compare --env mountain-car --preset mountain-car-smoke --teacher rules "
+                    "--total-steps 1500 --steps-per-env 500 --test-episodes 2 --out"
                 ),
                 str(out),
                 "--quiet",

@@ -118,6 +118,10 @@ def test_moves_through_a_real_http_server_with_an_enum_schema_and_a_repair(tmp_p
 @pytest.mark.slow
 def test_a_moves_compare_with_the_mock_and_its_strict_replay(tmp_path):
     recorded, replayed = tmp_path / "llm", tmp_path / "replay"
+    # the smoke preset's 3 decisions at 1,000 steps each, fewer evaluation episodes
+    sizes = split_argv(
+        "--steps-per-env 1000 --total-steps 3000 --eval-episodes 1 --test-episodes 2"
+    )
     assert (
         main(
             [
@@ -127,6 +131,7 @@ def test_a_moves_compare_with_the_mock_and_its_strict_replay(tmp_path):
                     "backoff_base=0 --out"
                 ),
                 str(recorded),
+                *sizes,
                 "--quiet",
             ]
         )
@@ -143,6 +148,7 @@ def test_a_moves_compare_with_the_mock_and_its_strict_replay(tmp_path):
             [
                 *split_argv("compare --preset smoke --teacher replay --transcript"),
                 str(recorded / "model1" / "transcript.jsonl"),
+                *sizes,
                 "--strict",
                 "--out",
                 str(replayed),

@@ -40,6 +40,20 @@ def study(out: Path, *extra: str) -> int:
     )
 
 
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One finished `study`, made once for the tests of this module (each changes a copy)."""
+    out = tmp_path_factory.mktemp("finished") / "study"
+    assert study(out) == 0
+    return out
+
+
+def copy_of(finished: Path, tmp_path: Path) -> Path:
+    out = tmp_path / "study"
+    shutil.copytree(finished, out)
+    return out
+
+
 def read(out: Path) -> dict:
     return json.loads((out / "study.json").read_text())
 
@@ -49,9 +63,8 @@ def numbers(groups: list[dict]) -> list[dict]:
     return [{k: v for k, v in g.items() if k != "wall_seconds"} for g in groups]
 
 
-def test_smoke_study_of_two_teachers_and_two_seeds(tmp_path: Path) -> None:
-    out = tmp_path / "study"
-    assert study(out) == 0
+def test_smoke_study_of_two_teachers_and_two_seeds(finished: Path, tmp_path: Path) -> None:
+    out = copy_of(finished, tmp_path)
     result = read(out)
     assert (result["ran"], result["reused"]) == (4, 0)
     assert [g["teacher"] for g in result["groups"]] == ["alp-gmm", "dr"]
@@ -197,9 +210,10 @@ def small(root: Path) -> set[str]:
     return {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
 
 
-def test_small_files_continue_a_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "study"
-    assert study(out) == 0
+def test_small_files_continue_a_study(
+    finished: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = copy_of(finished, tmp_path)
     first = read(out)
     assert all("robust" in g for g in first["groups"])
 

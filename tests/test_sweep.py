@@ -25,16 +25,16 @@ from acl_llm.runner import cli
 from acl_llm.runner.cli import flags as cli_flags
 from acl_llm.runner.grid import aggregate, execute, plan, sweep
 
-#: 4 cells (2 teachers x 2 seeds) of the smoke preset made smaller still.
+#: 4 cells (2 teachers x 2 seeds) of the MountainCar smoke preset made smaller still.
 GRID = split_argv(
-    "--teachers rules,dr --presets smoke --seeds 0-1 --set total_steps=1000 --set "
+    "--teachers rules,dr --presets mountain-car-smoke --seeds 0-1 --set total_steps=1000 --set "
     "steps_per_env=500 --set n_envs=2 --set dqn.eval_every=500 --set eval_episodes=1 "
     "--set test_envs=2 --set test_episodes=2 --quiet"
 )
 #: The same grid as a spec file.
 SPEC = """
 teachers = ["rules", "dr"]
-presets = ["smoke"]
+presets = ["mountain-car-smoke"]
 seeds = "0-1"
 
 [set]
@@ -51,10 +51,10 @@ kind = "local"
 workers = 1
 """
 CELLS = [
-    "runs/smoke/dr/seed-0",
-    "runs/smoke/dr/seed-1",
-    "runs/smoke/rules/seed-0",
-    "runs/smoke/rules/seed-1",
+    "runs/mountain-car-smoke/dr/seed-0",
+    "runs/mountain-car-smoke/dr/seed-1",
+    "runs/mountain-car-smoke/rules/seed-0",
+    "runs/mountain-car-smoke/rules/seed-1",
 ]
 
 
@@ -75,18 +75,21 @@ def check_complete(out: Path, result: dict) -> None:
     """Every cell finished, and the aggregate holds each cell's own numbers."""
     assert result["failed"] == [] and result["cells"] == 4
     assert all(aggregate.is_complete(out / cell) for cell in CELLS)
-    assert [g["label"] for g in result["groups"]] == ["smoke/rules", "smoke/dr"]
+    assert [g["label"] for g in result["groups"]] == [
+        "mountain-car-smoke/rules",
+        "mountain-car-smoke/dr",
+    ]
     for g in result["groups"]:
         assert g["runs"] == [
-            f"runs/smoke/{g['teacher']}/seed-0",
-            f"runs/smoke/{g['teacher']}/seed-1",
+            f"runs/mountain-car-smoke/{g['teacher']}/seed-0",
+            f"runs/mountain-car-smoke/{g['teacher']}/seed-1",
         ]
         for i, run in enumerate(g["runs"]):
             summary = read(out / run / "summary.json")
             assert g["model1"]["mean_return"]["per_seed"][i] == summary["model1"]["mean_return"]
             assert g["config"]["total_steps"] == 1000 and g["config"]["dqn"]["eval_every"] == 500
     # two decision points of 500 steps: the rules keep their first environment (flagged)
-    assert "| smoke/rules ⚠ | random order | 2 |" in (out / "study.md").read_text()
+    assert "| mountain-car-smoke/rules ⚠ | random order | 2 |" in (out / "study.md").read_text()
     assert (out / "study_returns.png").stat().st_size > 0
 
 
@@ -112,7 +115,7 @@ def test_local_sweep_two_workers_restart_and_a_failing_cell(
     assert again["groups"] == result["groups"] and stamps(out) == before
 
     # one cell fails: the other pending cell still runs, the failure is listed, exit 1
-    for cell in ("runs/smoke/dr/seed-1", "runs/smoke/rules/seed-0"):
+    for cell in ("runs/mountain-car-smoke/dr/seed-1", "runs/mountain-car-smoke/rules/seed-0"):
         (out / cell / "summary.json").unlink()
     real = execute.run_cells
 
@@ -127,11 +130,13 @@ def test_local_sweep_two_workers_restart_and_a_failing_cell(
     broken = read(out / "study.json")
     assert (broken["ran"], broken["reused"]) == (1, 2)
     assert [(f["run"], f["error"]) for f in broken["failed"]] == [
-        ("runs/smoke/dr/seed-1", "RuntimeError: boom")
+        ("runs/mountain-car-smoke/dr/seed-1", "RuntimeError: boom")
     ]
     assert "raise RuntimeError" in broken["failed"][0]["traceback"]
     assert [g["seeds"] for g in broken["groups"]] == [[0, 1], [0]]
-    assert "failed: runs/smoke/dr/seed-1: RuntimeError: boom" in capsys.readouterr().out
+    assert (
+        "failed: runs/mountain-car-smoke/dr/seed-1: RuntimeError: boom" in capsys.readouterr().out
+    )
     assert "1 run(s) failed" in (out / "study.md").read_text()
 
     # the same command again retries the failed cell only
@@ -150,7 +155,7 @@ def test_grid_from_flags_equals_grid_from_spec_and_variations_name_cells(tmp_pat
     flags = plan.Grid.model_validate(
         {
             "teachers": ["rules", "dr"],
-            "presets": ["smoke"],
+            "presets": ["mountain-car-smoke"],
             "seeds": "0-1",
             "set": cli_flags.options(GRID[7:-1:2], "--set"),
         }
@@ -380,6 +385,11 @@ def test_batches_hold_every_teacher_of_a_preset(tmp_path: Path) -> None:
         assert json.loads((cell.out / "timing.json").read_text())["runs_in_batch"] == 4
         assert not list(cell.out.glob("*.png")) and aggregate.is_complete(cell.out)
         assert "Plots not drawn" in (cell.out / "report.md").read_text()
+    # trained alone: a cell of each teacher, the batch's first row and its last (the
+    # other two take the same path with another seed)
+    first, last = pieces[0][0], pieces[0][-1]
+    assert first.teacher != last.teacher and first.seed != last.seed
+    for cell in (first, last):
         alone = tmp_path / "alone" / cell.out.relative_to(tmp_path / "together")
         execute.run_cells([plan.Cell(cell.teacher, cell.seed, cell.config, alone)])
         assert (alone / "test_returns.png").exists()

@@ -24,7 +24,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from pydantic import BaseModel, Field
 
 from .family import EnvFamily, EnvParams
-from .vector import VectorEnv, VectorSlot
+from .vector import SlotParam, VectorEnv, VectorSlot
 
 #: The attributes of gymnasium's CartPoleEnv that the physics set (and the vector's
 #: parameters).
@@ -132,33 +132,12 @@ class CartPoleSlot(VectorSlot):
     ``force_mag`` and ``gravity`` read and set the copy's physics, as on gymnasium's env."""
 
     vector_class = CartPoleVector
+    length = SlotParam()
+    force_mag = SlotParam()
+    gravity = SlotParam()
 
     def __init__(self, physics: CartPolePhysics) -> None:
         super().__init__(physics)
-
-    @property
-    def length(self) -> float:
-        return self.param("length")
-
-    @length.setter
-    def length(self, value: float) -> None:
-        self.set_param("length", value)
-
-    @property
-    def force_mag(self) -> float:
-        return self.param("force_mag")
-
-    @force_mag.setter
-    def force_mag(self, value: float) -> None:
-        self.set_param("force_mag", value)
-
-    @property
-    def gravity(self) -> float:
-        return self.param("gravity")
-
-    @gravity.setter
-    def gravity(self, value: float) -> None:
-        self.set_param("gravity", value)
 
 
 def build(params: EnvParams) -> gym.Env:

@@ -16,7 +16,7 @@ from gymnasium.envs.classic_control import utils as classic_utils
 from pydantic import Field
 
 from .family import EnvFamily, EnvParams
-from .vector import VectorEnv, VectorSlot
+from .vector import SlotParam, VectorEnv, VectorSlot
 
 #: The attributes of gymnasium's MountainCarEnv that the parameters set.
 _ATTRIBUTES = ("force", "gravity")
@@ -86,21 +86,8 @@ class MountainCarSlot(VectorSlot):
 
     vector_class = MountainCarVector
 
-    @property
-    def force(self) -> float:
-        return self.param("force")
-
-    @force.setter
-    def force(self, value: float) -> None:
-        self.set_param("force", value)
-
-    @property
-    def gravity(self) -> float:
-        return self.param("gravity")
-
-    @gravity.setter
-    def gravity(self, value: float) -> None:
-        self.set_param("gravity", value)
+    force = SlotParam()
+    gravity = SlotParam()
 
 
 def build(params: EnvParams) -> gym.Env:

@@ -22,7 +22,7 @@ one call at a time, as before.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, overload
 
 import gymnasium as gym
 import numpy as np
@@ -218,6 +218,27 @@ class VectorSlot(gym.Env):
 
     def set_params(self, params: EnvParams) -> None:
         self.vector.set_params(self.row, params)
+
+
+class SlotParam:
+    """A parameter of a slot's copy as an attribute of the slot (``slot.force``), read and
+    set as on the original env: a class attribute ``force = SlotParam()`` of a
+    `VectorSlot` subclass, named as one of its vector's `VectorEnv.PARAMS`."""
+
+    def __set_name__(self, owner: type[VectorSlot], name: str) -> None:
+        if name not in owner.vector_class.PARAMS:
+            raise TypeError(f"{owner.vector_class.__name__} has no parameter {name!r}")
+        self.name = name
+
+    @overload
+    def __get__(self, slot: None, owner: type[VectorSlot]) -> SlotParam: ...
+    @overload
+    def __get__(self, slot: VectorSlot, owner: type[VectorSlot]) -> float: ...
+    def __get__(self, slot: VectorSlot | None, owner: type[VectorSlot]) -> SlotParam | float:
+        return self if slot is None else slot.param(self.name)
+
+    def __set__(self, slot: VectorSlot, value: float) -> None:
+        slot.set_param(self.name, value)
 
 
 def slot_of(env: gym.Env) -> VectorSlot | None:

@@ -15,24 +15,15 @@ no skill: it shuffles the cart in place, pushing left, right, right, left, and a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import BaseModel
 
-from .cart_pole import (
-    DESCRIPTION,
-    MASSCART,
-    MASSPOLE,
-    TAU,
-    CartPolePhysics,
-    CartPoleSlot,
-    set_physics,
-)
-from .challenge import Challenge, Kind, Policy, Region
-from .family import EnvFamily, EnvParams
+from .cart_pole import FAMILY, MASSCART, MASSPOLE, TAU, CartPolePhysics, CartPoleSlot, set_physics
+from .challenge import ISLANDS, Policy, Variants, bounded, island
+from .family import EnvParams
 
 #: params -> the physics they play.
 Physics = Callable[[BaseModel], CartPolePhysics]
@@ -104,50 +95,19 @@ def _shuffle() -> Policy:
     return act
 
 
-def _trivial(params: BaseModel) -> Policy:
-    return _shuffle()
+def _trivial(physics: Physics) -> Callable[[BaseModel], Policy]:
+    return lambda params: _shuffle()  # the same shuffle whatever the physics
 
 
-def _variant(
-    name: str,
-    params_model: type[EnvParams],
-    physics: Physics,
-    kind: Kind,
-    summary: str,
-    text: str,
-    default_params: dict[str, float],
-    documented: Mapping[str, tuple[float, float]],
-    target: Region | None = None,
-) -> EnvFamily:
-    def played(params: BaseModel) -> CartPolePhysics:
-        return physics(params_model.model_validate(params.model_dump()))
-
-    def apply(env: gym.Env, params: EnvParams) -> None:
-        set_physics(env, played(params))
-
-    def build(params: EnvParams) -> gym.Env:
-        return CartPoleSlot(played(params))
-
-    return EnvFamily(
-        name=name,
-        params_model=params_model,
-        build=build,
-        description=f"{DESCRIPTION}\n{text}",
-        solved_return=475.0,
-        low_return=100.0,
-        default_params=default_params,
-        reparametrize=apply,
-        challenge=Challenge(
-            kind=kind,
-            base="cart-pole",
-            summary=summary,
-            experts=_experts(physics),
-            trivial=_trivial,
-            target=target,
-            documented=documented,
-            goal="survive",
-        ),
-    )
+#: CartPole's challenge variants: the pole kept up for the whole episode succeeds.
+_VARIANTS = Variants(
+    base=FAMILY,
+    make=CartPoleSlot,
+    apply=set_physics,
+    experts=_experts,
+    trivial=_trivial,
+    goal="survive",
+)
 
 
 def _physics(length: float | None = None, force_mag: float | None = None) -> Physics:
@@ -166,30 +126,20 @@ def _physics(length: float | None = None, force_mag: float | None = None) -> Phy
 
 
 def _length(low: float, high: float) -> Any:
-    return Field(
-        ge=low,
-        le=high,
-        description="half the pole's length: a shorter pole falls (or swings) faster",
-        json_schema_extra={"unit": "m", "harder": "down"},
+    return bounded(
+        low, high, "half the pole's length: a shorter pole falls (or swings) faster", "m", "down"
     )
 
 
 def _force(low: float, high: float) -> Any:
-    return Field(
-        ge=low,
-        le=high,
-        description="force of one push of the cart, to the left or to the right",
-        json_schema_extra={"unit": "N", "harder": "down"},
+    return bounded(
+        low, high, "force of one push of the cart, to the left or to the right", "N", "down"
     )
 
 
 def _gravity(low: float, high: float) -> Any:
-    return Field(
-        ge=low,
-        le=high,
-        description="pull on the pole, downwards above 0; below 0 it pulls the pole upright",
-        json_schema_extra={"unit": "m/s^2", "harder": "up"},
-    )
+    description = "pull on the pole, downwards above 0; below 0 it pulls the pole upright"
+    return bounded(low, high, description, "m/s^2", "up")
 
 
 class InfeasibleParams(EnvParams):
@@ -213,25 +163,14 @@ class TargetParams(EnvParams):
     length: float = _length(0.1, 1.0)
 
 
-#: Hard islands of the rugged variant: centres in the unit square, and their width.
-ISLANDS = ((0.25, 0.3), (0.7, 0.25), (0.35, 0.75), (0.8, 0.7))
-ISLAND_WIDTH = 0.09
-
-
 class RuggedParams(EnvParams):
     """Rugged: (u, v) select the physics through a map with hard islands."""
 
-    u: float = Field(
-        ge=0.0,
-        le=1.0,
-        description="first coordinate of the task (the pole shortens slowly as u grows)",
-        json_schema_extra={"unit": "", "harder": "up"},
+    u: float = bounded(
+        0.0, 1.0, "first coordinate of the task (the pole shortens slowly as u grows)", "", "up"
     )
-    v: float = Field(
-        ge=0.0,
-        le=1.0,
-        description="second coordinate of the task (gravity weakens slowly as v grows)",
-        json_schema_extra={"unit": "", "harder": "up"},
+    v: float = bounded(
+        0.0, 1.0, "second coordinate of the task (gravity weakens slowly as v grows)", "", "up"
     )
 
 
@@ -239,9 +178,7 @@ def _rugged(params: BaseModel) -> CartPolePhysics:
     """Easy land (pole length 1 -> 0.7 along u, gravity -5 -> -3 along v: the pole hangs
     upright) with islands where the physics moves to gymnasium's (0.5, 9.8)."""
     values = params.model_dump()
-    point = np.array([values["u"], values["v"]])
-    distance2 = ((np.array(ISLANDS) - point) ** 2).sum(axis=1)
-    bump = float(np.exp(-distance2 / (2 * ISLAND_WIDTH**2)).max())
+    bump = island(values["u"], values["v"])
     length = 1.0 - 0.3 * values["u"]
     gravity = -5.0 + 2.0 * values["v"]
     return CartPolePhysics(
@@ -251,7 +188,7 @@ def _rugged(params: BaseModel) -> CartPolePhysics:
     )
 
 
-INFEASIBLE = _variant(
+INFEASIBLE = _VARIANTS.variant(
     "cart-pole-infeasible",
     InfeasibleParams,
     _physics(length=0.5),
@@ -262,7 +199,7 @@ INFEASIBLE = _variant(
     {"force_mag": 1.0, "gravity": 9.8},
     {"solvable": (0.3, 0.5), "trivial": (0.0, 0.05)},
 )
-TRIVIAL = _variant(
+TRIVIAL = _VARIANTS.variant(
     "cart-pole-trivial",
     TrivialParams,
     _physics(force_mag=10.0),
@@ -273,7 +210,7 @@ TRIVIAL = _variant(
     {"gravity": 2.0, "length": 0.3},
     {"solvable": (0.95, 1.0), "trivial": (0.6, 0.9)},
 )
-TARGET = _variant(
+TARGET = _VARIANTS.variant(
     "cart-pole-target",
     TargetParams,
     _physics(force_mag=10.0),
@@ -290,7 +227,7 @@ TARGET = _variant(
     },
     target={"gravity": (7.35, 9.8), "length": (0.1, 0.325)},
 )
-RUGGED = _variant(
+RUGGED = _VARIANTS.variant(
     "cart-pole-rugged",
     RuggedParams,
     _rugged,

@@ -9,16 +9,16 @@ the trivial policy always pushes towards the flag. A negative force mirrors the 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from pydantic import BaseModel, Field
 
-from .challenge import Challenge, Kind, Policy, Region
-from .family import EnvFamily, EnvParams
-from .mountain_car import DESCRIPTION, MountainCarParams, set_physics
+from .challenge import ISLANDS, Policy, Variants, bounded, island
+from .family import EnvParams
+from .mountain_car import FAMILY, MountainCarParams, set_physics
 
 #: params -> (force, gravity) of MountainCar.
 Physics = Callable[[BaseModel], tuple[float, float]]
@@ -56,62 +56,28 @@ def _trivial(physics: Physics) -> Callable[[BaseModel], Policy]:
     return trivial
 
 
-def _variant(
-    name: str,
-    params_model: type[EnvParams],
-    physics: Physics,
-    kind: Kind,
-    summary: str,
-    text: str,
-    default_params: dict[str, float],
-    documented: Mapping[str, tuple[float, float]],
-    target: Region | None = None,
-) -> EnvFamily:
-    def apply(env: gym.Env, params: EnvParams) -> None:
-        set_physics(env, *physics(params_model.model_validate(params.model_dump())))
+def _make(physics: tuple[float, float]) -> gym.Env:
+    env = gym.make("MountainCar-v0")
+    set_physics(env, *physics)
+    return env
 
-    def build(params: EnvParams) -> gym.Env:
-        env = gym.make("MountainCar-v0")
-        apply(env, params)
-        return env
 
-    return EnvFamily(
-        name=name,
-        params_model=params_model,
-        build=build,
-        description=f"{DESCRIPTION}\n{text}",
-        solved_return=-110.0,
-        low_return=-180.0,
-        default_params=default_params,
-        reparametrize=apply,
-        challenge=Challenge(
-            kind=kind,
-            base="mountain-car",
-            summary=summary,
-            experts=_experts(physics),
-            trivial=_trivial(physics),
-            target=target,
-            documented=documented,
-        ),
-    )
+def _apply(env: gym.Env, physics: tuple[float, float]) -> None:
+    set_physics(env, *physics)
+
+
+#: MountainCar's challenge variants: gymnasium's env, the flag reached succeeds.
+_VARIANTS = Variants(base=FAMILY, make=_make, apply=_apply, experts=_experts, trivial=_trivial)
 
 
 def _force(low: float, high: float) -> Any:
-    return Field(
-        ge=low,
-        le=high,
-        description="velocity the engine adds per step when pushing left or right",
-        json_schema_extra={"unit": "velocity/step", "harder": "down"},
-    )
+    description = "velocity the engine adds per step when pushing left or right"
+    return bounded(low, high, description, "velocity/step", "down")
 
 
 def _gravity(low: float, high: float) -> Any:
-    return Field(
-        ge=low,
-        le=high,
-        description="strength of the slope's pull back into the valley",
-        json_schema_extra={"unit": "velocity/step", "harder": "up"},
-    )
+    description = "strength of the slope's pull back into the valley"
+    return bounded(low, high, description, "velocity/step", "up")
 
 
 class InfeasibleParams(EnvParams):
@@ -128,25 +94,14 @@ class TrivialParams(EnvParams):
     gravity: float = _gravity(0.0015, 0.003)
 
 
-#: Hard islands of the rugged variant: centres in the unit square, and their width.
-ISLANDS = ((0.25, 0.3), (0.7, 0.25), (0.35, 0.75), (0.8, 0.7))
-ISLAND_WIDTH = 0.09
-
-
 class RuggedParams(EnvParams):
     """Rugged: (u, v) select force and gravity through a map with hard islands."""
 
-    u: float = Field(
-        ge=0.0,
-        le=1.0,
-        description="first coordinate of the task (the engine weakens slowly as u grows)",
-        json_schema_extra={"unit": "", "harder": "up"},
+    u: float = bounded(
+        0.0, 1.0, "first coordinate of the task (the engine weakens slowly as u grows)", "", "up"
     )
-    v: float = Field(
-        ge=0.0,
-        le=1.0,
-        description="second coordinate of the task (gravity grows slowly as v grows)",
-        json_schema_extra={"unit": "", "harder": "up"},
+    v: float = bounded(
+        0.0, 1.0, "second coordinate of the task (gravity grows slowly as v grows)", "", "up"
     )
 
 
@@ -154,9 +109,7 @@ def _rugged(params: BaseModel) -> tuple[float, float]:
     """An easy slope (force 0.003 -> 0.0025 along u, gravity 0.002 -> 0.0023 along v)
     with islands where the physics moves to MountainCar's hard end (0.0008, 0.003)."""
     values = params.model_dump()
-    point = np.array([values["u"], values["v"]])
-    distance2 = ((np.array(ISLANDS) - point) ** 2).sum(axis=1)
-    bump = float(np.exp(-distance2 / (2 * ISLAND_WIDTH**2)).max())
+    bump = island(values["u"], values["v"])
     force = 0.003 - 0.0005 * values["u"]
     gravity = 0.002 + 0.0003 * values["v"]
     return force + (0.0008 - force) * bump, gravity + (0.003 - gravity) * bump
@@ -182,7 +135,7 @@ def _mirror(params: BaseModel) -> tuple[float, float]:
     return (size if engine >= 0 else -size), values["gravity"]
 
 
-INFEASIBLE = _variant(
+INFEASIBLE = _VARIANTS.variant(
     "mountain-car-infeasible",
     InfeasibleParams,
     _direct,
@@ -193,7 +146,7 @@ INFEASIBLE = _variant(
     {"force": 0.001, "gravity": 0.0025},
     {"solvable": (0.3, 0.5), "trivial": (0.0, 0.05)},
 )
-TRIVIAL = _variant(
+TRIVIAL = _VARIANTS.variant(
     "mountain-car-trivial",
     TrivialParams,
     _direct,
@@ -203,7 +156,7 @@ TRIVIAL = _variant(
     {"force": 0.0015, "gravity": 0.003},
     {"solvable": (0.95, 1.0), "trivial": (0.8, 1.0)},
 )
-TARGET = _variant(
+TARGET = _VARIANTS.variant(
     "mountain-car-target",
     MountainCarParams,
     _direct,
@@ -220,7 +173,7 @@ TARGET = _variant(
     },
     target={"force": (0.0008, 0.0012), "gravity": (0.0025, 0.003)},
 )
-RUGGED = _variant(
+RUGGED = _VARIANTS.variant(
     "mountain-car-rugged",
     RuggedParams,
     _rugged,
@@ -232,7 +185,7 @@ RUGGED = _variant(
     {"u": ISLANDS[0][0], "v": ISLANDS[0][1]},
     {"solvable": (0.95, 1.0), "trivial": (0.65, 0.9)},
 )
-MIRROR = _variant(
+MIRROR = _VARIANTS.variant(
     "mountain-car-mirror",
     MirrorParams,
     _mirror,

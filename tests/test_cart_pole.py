@@ -6,6 +6,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from vector_checks import SlotMatch, step_as_gymnasium
 
 from acl_llm.envs import get_family
 from acl_llm.envs.cart_pole import CartPolePhysics, CartPoleSlot, CartPoleVector, set_physics
@@ -44,27 +45,7 @@ def test_k_copies_step_as_gymnasium_exactly_with_their_own_physics_and_seeds():
     for i in range(k):
         vec.set_params(i, _physics(i))
         vec.rngs[i] = gym.utils.seeding.np_random(100 + i)[0]
-    obs_ref = np.stack([e.reset(seed=100 + i)[0] for i, e in enumerate(refs)])
-    obs = np.stack([vec.reset(i) for i in range(k)])
-    np.testing.assert_array_equal(obs, obs_ref)
-    rng = np.random.default_rng(0)
-    rows = np.arange(k)
-    outcomes = {"terminated": 0, "truncated": 0}
-    for _ in range(steps):
-        actions = np.array([_action(o, rng) for o in obs_ref])
-        results = [e.step(int(a)) for e, a in zip(refs, actions, strict=True)]
-        obs, reward, term, trunc = vec.step(rows, actions)
-        obs_ref = np.stack([r[0] for r in results])
-        states = np.array([e.unwrapped.state for e in refs], dtype=np.float64)
-        np.testing.assert_array_equal(vec.state, states)  # exact, not merely close
-        np.testing.assert_array_equal(obs, obs_ref)
-        np.testing.assert_array_equal(reward, [r[1] for r in results])
-        np.testing.assert_array_equal(term, [r[2] for r in results])
-        np.testing.assert_array_equal(trunc, [r[3] for r in results])
-        for i in np.flatnonzero(term | trunc).tolist():
-            outcomes["terminated" if term[i] else "truncated"] += 1
-            obs_ref[i] = refs[i].reset()[0]
-            np.testing.assert_array_equal(vec.reset(i), obs_ref[i])
+    outcomes = step_as_gymnasium(vec, refs, [100 + i for i in range(k)], _action, steps)
     assert outcomes["terminated"] > 20 and outcomes["truncated"] > 5  # both endings played
 
 
@@ -74,36 +55,14 @@ def test_a_slot_is_gymnasiums_env_alone_and_inside_a_batch():
     slots = [FAMILY.make(params, seed=s) for s in range(3)]
     refs = [_gym(physics, seed=s) for s in range(3)]
     assert all(isinstance(s, CartPoleSlot) and slot_of(s) is s for s in slots)
-    obs_ref = [e.reset()[0] for e in refs]
-    for s, o in zip(slots, obs_ref, strict=True):
-        np.testing.assert_array_equal(s.reset()[0], o)
-    rng = np.random.default_rng(1)
-
-    def play(n: int, batch: bool) -> None:
-        for _ in range(n):
-            actions = [_action(o, rng) for o in obs_ref]
-            if batch:
-                got = slots[0].vector.step(np.arange(3), np.array(actions))
-                mine = [(got[0][i], got[1][i], got[2][i], got[3][i]) for i in range(3)]
-            else:
-                mine = [s.step(a)[:4] for s, a in zip(slots, actions, strict=True)]
-            for i, (e, a) in enumerate(zip(refs, actions, strict=True)):
-                o, r, term, trunc, _ = e.step(a)
-                np.testing.assert_array_equal(mine[i][0], o)
-                assert (mine[i][1], bool(mine[i][2]), bool(mine[i][3])) == (r, term, trunc)
-                if term or trunc:
-                    obs_ref[i] = e.reset()[0]
-                    np.testing.assert_array_equal(slots[i].reset()[0], obs_ref[i])
-                else:
-                    obs_ref[i] = o
-
-    play(300, batch=False)
+    match = SlotMatch(slots, refs, _action, seed=1)
+    match.play(300, batch=False)
     batch = gather(slots)
     assert all(s.vector is batch and s.row == i for i, s in enumerate(slots))
-    play(600, batch=True)
+    match.play(600, batch=True)
     batch.adopt(FAMILY.make(params, seed=9), 1)  # slot 1 moves to a vector of its own
     assert slots[1].vector is not batch
-    play(300, batch=False)
+    match.play(300, batch=False)
 
 
 def test_the_family_sets_length_and_force_in_place_and_keeps_gravity():

@@ -4,6 +4,7 @@ beyond the documented shares (tests/test_challenges.py checks those)."""
 import gymnasium as gym
 import numpy as np
 import pytest
+from challenge_checks import island_row, target_test_set
 
 from acl_llm.envs import get_family
 from acl_llm.envs.cart_pole import CartPolePhysics, CartPoleSlot
@@ -68,25 +69,17 @@ def test_weak_pushes_cannot_hold_the_pole_under_strong_gravity():
 
 def test_the_rugged_map_has_hard_islands_inside_easy_land():
     family = get_family("cart-pole-rugged")
-    challenge = family.challenge
     # along v = 0.3, u = 0 is trivial, the island at u = 0.25 is not, u = 0.5 is again
-    row = [family.params({"u": u, "v": 0.3}) for u in (0.0, 0.25, 0.5)]
-    trivial = [reaches_goal(family, p, challenge.trivial(p), SEEDS) for p in row]
-    assert trivial == [True, False, True]
-    expert = [any(reaches_goal(family, p, e, SEEDS) for e in challenge.experts(p)) for p in row]
-    assert expert == [True, True, True]
-    env = family.make(row[1], seed=0)  # the island's centre plays gymnasium's physics
+    trivial, expert = island_row(family, SEEDS)
+    assert trivial == [True, False, True] and expert == [True, True, True]
+    env = family.make(family.params({"u": 0.25, "v": 0.3}), seed=0)
+    # the island's centre plays gymnasium's physics
     assert (env.unwrapped.length, env.unwrapped.gravity) == (pytest.approx(0.5), 9.8)
 
 
 def test_the_target_test_set_lies_in_the_target_region_and_training_spans_the_space():
     family = get_family("cart-pole-target")
-    region = family.challenge.target
-    tests = family.test_set(20, seed=3)
-    assert tests == family.test_set(20, seed=3)
-    for params in tests:
-        for name, (low, high) in region.items():
-            assert low <= getattr(params, name) <= high
+    region = target_test_set(family)
     low, high = family.space.bounds()
     assert (low.tolist(), high.tolist()) == ([-9.8, 0.1], [9.8, 1.0])
     assert all(

@@ -3,6 +3,7 @@ envs/cart_pole_challenges.py): each one's solvability on a small grid lies in it
 documented range (docs/challenges.md)."""
 
 import pytest
+from challenge_checks import island_row, target_test_set
 
 from acl_llm.envs import FAMILIES, get_family
 from acl_llm.envs.solvability import grid, outside, reaches_goal, solvability
@@ -45,25 +46,14 @@ def test_the_infeasible_space_is_mostly_unsolvable_and_the_trivial_one_mostly_tr
 
 
 def test_the_rugged_map_has_hard_islands_inside_easy_land():
-    family = get_family("mountain-car-rugged")
-    challenge = family.challenge
     # along v = 0.3, u = 0 is trivial, the island at u = 0.25 is not, u = 0.5 is again
-    row = [family.params({"u": u, "v": 0.3}) for u in (0.0, 0.25, 0.5)]
-    seeds = [0, 1, 2]
-    trivial = [reaches_goal(family, p, challenge.trivial(p), seeds) for p in row]
-    assert trivial == [True, False, True]
-    expert = [any(reaches_goal(family, p, e, seeds) for e in challenge.experts(p)) for p in row]
-    assert expert == [True, True, True]
+    trivial, expert = island_row(get_family("mountain-car-rugged"), [0, 1, 2])
+    assert trivial == [True, False, True] and expert == [True, True, True]
 
 
 def test_the_target_test_set_lies_in_the_target_region_and_training_spans_the_space():
     family = get_family("mountain-car-target")
-    region = family.challenge.target
-    tests = family.test_set(20, seed=3)
-    assert tests == family.test_set(20, seed=3)
-    for params in tests:
-        for name, (low, high) in region.items():
-            assert low <= getattr(params, name) <= high
+    region = target_test_set(family)
     base = get_family("mountain-car")
     assert family.space.bounds()[0].tolist() == base.space.bounds()[0].tolist()
     points = [(p.force, p.gravity) for p in grid(family, 2, region)]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from vector_checks import SlotMatch, step_as_gymnasium
 
 from acl_llm.envs import get_family
 from acl_llm.envs.mountain_car import MountainCarSlot, MountainCarVector
@@ -38,27 +39,8 @@ def test_k_copies_step_as_gymnasium_with_their_own_params_and_seeds():
         vec.set_params(i, FAMILY.params({"force": force, "gravity": gravity}))
         vec.rngs[i] = gym.utils.seeding.np_random(100 + i)[0]
     # the very first reset of both with the seed, then unseeded resets from each generator
-    obs_ref = np.stack([e.reset(seed=100 + i)[0] for i, e in enumerate(refs)])
-    obs = np.stack([vec.reset(i) for i in range(k)])
-    np.testing.assert_array_equal(obs, obs_ref)
-    rng = np.random.default_rng(0)
-    rows = np.arange(k)
-    outcomes = {"terminated": 0, "truncated": 0}
-    for _ in range(steps):
-        actions = np.array([_action(o, rng) for o in obs_ref])
-        results = [e.step(int(a)) for e, a in zip(refs, actions, strict=True)]
-        obs, reward, term, trunc = vec.step(rows, actions)
-        obs_ref = np.stack([r[0] for r in results])
-        states = np.array([e.unwrapped.state for e in refs], dtype=np.float64)
-        np.testing.assert_allclose(vec.state, states, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(obs, obs_ref, rtol=0, atol=1e-7)
-        np.testing.assert_array_equal(reward, [r[1] for r in results])
-        np.testing.assert_array_equal(term, [r[2] for r in results])
-        np.testing.assert_array_equal(trunc, [r[3] for r in results])
-        for i in np.flatnonzero(term | trunc).tolist():
-            outcomes["terminated" if term[i] else "truncated"] += 1
-            obs_ref[i] = refs[i].reset()[0]
-            np.testing.assert_array_equal(vec.reset(i), obs_ref[i])
+    seeds = [100 + i for i in range(k)]
+    outcomes = step_as_gymnasium(vec, refs, seeds, _action, steps, atol=(1e-12, 1e-7))
     assert outcomes["terminated"] > 5 and outcomes["truncated"] > 2  # both endings played
 
 
@@ -69,38 +51,15 @@ def test_a_slot_is_gymnasiums_env_alone_and_inside_a_batch():
     slots = [FAMILY.make(params, seed=s) for s in range(3)]
     refs = [_gym(0.003, 0.002, seed=s) for s in range(3)]
     assert all(isinstance(s, MountainCarSlot) and slot_of(s) is s for s in slots)
-    obs_ref = [e.reset()[0] for e in refs]
-    for s, o in zip(slots, obs_ref, strict=True):
-        np.testing.assert_array_equal(s.reset()[0], o)
-    rng = np.random.default_rng(1)
-
-    def play(n: int, batch: bool) -> None:
-        for _ in range(n):
-            actions = [_action(o, rng) for o in obs_ref]
-            if batch:
-                vec = slots[0].vector
-                got = vec.step(np.arange(3), np.array(actions))
-                mine = [(got[0][i], got[1][i], got[2][i], got[3][i]) for i in range(3)]
-            else:
-                mine = [s.step(a)[:4] for s, a in zip(slots, actions, strict=True)]
-            for i, (e, a) in enumerate(zip(refs, actions, strict=True)):
-                o, r, term, trunc, _ = e.step(a)
-                np.testing.assert_array_equal(mine[i][0], o)
-                assert (mine[i][1], bool(mine[i][2]), bool(mine[i][3])) == (r, term, trunc)
-                if term or trunc:
-                    obs_ref[i] = e.reset()[0]
-                    np.testing.assert_array_equal(slots[i].reset()[0], obs_ref[i])
-                else:
-                    obs_ref[i] = o
-
-    play(60, batch=False)
+    match = SlotMatch(slots, refs, _action, seed=1)
+    match.play(60, batch=False)
     batch = gather(slots)
     assert all(s.vector is batch and s.row == i for i, s in enumerate(slots))
-    play(150, batch=True)
+    match.play(150, batch=True)
     newcomer = FAMILY.make(params, seed=9)
     batch.adopt(newcomer, 1)  # slot 1 is displaced to a vector of its own
     assert slots[1].vector is not batch and newcomer.vector is batch
-    play(150, batch=False)
+    match.play(150, batch=False)
     assert slots[0].actions_since_reset() == batch.actions_since_reset(0)
 
 

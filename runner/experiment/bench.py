@@ -62,7 +62,6 @@ class BenchConfig(BaseModel):
         (1, 16, 64, 256), description="K of the vectorized family's rows (one process each)"
     )
     vector_steps: int = Field(1_000, ge=1, description="measured steps of each run of those rows")
-    vector_threads: int = Field(1, ge=1, description="torch threads of those rows")
     rounds: int = Field(4, ge=1, description="alternating rounds the measured steps are cut in")
     study: bool = Field(True, description="include the study row (bench_study.py)")
     study_preset: str = Field("mountain-car", description="preset of the study row")

@@ -3,11 +3,10 @@
 For each K of `BenchConfig.ks`: the family's vector stepping K copies with random
 actions (the limit a batched learner can reach), and K `fast-dqn` runs in lock-step on
 K such copies (one `DQNBatch`, its envs gathered into one vector), as run-steps per
-second of wall time and as a share of the vector's own rate at the same K, on
-`BenchConfig.vector_threads` torch threads (default 1: more measured slower here, the
-arithmetic of a 16x16 network being too small to share). The
-contenders run in alternating rounds (`bench.interleaved`), so that load from elsewhere
-falls on all of them alike.
+second of wall time and as a share of the vector's own rate at the same K, on one torch
+thread (the arithmetic of a 16x16 network is too small to share: more measured slower).
+The contenders run in alternating rounds (`bench.interleaved`), so that load from
+elsewhere falls on all of them alike.
 """
 
 from __future__ import annotations
@@ -76,6 +75,7 @@ def replay_bytes_per_run(cfg: BenchConfig) -> int:
 
 def vector_rows(cfg: BenchConfig) -> list[Row]:
     """The rows of every K in ``cfg.ks``: vector env and fast-dqn, with their shares."""
+    torch.set_num_threads(1)
     steppers: dict[str, Stepper] = {}
     for k in cfg.ks:
         steppers[f"env {k}"] = _vector_env(cfg, k, cfg.seed)
@@ -125,9 +125,8 @@ def _vector(cfg: BenchConfig, rows: list[Row], progress: Callable[[str], None] |
     if progress is not None:
         progress(
             f"the vectorized family, K = {', '.join(map(str, cfg.ks))}, interleaved, "
-            f"{cfg.vector_threads} torch thread(s)"
+            "one torch thread"
         )
-    torch.set_num_threads(cfg.vector_threads)
     extra = vector_rows(cfg)
     sb3 = next((r for r in rows if r.name.startswith("SB3")), None)
     for r in extra:

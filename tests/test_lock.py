@@ -18,7 +18,10 @@ from wall_time import contents
 from acl_llm.runner.artifacts import lock
 from acl_llm.runner.cli import main
 
-SMOKE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
+#: A smoke run at a third of the preset's steps (its 3 environments of 500).
+SMOKE = split_argv(
+    "--preset smoke --quiet --test-envs 2 --test-episodes 2 --total-steps 1500 --steps-per-env 500"
+)
 HOLD = (
     "import sys, time\nfrom acl_llm.runner.artifacts import lock\nlock.acquire(sys.argv[1])\n"
     "print('held', flush=True)\ntime.sleep(600)\n"

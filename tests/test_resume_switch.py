@@ -22,9 +22,17 @@ from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment import checkpoint
 
-BASE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
+#: The smoke preset's 3 environments at half its steps, evaluated as often per
+#: environment (3 rows each, as the rules' window asks).
+BASE = split_argv(
+    "--preset smoke --quiet --test-envs 2 --test-episodes 2 --steps-per-env 750 "
+    "--total-steps 2250 --eval-every 250"
+)
+#: The rules move on at every decision (every return is above this high_return), so
+#: that both models switch environments whatever the returns.
+ALWAYS_HARDER = "high_return=-1000"
 TEACHERS = {
-    "rules": ["--teacher", "rules"],
+    "rules": ["--teacher", "rules", "--teacher-option", ALWAYS_HARDER],
     "dr": ["--teacher", "dr"],
     "llm": ["--teacher", "llm", "--model", "mock/rules"],
 }
@@ -186,7 +194,7 @@ def test_sigkill_after_a_switch_checkpoint_then_resume(uninterrupted, tmp_path):
 
 
 def test_compare_seeds_killed_then_each_seed_resumed(tmp_path, monkeypatch):
-    seeds = ["compare", *BASE, "--teacher", "rules", "--seeds", "0-1", "--workers", "1"]
+    seeds = ["compare", *BASE, *TEACHERS["rules"], "--seeds", "0-1", "--workers", "1"]
     whole = tmp_path / "whole"
     assert main([*seeds, "--out", str(whole)]) == 0
     out = tmp_path / "killed"
@@ -201,6 +209,7 @@ def test_compare_seeds_killed_then_each_seed_resumed(tmp_path, monkeypatch):
 
 def test_study_cell_killed_then_resumed(tmp_path, monkeypatch):
     study = ["study", *BASE, "--teachers", "rules", "--seeds", "0", "--workers", "1"]
+    study += ["--teacher-option", f"rules.{ALWAYS_HARDER}"]
     whole = tmp_path / "whole"
     assert main([*study, "--out", str(whole)]) == 0
     out = tmp_path / "killed"

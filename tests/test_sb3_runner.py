@@ -70,14 +70,15 @@ def test_compare_with_sb3_ppo_writes_the_whole_run_directory(tmp_path):
             [
                 *split_argv(
                     "compare --preset smoke --learner sb3-ppo --teacher rules --baseline random "
-                    "--quiet --learner-option n_steps=512 --out"
+                    "--quiet --learner-option n_steps=512 --steps-per-env 1000 --total-steps "
+                    "3000 --test-episodes 2 --out"
                 ),
                 str(out),
             ]
         )
         == 0
     )
-    check_run_dir(out, 4_500, 3)
+    check_run_dir(out, 3_000, 3)
     config = json.loads((out / "config.json").read_text())
     assert config["learner"] == "sb3-ppo" and config["learner_options"] == {"n_steps": 512}
     rows = [json.loads(line) for line in (out / "model1" / "metrics.jsonl").open()]

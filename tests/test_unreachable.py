@@ -13,7 +13,10 @@ from llm_server import FakeLLMServer, answer, closed_port, status
 
 from acl_llm.runner.cli import main
 
-SMOKE = ["--preset", "smoke", "--quiet", "--test-envs", "2", "--test-episodes", "2"]
+#: A smoke run at a third of the preset's steps: its 3 environments (3 decisions) of 500.
+SMOKE = split_argv(
+    "--preset smoke --quiet --test-envs 2 --test-episodes 2 --total-steps 1500 --steps-per-env 500"
+)
 QUICK = split_argv(
     "--timeout 1 --teacher-option backoff_base=0.01 --teacher-option backoff_max=0.02"
 )

@@ -22,8 +22,9 @@ import numpy as np
 from pydantic import BaseModel
 
 from .cart_pole import FAMILY, MASSCART, MASSPOLE, TAU, CartPolePhysics, CartPoleSlot, set_physics
-from .challenge import ISLANDS, Policy, Variants, bounded, island
+from .challenge import ISLANDS, Policy, bounded, island
 from .family import EnvParams
+from .variants import Variants
 
 #: params -> the physics they play.
 Physics = Callable[[BaseModel], CartPolePhysics]

@@ -16,9 +16,10 @@ import gymnasium as gym
 import numpy as np
 from pydantic import BaseModel, Field
 
-from .challenge import ISLANDS, Policy, Variants, bounded, island
+from .challenge import ISLANDS, Policy, bounded, island
 from .family import EnvParams
 from .mountain_car import FAMILY, MountainCarParams, set_physics
+from .variants import Variants
 
 #: params -> (force, gravity) of MountainCar.
 Physics = Callable[[BaseModel], tuple[float, float]]

@@ -238,7 +238,8 @@ def test_a_curriculum_of_short_entries_checkpoints_once_an_eval_period(tmp_path,
 
     monkeypatch.setattr(checkpoint, "save", counting)
     out = tmp_path / "run"
-    assert main(["compare", *BASE, *TEACHERS["dr"], "--out", str(out)]) == 0
+    sparse = ["--eval-every", "750"]  # one evaluation a P_feedback: few checkpoints due
+    assert main(["compare", *BASE, *TEACHERS["dr"], *sparse, "--out", str(out)]) == 0
     entries = json.loads((out / "model2/curriculum.json").read_text())
     config = json.loads((out / "config.json").read_text())
     every = config["dqn"]["eval_every"]

@@ -65,7 +65,7 @@ def test_bench_rows_of_the_vectorized_family():
 
 
 def test_bench_study_row_times_a_whole_study():
-    from acl_llm.runner.experiment.bench_study import STUDY_TEACHERS, study_row
+    from acl_llm.runner.grid.bench_study import STUDY_TEACHERS, study_row
 
     cfg = BenchConfig(study_preset="mountain-car-smoke", study_seeds=2, study_steps=500, workers=1)
     row = study_row(cfg)

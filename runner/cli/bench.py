@@ -68,6 +68,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     config = BenchConfig.model_validate(values)
     load = os.getloadavg()
     rows = run_all(config, progress=lambda what: log.info("measuring %s", what))
+    if config.study:
+        from acl_llm.runner.grid.bench_study import study_row
+
+        log.info("measuring a study of %d seeds (%s)", config.study_seeds, config.study_preset)
+        rows.append(study_row(config))
     print(format_table(rows))
     memory = BatchReplay(1, 1_000_000, 8).nbytes / 1e6
     print(f"\nreplay memory, 1M LunarLander transitions preallocated: {memory:.0f} MB")

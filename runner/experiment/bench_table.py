@@ -8,8 +8,10 @@ from dataclasses import asdict
 from typing import Any
 
 from acl_llm.runner.experiment.bench import BenchConfig, Row
-from acl_llm.runner.experiment.bench_study import STUDY
 from acl_llm.runner.experiment.bench_vector import VECTOR_ENV, VECTOR_FAST
+
+#: Name prefix of the study row (`runner.grid.bench_study`).
+STUDY = "study:"
 
 
 def format_table(rows: list[Row]) -> str:

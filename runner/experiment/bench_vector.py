@@ -107,16 +107,10 @@ def vector_rows(cfg: BenchConfig) -> list[Row]:
 
 def run_all(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -> list[Row]:
     """`run_bench`'s rows, then, for a vectorized family, the `vector_rows` (their x SB3
-    from the SB3 row of the same run), then the study row (`bench_study.study_row`)."""
+    from the SB3 row of the same run)."""
     rows = run_bench(cfg, progress)
     if cfg.ks and vectorized(cfg):
         rows += _vector(cfg, rows, progress)
-    if cfg.study:
-        from acl_llm.runner.experiment.bench_study import study_row
-
-        if progress is not None:
-            progress(f"a study of {cfg.study_seeds} seeds ({cfg.study_preset})")
-        rows.append(study_row(cfg))
     return rows
 
 

@@ -1,5 +1,8 @@
 """``runner bench``'s study row: the wall time of a fixed many-seed study.
 
+It lives with the grids it runs (`runner.grid.study`); the CLI adds it to the rows of
+`bench_vector.run_all`.
+
 A `runner study` of `STUDY_TEACHERS` on `BenchConfig.study_seeds` seeds of
 `BenchConfig.study_preset`, each run `BenchConfig.study_steps` steps a model, trained
 as ``runner study`` trains it (batched executor, `BenchConfig.workers` processes) in a
@@ -17,12 +20,11 @@ import time
 from pathlib import Path
 
 from acl_llm.runner.experiment.bench import BenchConfig, Row
+from acl_llm.runner.experiment.bench_table import STUDY
+from acl_llm.runner.grid.study import StudyConfig, run_study
 
 #: The study's teachers: a chunk teacher and an episode teacher, each with its Model 2.
 STUDY_TEACHERS = ("rules", "dr")
-
-#: Name prefix of the row (`bench_table.format_table`).
-STUDY = "study:"
 
 
 def _cpu_seconds() -> float:
@@ -34,8 +36,6 @@ def _cpu_seconds() -> float:
 
 def study_row(cfg: BenchConfig) -> Row:
     """Run the fixed study once and time it (see the module docstring)."""
-    from acl_llm.runner.grid.study import StudyConfig, run_study
-
     chunk = max(1, cfg.study_steps // 5)
     study = StudyConfig(
         preset=cfg.study_preset,

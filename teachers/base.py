@@ -123,6 +123,9 @@ class Teacher(ABC, Generic[ConfigT]):
     Config: ClassVar[type[TeacherConfig]] = TeacherConfig
     #: Which decision points the teacher wants: ``"chunk"`` or ``"episode"``.
     decides: ClassVar[Literal["chunk", "episode"]] = "chunk"
+    #: The teacher trains branches of the learner to decide (the runner's oracle): a
+    #: driver of many runs batches the branches of their decisions.
+    lookahead: ClassVar[bool] = False
 
     family: EnvFamily
     config: ConfigT = field(default_factory=_no_settings)

@@ -48,15 +48,18 @@ def format_table(rows: list[Row]) -> str:
         )
     if vector:
         lines += ["", *vector_table(vector)]
-    for r in study:
-        cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
+    if study:
         lines += [
             "",
             "| study | run-steps/s (wall) | run-steps per CPU-s | processes | notes |",
             "|---|---:|---:|---:|---|",
-            f"| {r.name.removeprefix(STUDY).strip()} | {r.rate:,.0f} | {cpu} | {r.processes} "
-            f"| {r.note} |",
         ]
+    for r in study:
+        cpu = f"{r.cpu_rate:,.0f}" if r.cpu_rate else "-"
+        lines.append(
+            f"| {r.name.removeprefix(STUDY).strip()} | {r.rate:,.0f} | {cpu} | {r.processes} "
+            f"| {r.note} |"
+        )
     return "\n".join(lines)
 
 

@@ -145,11 +145,6 @@ class CurriculumRun:
     def decisions(self) -> int:
         return self._core.decisions
 
-    @property
-    def _lookahead(self) -> bool:
-        """The teacher trains learner branches to decide (`TeacherCall.lookahead`)."""
-        return getattr(self.teacher, "lookahead", False) is True
-
     def run(self, progress: ProgressHook | None = None) -> None:
         """Train until N_envs environments are done, T steps are taken or the teacher is done."""
         drive(self.plan(progress))
@@ -172,7 +167,7 @@ class CurriculumRun:
                     ]
                 )
             self._first_step = self.learner.step
-            params = yield TeacherCall(self.teacher.initial, self._lookahead)
+            params = yield TeacherCall(self.teacher.initial, self.teacher.lookahead)
             self._start_env(self._core.begin(self.learner.step, params))
         try:
             yield from self._loop(progress)
@@ -196,7 +191,9 @@ class CurriculumRun:
                 break
             if self.teacher.decides == "chunk":
                 feedback = self._core.feedback(self.learner.step)
-                proposal = yield TeacherCall(partial(self.teacher.next, feedback), self._lookahead)
+                proposal = yield TeacherCall(
+                    partial(self.teacher.next, feedback), self.teacher.lookahead
+                )
                 decision = self._core.apply(proposal, self.learner.step)
                 if decision.kind == "stop":
                     log.info("N_envs=%d environments trained; stopping", self.n_envs)
@@ -204,8 +201,8 @@ class CurriculumRun:
                 if decision.kind == "switch":
                     assert decision.seed is not None
                     self._start_env(decision.seed)
-                    since = None if self._saved_at is None else self.learner.step - self._saved_at
-                    if since is None or since >= self.eval_every:
+                    saved = self._saved_at
+                    if saved is None or self.learner.step - saved >= self.eval_every:
                         self._checkpoint()
 
     @property

@@ -84,8 +84,7 @@ def validation_seed(test_seed: int) -> int:
 class OracleTeacher(Teacher[OracleConfig]):
     """Lookahead ceiling (privileged): trains a branch per candidate, keeps the best."""
 
-    #: Its decisions train learner branches: drivers batch them across runs.
-    lookahead: ClassVar[bool] = True
+    lookahead: ClassVar[bool] = True  # its decisions train branches of the learner
     decisions: list[dict[str, Any]] = field(default_factory=list)
     _learner: Learner | None = field(default=None, init=False, repr=False)
     _horizon: int = field(default=0, init=False, repr=False)

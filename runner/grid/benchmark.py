@@ -104,9 +104,10 @@ def _ceiling_line(table: Mapping[str, Any]) -> str:
     makes every ratio to it noise)."""
     gain, mdd, p = table["oracle_gain"], table.get("oracle_gain_mdd"), table.get("oracle_gain_p")
     text = f"Oracle's gain over its random order: {gain:+.1f}"
-    extra = [f"paired p {p:.2g}" if p is not None else "", f"MDD {mdd:.1f}" if mdd else ""]
-    if any(extra):
-        text += " (" + ", ".join(e for e in extra if e) + ")"
+    notes = [f"paired p {p:.2g}"] if p is not None else []
+    notes += [f"MDD {mdd:.1f}"] if mdd else []
+    if notes:
+        text += f" ({', '.join(notes)})"
     if mdd is not None and abs(gain) < mdd:
         return text + "; below its MDD, so no share of it is given."
     shares = ", ".join(

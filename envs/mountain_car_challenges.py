@@ -18,7 +18,7 @@ from pydantic import BaseModel, Field
 
 from .challenge import ISLANDS, Policy, bounded, island
 from .family import EnvParams
-from .mountain_car import FAMILY, MountainCarParams, set_physics
+from .mountain_car import FAMILY, MountainCarParams, build, set_physics
 from .variants import Variants
 
 #: params -> (force, gravity) of MountainCar.
@@ -58,7 +58,7 @@ def _trivial(physics: Physics) -> Callable[[BaseModel], Policy]:
 
 
 def _make(physics: tuple[float, float]) -> gym.Env:
-    env = gym.make("MountainCar-v0")
+    env = build(FAMILY.default())  # a vectorized copy: batched learners step it in arrays
     set_physics(env, *physics)
     return env
 
@@ -67,7 +67,7 @@ def _apply(env: gym.Env, physics: tuple[float, float]) -> None:
     set_physics(env, *physics)
 
 
-#: MountainCar's challenge variants: gymnasium's env, the flag reached succeeds.
+#: MountainCar's challenge variants: the family's vectorized env, the flag reached succeeds.
 _VARIANTS = Variants(base=FAMILY, make=_make, apply=_apply, experts=_experts, trivial=_trivial)
 
 

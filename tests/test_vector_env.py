@@ -73,3 +73,31 @@ def test_reparametrize_and_generator_reach_the_copy():
     np.testing.assert_array_equal(env.reset()[0], first)
     with pytest.raises(gym.error.ResetNeeded):
         MountainCarSlot(FAMILY.default()).step(1)
+
+
+#: A point of each MountainCar challenge, the mirror's on its mirrored half (force < 0).
+CHALLENGE_POINTS = [
+    ("mountain-car-infeasible", {"force": 0.0012, "gravity": 0.0026}),
+    ("mountain-car-trivial", {"force": 0.005, "gravity": 0.002}),
+    ("mountain-car-target", {"force": 0.0009, "gravity": 0.0028}),
+    ("mountain-car-rugged", {"u": 0.25, "v": 0.3}),
+    ("mountain-car-mirror", {"engine": -0.8, "gravity": 0.0022}),
+    ("mountain-car-mirror", {"engine": 0.6, "gravity": 0.0028}),
+]
+
+
+def test_the_challenge_variants_are_vectorized_copies_stepping_as_gymnasium():
+    """The challenges build slots (batched learners step them in arrays): each plays its
+    mapped physics as gymnasium's env does, alone and in one batch of all of them."""
+    slots, refs = [], []
+    for seed, (name, values) in enumerate(CHALLENGE_POINTS):
+        family = get_family(name)
+        slot = family.make(family.params(values), seed=seed)
+        assert isinstance(slot, MountainCarSlot)
+        refs.append(_gym(slot.force, slot.gravity, seed=seed))
+        slots.append(slot)
+    assert slots[4].force == pytest.approx(-0.0012 - 0.0018 * 0.8)  # mirrored engine
+    match = SlotMatch(slots, refs, lambda obs, rng: int(rng.integers(3)), seed=2)
+    match.play(100, batch=False)
+    gather(slots)
+    match.play(500, batch=True)

@@ -81,7 +81,9 @@ def test_a_missing_spec_is_refused(tmp_path):
     assert main(["benchmark", "--spec", str(tmp_path / "no.toml"), "--out", str(tmp_path)]) == 2
 
 
-@pytest.mark.parametrize("name", ["small.toml", "full-32.toml", "full-32-finished.toml"])
+@pytest.mark.parametrize(
+    "name", ["small.toml", "full-32.toml", "full-32-finished.toml", "full-32-rest.toml"]
+)
 def test_the_documented_specs_plan_their_grids(name, tmp_path):
     """The spec files docs/benchmark.md runs are valid grids of installed teachers and
     presets, with a valid executor (nothing trains)."""
@@ -123,3 +125,68 @@ def test_shares_of_the_ceiling_only_when_it_reaches_its_mdd():
     assert "rules" not in line
     line = benchmark._ceiling_line({**table, "oracle_gain": 20.0, "oracle_gain_p": 0.01})
     assert line.endswith("shares: rules +2.12.")
+
+
+def _study_files(tmp_path, parts: dict[str, list[str]]) -> list:
+    """study.json files holding ``result()``'s groups of the given challenges each."""
+    groups = result()["groups"]
+    paths = []
+    for name, presets in parts.items():
+        path = tmp_path / f"{name}.json"
+        chosen = [g for g in groups if g["config"]["preset"] in presets]
+        path.write_text(
+            json.dumps({"command": f"runner benchmark {name}", "cells": 8, "groups": chosen})
+        )
+        paths.append(path)
+    return paths
+
+
+def test_a_benchmark_merged_from_its_parts_is_the_benchmark_of_all_its_groups(tmp_path):
+    """Challenges run as separate pieces give, merged, the tables one run gives: the same
+    rows and the teacher-against-teacher table adjusted over both challenges."""
+    paths = _study_files(tmp_path, {"first": ["a"], "second": ["b"]})
+    merged = benchmark.merge(paths)
+    assert [p["presets"] for p in merged["parts"]] == [["a"], ["b"]]
+    whole, parts = benchmark.tables(result()), benchmark.tables(merged)
+    assert parts["challenges"] == whole["challenges"]
+    alone = benchmark.tables(benchmark.merge(paths[:1]))["versus"]["tests"]
+    assert parts["versus"]["tests"] == whole["versus"]["tests"] > alone
+    assert [r["p_adjusted"] for r in parts["versus"]["rows"]] == [
+        r["p_adjusted"] for r in whole["versus"]["rows"]
+    ]
+
+
+def test_the_committed_benchmark_split_in_two_and_merged_gives_its_tables(tmp_path):
+    """docs/benchmark/full-32/study.json (one run over three challenges) cut into a part
+    of one challenge and a part of two: `runner benchmark --from` on the parts writes the
+    committed benchmark.json's tables and resolved effects again."""
+    from pathlib import Path
+
+    committed = Path(__file__).parent.parent / "docs" / "benchmark" / "full-32"
+    study = json.loads((committed / "study.json").read_text())
+    first = study["groups"][0]["config"]["preset"]
+    paths = []
+    for name, keep in (("one", lambda p: p == first), ("two", lambda p: p != first)):
+        part = {**study, "groups": [g for g in study["groups"] if keep(g["config"]["preset"])]}
+        paths.append(tmp_path / f"{name}.json")
+        paths[-1].write_text(json.dumps(part))
+    out = tmp_path / "merged"
+    assert main(["benchmark", "--from", *map(str, paths), "--out", str(out), "--quiet"]) == 0
+    merged = json.loads((out / "benchmark.json").read_text())
+    expected = json.loads((committed / "benchmark.json").read_text())
+    assert merged["challenges"] == expected["challenges"]
+    resolved = [(r["teacher"], r["against"], r["p_adjusted"]) for r in merged["versus"]["rows"]]
+    assert resolved == [
+        (r["teacher"], r["against"], r["p_adjusted"]) for r in expected["versus"]["rows"]
+    ]
+    assert "part `" in (out / "benchmark.md").read_text()
+    assert len(json.loads((out / "study.json").read_text())["groups"]) == len(study["groups"])
+
+
+def test_a_challenge_two_parts_hold_is_refused(tmp_path):
+    paths = _study_files(tmp_path, {"first": ["a", "b"], "second": ["b"]})
+    with pytest.raises(ValueError, match="challenge b"):
+        benchmark.merge(paths)
+    out = tmp_path / "merged"
+    assert main(["benchmark", "--from", *map(str, paths), "--out", str(out)]) == 2
+    assert main(["benchmark", "--from", str(tmp_path / "none.json"), "--out", str(out)]) == 2

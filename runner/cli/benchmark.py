@@ -13,7 +13,17 @@ from acl_llm.runner.cli.signals import GracefulStop
 
 def add_parsers(sub: Any) -> None:
     b = sub.add_parser("benchmark", help="teachers x challenges x seeds: a sweep and its table")
-    b.add_argument("--spec", type=Path, required=True, help="TOML file of the sweep's grid")
+    source = b.add_mutually_exclusive_group(required=True)
+    source.add_argument("--spec", type=Path, help="TOML file of the sweep's grid")
+    source.add_argument(
+        "--from",
+        dest="parts",
+        type=Path,
+        nargs="+",
+        metavar="STUDY_JSON",
+        help="no training: one benchmark from the study.json files of its parts (each "
+        "a benchmark of other challenges), adjusted over all of them",
+    )
     b.add_argument("--out", type=Path, required=True, help="benchmark directory to write")
     b.add_argument("--force", action="store_true", help="redo cells run with other settings")
     b.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
@@ -26,8 +36,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from acl_llm.runner.grid.execute import ExecutorSpec
     from acl_llm.runner.grid.sweep import load_spec, run_sweep
 
-    grid, executor = load_spec(args.spec)
     command = "runner " + shlex.join(args.argv)
+    if args.parts:
+        return _merged(args, command)
+    grid, executor = load_spec(args.spec)
     with GracefulStop(then=AGAIN) as stop:  # as runner sweep: a SIGTERM stops the workers too
         result = run_sweep(
             grid,
@@ -46,3 +58,22 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     benchmark.write(args.out, result, command)
     print(f"benchmark: {args.out / 'benchmark.md'}")
     return 1 if result["failed"] else 0
+
+
+def _merged(args: argparse.Namespace, command: str) -> int:
+    from acl_llm.runner.experiment.config import UsageError
+    from acl_llm.runner.grid import benchmark
+    from acl_llm.runner.grid.aggregate import write_study
+
+    missing = [str(p) for p in args.parts if not p.is_file()]
+    if missing:
+        raise UsageError(f"--from: no such study file: {', '.join(missing)}")
+    try:
+        result = benchmark.merge(args.parts)
+    except ValueError as exc:  # a challenge that two parts hold
+        raise UsageError(f"--from: {exc}") from exc
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_study(args.out, {**result, "command": command})
+    benchmark.write(args.out, result, command)
+    print(f"benchmark: {args.out / 'benchmark.md'} ({len(result['groups'])} groups)")
+    return 0

@@ -25,7 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from acl_llm.runner.artifacts import plots
-from acl_llm.runner.artifacts.rundir import write_json
+from acl_llm.runner.artifacts.rundir import read_json, write_json
 from acl_llm.runner.grid import versus
 from acl_llm.runner.grid.stats import iqm_interval
 
@@ -80,15 +80,40 @@ def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def tables(result: Mapping[str, Any]) -> dict[str, Any]:
-    """``{"challenges": {preset: challenge_table}, "versus": ...}`` of a sweep's result."""
+    """``{"challenges": {preset: challenge_table}, "versus": ...}`` of a sweep's result
+    (and its ``parts`` when it is `merge`'s)."""
     by_preset: dict[str, list[Mapping[str, Any]]] = {}
     for g in result["groups"]:
         by_preset.setdefault(g["config"]["preset"], []).append(g)
     block = versus.study_block(result["groups"]).get("versus")
+    parts = {"parts": result["parts"]} if "parts" in result else {}
     return {
         "challenges": {p: challenge_table(gs) for p, gs in by_preset.items()},
         "versus": block,
+        **parts,
     }
+
+
+def merge(paths: Sequence[Path]) -> dict[str, Any]:
+    """One benchmark from the study.json files of its parts (a benchmark run in pieces,
+    each holding challenges of its own): their groups together, so the teacher-against-
+    teacher table is adjusted over every challenge, and ``parts``, what each piece ran.
+    A challenge that two parts both hold is refused (ValueError)."""
+    groups: list[dict[str, Any]] = []
+    parts: list[dict[str, Any]] = []
+    owner: dict[str, str] = {}
+    for path in paths:
+        study = read_json(Path(path))
+        presets = sorted({g["config"]["preset"] for g in study["groups"]})
+        for preset in presets:
+            if preset in owner:
+                raise ValueError(f"{path}: challenge {preset} is in {owner[preset]} too")
+            owner[preset] = str(path)
+        groups += study["groups"]
+        keys = ("command", "cells", "wall_seconds")
+        parts.append({"study": str(path), "presets": presets, **{k: study.get(k) for k in keys}})
+    first = read_json(Path(paths[0])) if paths else {}
+    return {"machine": first.get("machine"), "groups": groups, "parts": parts}
 
 
 def _cell(stat: Mapping[str, Any], fmt: str) -> str:
@@ -143,6 +168,15 @@ def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
             )
         if table["oracle_gain"] is not None:
             lines += ["", _ceiling_line(table)]
+        lines.append("")
+    for part in bench.get("parts", []):
+        wall = part["wall_seconds"]
+        lines.append(
+            f"- part `{part['study']}` ({', '.join(part['presets'])}): "
+            f"`{part['command']}`, {part['cells']} cells"
+            + (f", {wall:.0f} s of wall time in its last invocation" if wall is not None else "")
+        )
+    if bench.get("parts"):
         lines.append("")
     block = bench.get("versus")
     if block:

@@ -168,6 +168,10 @@ def test_help_says_what_the_configs_hold(capsys):
     text = " ".join(p.format_help().split())
     assert "--baseline-budget {same,fixed}" in text and "(default: same)" in text
     assert "(default: --preset's; paper-50k: fast-dqn)" in text  # --learner
+    # an on/off flag names no default: "--no-run-plots ... (default: True)" read as if the
+    # figures were left out by default, and they are drawn
+    plots = text[text.index("--no-run-plots draw") :]
+    assert "(default: True)" not in plots[: plots.index(" --debug")]
     assert ", ".join(repr(m) for m in MOVES) in text  # --answer's choices of move
     assert "Ollama" in text  # --api-base
     assert "KEY=JSON" not in text and "KEY=VALUE" in text

@@ -86,6 +86,7 @@ class DefaultsFormatter(argparse.HelpFormatter):
             and "default" not in text
             and action.default not in (None, False, [])
             and action.default is not argparse.SUPPRESS
+            and action.nargs != 0  # an on/off flag: its name says what it does
         ):
             text += " (default: %(default)s)"
         return text

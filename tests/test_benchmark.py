@@ -81,7 +81,9 @@ def test_a_missing_spec_is_refused(tmp_path):
     assert main(["benchmark", "--spec", str(tmp_path / "no.toml"), "--out", str(tmp_path)]) == 2
 
 
-@pytest.mark.parametrize("name", ["small.toml", "full-32.toml", "full-32-100k.toml"])
+@pytest.mark.parametrize(
+    "name", ["small.toml", "full-32.toml", "full-32-100k.toml", "full-32-100k-rest.toml"]
+)
 def test_the_documented_specs_plan_their_grids(name, tmp_path):
     """The spec files docs/benchmark.md runs are valid grids of installed teachers and
     presets, with a valid executor (nothing trains)."""

@@ -102,8 +102,11 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
     groups: list[dict[str, Any]] = []
     parts: list[dict[str, Any]] = []
     owner: dict[str, str] = {}
+    machine = None
     for path in paths:
         study = read_json(Path(path))
+        if not parts:  # the machine of the first part
+            machine = study.get("machine")
         presets = sorted({g["config"]["preset"] for g in study["groups"]})
         for preset in presets:
             if preset in owner:
@@ -112,8 +115,7 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         groups += study["groups"]
         keys = ("command", "cells", "wall_seconds")
         parts.append({"study": str(path), "presets": presets, **{k: study.get(k) for k in keys}})
-    first = read_json(Path(paths[0])) if paths else {}
-    return {"machine": first.get("machine"), "groups": groups, "parts": parts}
+    return {"machine": machine, "groups": groups, "parts": parts}
 
 
 def _cell(stat: Mapping[str, Any], fmt: str) -> str:

@@ -267,16 +267,16 @@ def compare_many(
         }
         evaluated = [name for name, e in evaluations.items() if e.wrote]
         extra = {
-            "model1": {
-                "teacher": config.teacher,
-                "decisions": model1.decisions,
-                **model1.teacher_summary,
-            },
-            "model2": {
-                "teacher": spec2.label,
-                "decisions": model2.decisions,
-                **model2.teacher_summary,
-            },
+            name: {
+                "teacher": label,
+                "decisions": model.decisions,
+                **model.teacher_summary,
+                **({} if model.auc_return is None else {"auc_return": model.auc_return}),
+            }
+            for name, label, model in (
+                ("model1", config.teacher, model1),
+                ("model2", spec2.label, model2),
+            )
         }
         notes = teacher_warnings.run_notes(
             config.steps_per_env,

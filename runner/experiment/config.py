@@ -62,13 +62,25 @@ class RunConfig(BaseModel):
     learner_options: dict[str, Any] = Field(
         default_factory=dict, description="--learner-option pairs, checked by the learner"
     )
+    validation_curve: bool = Field(
+        False,
+        description="evaluate both models on the fixed validation set at every evaluation "
+        "point (their learning curves compare; the summary's auc_return)",
+    )
+    label: str | None = Field(
+        None,
+        min_length=1,
+        max_length=80,
+        description="a benchmark row's name for Model 1's teacher (e.g. 'control: easy box')",
+    )
 
     @model_serializer(mode="wrap")
     def _drop_empty_options(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        # config.json of a run without learner options stays as it was before they existed
+        # config.json of a run without these fields stays as it was before they existed
         data = handler(self)
-        if not self.learner_options:
-            data.pop("learner_options", None)
+        for key, empty in (("learner_options", {}), ("validation_curve", False), ("label", None)):
+            if getattr(self, key) == empty:
+                data.pop(key, None)
         return data
 
     @model_validator(mode="after")

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -75,3 +76,26 @@ def default_env_seed(test_seed: int) -> int:
     ``test_seed`` (like the validation set's, and unlike the test envs', whose episodes
     are seeded with ``test_seed`` itself), so every model of those runs meets the same."""
     return int(np.random.SeedSequence([test_seed, 2]).generate_state(1)[0])
+
+
+def validation_auc(rows: Sequence[Mapping[str, float]]) -> float | None:
+    """Learning speed: the area under a model's validation curve divided by its length.
+
+    The mean, over the evaluation points of ``rows`` (a run's metrics rows), of the mean
+    greedy return on the fixed validation set; the points are evenly spaced
+    (``eval_every`` steps), so this is the curve's area over the training budget in
+    units of return. A run that learns sooner scores higher at the same final return.
+
+    Args:
+        rows: metrics rows with ``eval_return_mean`` (NaN where no evaluation ran).
+
+    Returns:
+        The mean over the finite evaluation returns, or None when there is none.
+
+    Example:
+        >>> validation_auc([{"eval_return_mean": -200.0}, {"eval_return_mean": -100.0}])
+        -150.0
+    """
+    values = [float(r["eval_return_mean"]) for r in rows]
+    finite = [v for v in values if math.isfinite(v)]
+    return float(sum(finite) / len(finite)) if finite else None

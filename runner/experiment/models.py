@@ -23,7 +23,7 @@ from acl_llm.learners import Learner
 from acl_llm.runner.artifacts import integrity, report, rundir
 from acl_llm.runner.experiment import checkpoint, progress
 from acl_llm.runner.experiment.config import RunConfig
-from acl_llm.runner.experiment.evaluation import validation_set
+from acl_llm.runner.experiment.evaluation import validation_auc, validation_set
 from acl_llm.runner.experiment.loop import CurriculumRun
 from acl_llm.runner.experiment.oracle import OracleTeacher
 from acl_llm.runner.experiment.registry import make_learner, make_learners
@@ -56,6 +56,9 @@ class TrainedModel:
     curriculum: list[dict[str, Any]]
     decisions: int
     teacher_summary: dict[str, Any]
+    #: Learning speed on the validation set (`evaluation.validation_auc`): None unless
+    #: the model was evaluated there at every evaluation point.
+    auc_return: float | None = None
 
 
 def load_model(learner: Learner, model_dir: Path) -> None:
@@ -144,6 +147,7 @@ def train_models(
                 rundir.read_json(out / "curriculum.json"),
                 done["decisions"],
                 done["teacher_summary"],
+                done.get("auc_return"),
             )
         else:
             todo.append(i)
@@ -188,7 +192,7 @@ def _new_run(
     out.mkdir(parents=True, exist_ok=True)
     validation: list[EnvParams] = []
     validation_seed = 0
-    if spec.validation or spec.teacher.decides == "episode":
+    if spec.validation or spec.teacher.decides == "episode" or config.validation_curve:
         validation, validation_seed = validation_set(family, config.eval_episodes, config.test_seed)
     spec.teacher.run_dir = out
     run = CurriculumRun(
@@ -258,13 +262,16 @@ def _finish_run(
         [s.to_json() for s in run.curriculum],
         run.decisions,
         {**spec.teacher.summary(), **figures},
+        validation_auc(run.rows) if run.validation_set else None,
     )
     settings = config.model_dump(mode="json")
+    auc = {} if result.auc_return is None else {"auc_return": result.auc_return}
     rundir.write_json(
         out / DONE,
         {
             "decisions": result.decisions,
             "teacher_summary": result.teacher_summary,
+            **auc,
             "files": dict(sorted(files.items())),
             "config_sha256": checkpoint.config_hash(settings),
             "config": settings,

@@ -19,9 +19,10 @@ when those of them its ``manifest.json`` records match their sha256 there.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import platform
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,7 +49,13 @@ MEASURES = {
     "mean_return": "mean test return",
     "mastered_share": "share of test envs mastered",
     "max_return": "max test return",
+    "cvar10_return": "mean return of the worst 10 % of test envs",
 }
+#: Measures a run has only when it was set up for them: key -> heading. ``auc_return``:
+#: the mean validation return over training (`RunConfig.validation_curve`).
+OPTIONAL_MEASURES = {"auc_return": "area under the validation curve (mean return)"}
+#: The share of test environments the worst-case measure averages.
+WORST_SHARE = 0.1
 
 log = logging.getLogger(__name__)
 
@@ -143,9 +150,41 @@ def run_measures(summary: dict[str, Any], solved_return: float) -> dict[str, dic
             "mean_return": float(s["mean_return"]),
             "max_return": float(s["max_return"]),
             "mastered_share": float(np.mean([r >= solved_return for r in per_env])),
+            "cvar10_return": worst_mean(per_env),
             "per_env": [float(r) for r in per_env],
+            **{k: float(s[k]) for k in OPTIONAL_MEASURES if s.get(k) is not None},
         }
     return out
+
+
+def worst_mean(values: Sequence[float], share: float = WORST_SHARE) -> float:
+    """The mean of the lowest ``share`` of ``values`` (at least one): CVaR at ``share``,
+    the worst-case measure of a test set (``cvar10_return`` at 10 %).
+
+    Args:
+        values: one mean return per test environment.
+        share: the lower tail's share of the environments, in (0, 1].
+
+    Returns:
+        The mean of the ``ceil(share * n)`` lowest values.
+
+    Example:
+        >>> worst_mean([-200.0, -100.0, -150.0, -90.0] * 5)  # 2 of 20 envs
+        -200.0
+    """
+    if not values:
+        raise ValueError("worst_mean needs at least one value")
+    count = max(1, math.ceil(share * len(values) - 1e-9))
+    return float(np.mean(sorted(float(v) for v in values)[:count]))
+
+
+def measures_of(measures: Sequence[Mapping[str, Mapping[str, Any]]]) -> list[str]:
+    """The measure keys every run of a group has: `MEASURES`, then the `OPTIONAL_MEASURES`
+    that all of them hold for both models."""
+    optional = [
+        k for k in OPTIONAL_MEASURES if all(k in m[model] for m in measures for model in MODELS)
+    ]
+    return [*MEASURES, *optional]
 
 
 def aggregate(run_dirs: Iterable[Path | RunFiles], root: Path | None = None) -> dict[str, Any]:
@@ -179,11 +218,12 @@ def aggregate(run_dirs: Iterable[Path | RunFiles], root: Path | None = None) -> 
             "train_steps": {model: [m.train_steps(model) for m in members] for model in MODELS},
             **teacher_warnings.group_notes(summaries),
         }
+        keys = measures_of(measures)
         for model in MODELS:
-            group[model] = {k: mean_interval([m[model][k] for m in measures]) for k in MEASURES}
+            group[model] = {k: mean_interval([m[model][k] for m in measures]) for k in keys}
         group["difference"] = {
             k: welch([m["model1"][k] for m in measures], [m["model2"][k] for m in measures])
-            for k in MEASURES
+            for k in keys
         }
         group["per_env_mean_return"] = {m: [x[m]["per_env"] for x in measures] for m in MODELS}
         group.update(default_env.group_values(summaries))
@@ -232,11 +272,12 @@ def group_line(group: dict[str, Any]) -> str:
 
 
 def _label(groups: list[dict[str, Any]]) -> None:
-    """``label`` of each group: the teacher's name, numbered when names repeat."""
-    names = [g["teacher"] for g in groups]
-    for i, g in enumerate(groups):
-        same = [j for j, n in enumerate(names) if n == g["teacher"]]
-        g["label"] = g["teacher"] if len(same) == 1 else f"{g['teacher']} #{same.index(i) + 1}"
+    """``label`` of each group: its row's label (`RunConfig.label`) or the teacher's
+    name, numbered when names repeat."""
+    names = [g["config"].get("label") or g["teacher"] for g in groups]
+    for i, (g, name) in enumerate(zip(groups, names, strict=True)):
+        same = [j for j, n in enumerate(names) if n == name]
+        g["label"] = name if len(same) == 1 else f"{name} #{same.index(i) + 1}"
 
 
 def machine() -> dict[str, Any]:
@@ -325,7 +366,7 @@ def study_markdown(result: dict[str, Any]) -> str:
         else "",
         "",
     ]
-    for key, title in MEASURES.items():
+    for key, title in present(groups).items():
         fmt = "{:.2f}" if key == "mastered_share" else "{:.1f}"
         lines += [
             f"## {title[0].upper()}{title[1:]}",
@@ -389,4 +430,11 @@ def study_markdown(result: dict[str, Any]) -> str:
 
 def plot_study(path: Path, groups: list[dict[str, Any]], title: str = "") -> Path:
     """``study_returns.png`` (see `plots.study_figure`)."""
-    return plots.save(plots.study_figure(groups, MEASURES, title), path)
+    return plots.save(plots.study_figure(groups, present(groups), title), path)
+
+
+def present(groups: Sequence[Mapping[str, Any]]) -> dict[str, str]:
+    """The measures every one of ``groups`` holds, key -> heading (a study.json written
+    before a measure existed lacks it)."""
+    every = {**MEASURES, **OPTIONAL_MEASURES}
+    return {k: t for k, t in every.items() if all(k in g["model1"] for g in groups)}

@@ -14,32 +14,48 @@ Which differences are resolved comes from the teacher-against-teacher table
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-import numpy as np
-
 from acl_llm.runner.artifacts import plots
 from acl_llm.runner.artifacts.rundir import read_json, write_json
 from acl_llm.runner.grid import versus
+from acl_llm.runner.grid.benchmark_report import FIGURE, figure, markdown, panel_titles
 from acl_llm.runner.grid.stats import iqm_interval
 
 ORACLE = "oracle"
-#: Per-seed measures of a row: group key -> heading.
-MEASURES = {"mean_return": "mean test return", "mastered_share": "share mastered"}
-FIGURE = "benchmark.png"
+#: Per-seed measures of a row: group key -> heading. The first is the one the ceiling and
+#: the study's own table use; ``auc_return`` only where the runs recorded a validation
+#: curve (`RunConfig.validation_curve`).
+MEASURES = {
+    "mean_return": "mean test return",
+    "mastered_share": "share mastered",
+    "auc_return": "learning speed (validation AUC)",
+    "cvar10_return": "worst 10 % of test envs",
+}
+#: The label prefix of a positive control's row (`plan.Row`): a teacher given the answer.
+CONTROL = "control:"
+
+__all__ = [
+    "CONTROL",
+    "FIGURE",
+    "MEASURES",
+    "figure",
+    "markdown",
+    "merge",
+    "panel_titles",
+    "tables",
+    "write",
+]
 
 
 def _row(label: str, group: Mapping[str, Any], model: str) -> dict[str, Any]:
     return {
         "row": label,
         "seeds": len(group["seeds"]),
-        **{k: iqm_interval(group[model][k]["per_seed"]) for k in MEASURES},
+        **{k: iqm_interval(group[model][k]["per_seed"]) for k in MEASURES if k in group[model]},
     }
 
 
@@ -48,16 +64,65 @@ def _gain(group: Mapping[str, Any]) -> float:
     return float(group["difference"]["mean_return"]["mean"])
 
 
-def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """The rows of one challenge (the groups of one preset)."""
-    rows = [
-        _row(
-            g["teacher"] + (" (uniform sampling)" if g["teacher"] == versus.UNIFORM else ""),
-            g,
-            "model1",
+def _fingerprint(group: Mapping[str, Any]) -> str:
+    """What two groups share when their runs are the same: seeds and every per-seed
+    value of both models."""
+    per_env = group.get("per_env_mean_return") or {}
+    values = {m: {k: v["per_seed"] for k, v in group[m].items()} for m in ("model1", "model2")}
+    return json.dumps([group["seeds"], values, per_env], sort_keys=True)
+
+
+def collapse(groups: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """``groups`` with those whose runs are identical (every per-seed value of both
+    models the same: e.g. ALP-GMM and Covar-GMM still in their uniform bootstrap, beside
+    ``dr``) shown as one, labelled ``a = b = c`` and tested once. Uniform sampling
+    stands for its twins, so the row stays the side others are compared with.
+
+    Args:
+        groups: a challenge's groups (a study's, with ``label``).
+
+    Returns:
+        One group per distinct set of runs, in the order of the first of each; each
+        merged one records the labels it stands for in ``same_runs``.
+    """
+    found: dict[str, list[Mapping[str, Any]]] = {}
+    for g in groups:
+        found.setdefault(_fingerprint(g), []).append(g)
+    out = []
+    for twins in found.values():
+        lead = next((g for g in twins if is_uniform(g)), twins[0])
+        if len(twins) == 1:
+            out.append(dict(lead))
+            continue
+        others = [g for g in twins if g is not lead]
+        out.append(
+            {
+                **lead,
+                "label": " = ".join([lead["label"], *(name(g) for g in others)]),
+                "row_name": " = ".join(name(g) for g in [lead, *others]),
+                "same_runs": [g["label"] for g in [lead, *others]],
+            }
         )
-        for g in groups
-    ]
+    return out
+
+
+def name(group: Mapping[str, Any]) -> str:
+    """A group's row name: its `plan.Row` label, else its teacher's name."""
+    return str(group.get("row_name") or group["config"].get("label") or group["teacher"])
+
+
+def is_uniform(group: Mapping[str, Any]) -> bool:
+    """True for uniform sampling itself (``dr`` over the whole space, no named row)."""
+    return group["teacher"] == versus.UNIFORM and not group["config"].get("label")
+
+
+def _label(group: Mapping[str, Any]) -> str:
+    return name(group) + (" (uniform sampling)" if is_uniform(group) else "")
+
+
+def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The rows of one challenge (its groups, `collapse`d)."""
+    rows = [_row(_label(g), g, "model1") for g in groups]
     oracle = next((g for g in groups if g["teacher"] == ORACLE), None)
     ceiling = mdd = p = None
     if oracle is not None:
@@ -66,9 +131,7 @@ def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         mdd = oracle.get("robust", {}).get("power", {}).get("mdd")
         p = oracle["difference"]["mean_return"].get("p_paired")
     shares = {
-        g["teacher"]: (_gain(g) / ceiling if ceiling else None)
-        for g in groups
-        if g["teacher"] != ORACLE
+        name(g): (_gain(g) / ceiling if ceiling else None) for g in groups if g["teacher"] != ORACLE
     }
     return {
         "rows": rows,
@@ -79,17 +142,57 @@ def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _measures(groups: Sequence[Mapping[str, Any]]) -> list[str]:
+    return [k for k in MEASURES if groups and all(k in g["model1"] for g in groups)]
+
+
+def controls(
+    block: Mapping[str, Any] | None, groups: Sequence[Mapping[str, Any]]
+) -> list[dict[str, Any]]:
+    """Each positive control of a challenge (its ``groups``) against uniform sampling,
+    from a versus block: its difference, adjusted p and whether it wins after correction
+    (a control that does not win says the challenge cannot show what it claims at this
+    budget)."""
+    named = {g["label"]: name(g) for g in groups if name(g).startswith(CONTROL)}
+    uniform = {g["label"]: name(g) for g in groups if is_uniform(g)}
+    if not block or not named:
+        return []
+    preset = groups[0]["config"].get("preset")
+    return [
+        {
+            "row": named[r["teacher"]],
+            "against": uniform[r["against"]],
+            "difference": r["difference"]["mean"],
+            "p_adjusted": r.get("p_adjusted"),
+            "resolved": bool(r["resolved"] and r["difference"]["mean"] > 0),
+        }
+        for r in block["rows"]
+        if r["teacher"] in named and r["against"] in uniform and r.get("preset") == preset
+    ]
+
+
 def tables(result: Mapping[str, Any]) -> dict[str, Any]:
-    """``{"challenges": {preset: challenge_table}, "versus": ...}`` of a sweep's result
-    (and its ``parts`` when it is `merge`'s)."""
+    """``{"challenges": {preset: challenge_table}, "versus": ..., "versus_by_measure":
+    ...}`` of a sweep's result (and its ``parts`` when it is `merge`'s). Identical groups
+    are `collapse`d before any table or test."""
     by_preset: dict[str, list[Mapping[str, Any]]] = {}
     for g in result["groups"]:
         by_preset.setdefault(g["config"]["preset"], []).append(g)
-    block = versus.study_block(result["groups"]).get("versus")
+    merged = {p: collapse(gs) for p, gs in by_preset.items()}
+    every = [g for gs in merged.values() for g in gs]
+    blocks = {k: versus.study_block(every, measure=k).get("versus") for k in _measures(every)}
+    block = blocks.get("mean_return")
+    challenges = {p: challenge_table(gs) for p, gs in merged.items()}
+    for preset, table in challenges.items():
+        found = controls(block, merged[preset])
+        if found:
+            table["controls"] = found
     parts = {"parts": result["parts"]} if "parts" in result else {}
+    others = {k: b for k, b in blocks.items() if k != "mean_return"}
     return {
-        "challenges": {p: challenge_table(gs) for p, gs in by_preset.items()},
+        "challenges": challenges,
         "versus": block,
+        **({"versus_by_measure": others} if others else {}),
         **parts,
     }
 
@@ -116,132 +219,6 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         keys = ("command", "cells", "wall_seconds")
         parts.append({"study": str(path), "presets": presets, **{k: study.get(k) for k in keys}})
     return {"machine": machine, "groups": groups, "parts": parts}
-
-
-def _cell(stat: Mapping[str, Any], fmt: str) -> str:
-    text = fmt.format(stat["iqm"])
-    if stat.get("ci95"):
-        text += " [" + ", ".join(fmt.format(x) for x in stat["ci95"]) + "]"
-    return text
-
-
-def _ceiling_line(table: Mapping[str, Any]) -> str:
-    """The oracle's gain over its random order, with its paired p and MDD; the teachers'
-    shares of it only when the gain is at least its MDD (a ceiling within its own noise
-    makes every ratio to it noise)."""
-    gain, mdd, p = table["oracle_gain"], table.get("oracle_gain_mdd"), table.get("oracle_gain_p")
-    text = f"Oracle's gain over its random order: {gain:+.1f}"
-    notes = [f"paired p {p:.2g}"] if p is not None else []
-    notes += [f"MDD {mdd:.1f}"] if mdd else []
-    if notes:
-        text += f" ({', '.join(notes)})"
-    if mdd is not None and abs(gain) < mdd:
-        return text + "; below its MDD, so no share of it is given."
-    shares = ", ".join(
-        f"{t} {'n/a' if s is None else f'{s:+.2f}'}"
-        for t, s in table["share_of_oracle_gain"].items()
-    )
-    return text + f"; shares: {shares}."
-
-
-def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
-    """benchmark.md: a table per challenge, the oracle's ceiling, the resolved effects."""
-    lines = ["# Challenge benchmark", ""]
-    if command:
-        lines += [f"Command: `{command}`", ""]
-    lines += [
-        "IQM over seeds (interquartile mean) with its 95 % percentile bootstrap interval. "
-        "Random order: the oracle's own curriculum shuffled (its Model 2). Share of the "
-        "oracle's gain: a teacher's gain over its own random order divided by the "
-        "oracle's gain over its random order.",
-        "",
-    ]
-    for preset, table in bench["challenges"].items():
-        lines += [
-            f"## `{preset}`",
-            "",
-            "| row | seeds | IQM mean test return | IQM share mastered |",
-            "|---|---:|---:|---:|",
-        ]
-        for r in table["rows"]:
-            lines.append(
-                f"| {r['row']} | {r['seeds']} | {_cell(r['mean_return'], '{:.1f}')} | "
-                f"{_cell(r['mastered_share'], '{:.2f}')} |"
-            )
-        if table["oracle_gain"] is not None:
-            lines += ["", _ceiling_line(table)]
-        lines.append("")
-    for part in bench.get("parts", []):
-        wall = part["wall_seconds"]
-        lines.append(
-            f"- part `{part['study']}` ({', '.join(part['presets'])}): "
-            f"`{part['command']}`, {part['cells']} cells"
-            + (f", {wall:.0f} s of wall time in its last invocation" if wall is not None else "")
-        )
-    if bench.get("parts"):
-        lines.append("")
-    block = bench.get("versus")
-    if block:
-        resolved = [r for r in block["rows"] if r["resolved"]]
-        mdds = [r["robust"]["power"]["mdd"] for r in block["rows"]]
-        known = [m for m in mdds if m is not None]
-        lines += [
-            "## Resolved differences",
-            "",
-            f"Over the {block['tests']} paired comparisons of the study files' "
-            f"teacher-against-teacher table (adjusted together, {block['adjustment']}, "
-            f"alpha {block['alpha']:g}): "
-            + (
-                ", ".join(
-                    f"{r['teacher']} vs {r['against']} ({r['difference']['mean']:+.1f})"
-                    for r in resolved
-                )
-                if resolved
-                else "none is resolved"
-            )
-            + (
-                f". Minimum detectable differences: {min(known):.1f} to {max(known):.1f}."
-                if known
-                else "."
-            ),
-            "",
-        ]
-    lines += [f"![benchmark]({FIGURE})", ""]
-    return "\n".join(lines)
-
-
-def panel_titles(presets: Sequence[str]) -> dict[str, str]:
-    """Each preset's panel title: its name without the words every preset begins with
-    (``mountain-car-rugged`` -> ``rugged`` among MountainCar challenges only)."""
-    words = [p.split("-") for p in presets]
-    common = 0
-    while all(len(w) > common + 1 and w[common] == words[0][common] for w in words):
-        common += 1
-    return {p: "-".join(w[common:]) for p, w in zip(presets, words, strict=True)}
-
-
-def figure(bench: Mapping[str, Any]) -> Any:
-    """One panel per challenge: each row's IQM mean test return with its interval."""
-    items = list(bench["challenges"].items())
-    titles = panel_titles([preset for preset, _ in items])
-    fig, axes = plt.subplots(1, len(items), figsize=(3.2 * len(items), 3.6), squeeze=False)
-    for ax, (preset, table) in zip(axes[0], items, strict=True):
-        rows = table["rows"]
-        iqm = np.array([r["mean_return"]["iqm"] for r in rows])
-        lo = np.array(
-            [(r["mean_return"]["ci95"] or [v, v])[0] for r, v in zip(rows, iqm, strict=True)]
-        )
-        hi = np.array(
-            [(r["mean_return"]["ci95"] or [v, v])[1] for r, v in zip(rows, iqm, strict=True)]
-        )
-        y = np.arange(len(rows))
-        ax.errorbar(iqm, y, xerr=[iqm - lo, hi - iqm], fmt="o", capsize=3)
-        ax.set_yticks(y, [r["row"].split(" (")[0] for r in rows], fontsize=7)
-        ax.invert_yaxis()
-        ax.set_title(titles[preset], fontsize=9)
-        ax.set_xlabel("IQM mean test return", fontsize=8)
-    fig.tight_layout()
-    return fig
 
 
 def write(out: Path, result: Mapping[str, Any], command: str | None = None) -> dict[str, Any]:

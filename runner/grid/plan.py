@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import lock, rundir
@@ -55,8 +55,39 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
+class Row(BaseModel):
+    """A named row of a benchmark: a teacher with options of its own, on some presets.
+
+    A positive control is such a row: a teacher given the answer (``dr`` with a ``box``
+    on a challenge's learnable region), labelled ``control: ...``, so that a benchmark
+    shows it can detect what it claims to measure. Its runs sit in
+    ``runs/<preset>/<label>/seed-<n>/`` and carry the label in their config.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    label: str = Field(min_length=1, max_length=80, pattern=r"^[^/\\]+$")
+    teacher: str
+    options: dict[str, Any] = Field(default_factory=dict, description="teacher options")
+    presets: tuple[str, ...] | None = Field(
+        None, min_length=1, description="the presets the row runs on (default: every one)"
+    )
+    options_by_preset: dict[str, dict[str, Any]] = Field(
+        default_factory=dict, description="preset -> options that join ``options`` there"
+    )
+
+    def on(self, preset: str) -> bool:
+        """True when the row runs on ``preset``."""
+        return self.presets is None or preset in self.presets
+
+    def options_for(self, preset: str) -> dict[str, Any]:
+        """The row's teacher options on ``preset``."""
+        return {**self.options, **self.options_by_preset.get(preset, {})}
+
+
 class Grid(BaseModel):
-    """Every teacher, preset, variation and seed against one baseline."""
+    """Every teacher, preset, variation and seed against one baseline (and the named
+    `Row`s of a benchmark: controls, teachers with options per preset)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
@@ -74,6 +105,7 @@ class Grid(BaseModel):
     )
     teacher_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
     baseline_options: dict[str, Any] = Field(default_factory=dict)
+    rows: tuple[Row, ...] = Field((), description="named rows beside the teachers")
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -102,6 +134,23 @@ class Grid(BaseModel):
                 raise ValueError(f"vary.{key}: a value is listed twice")
         return flat
 
+    @model_validator(mode="after")
+    def _rows_fit(self) -> Grid:
+        labels = [r.label for r in self.rows]
+        clash = sorted(
+            {x for x in labels if labels.count(x) > 1} | (set(labels) & set(self.teachers))
+        )
+        if clash:
+            raise ValueError(f"rows: a label is used twice or names a teacher: {clash}")
+        for row in self.rows:
+            stray = set(row.presets or ()) | set(row.options_by_preset)
+            if stray - set(self.presets):
+                raise ValueError(
+                    f"rows: {row.label!r} names presets the grid does not run: "
+                    f"{sorted(stray - set(self.presets))}"
+                )
+        return self
+
 
 @dataclass(frozen=True)
 class Cell:
@@ -116,7 +165,7 @@ class Cell:
     def batch_key(self) -> str:
         """Cells with the same key differ only in their seed and teacher: what batching
         can share (one env family, one learner config; each run has its own teacher)."""
-        return seedless_key(self.config, also=("teacher", "teacher_options"))
+        return seedless_key(self.config, also=("teacher", "teacher_options", "label"))
 
 
 def _refuse_axes(table: str, flat: dict[str, Any]) -> None:
@@ -185,20 +234,27 @@ def plan(grid: Grid, out: Path, layout: Layout = "sweep") -> list[Cell]:
         for variant in variants(grid.vary):
             overrides = nest({**flatten(grid.overrides), **variant})
             batch = []
-            for teacher in grid.teachers:
+            entries = [(t, t, grid.teacher_options.get(t, {}), None) for t in grid.teachers]
+            entries += [
+                (r.label, r.teacher, r.options_for(preset), r.label)
+                for r in grid.rows
+                if r.on(preset)
+            ]
+            for folder, teacher, options, label in entries:
                 for seed in grid.seeds:
                     config = resolve(
                         preset,
                         {
                             **overrides,
                             "teacher": teacher,
-                            "teacher_options": grid.teacher_options.get(teacher, {}),
+                            "teacher_options": options,
                             "baseline": grid.baseline,
                             "baseline_options": grid.baseline_options,
                             "seed": seed,
+                            "label": label,
                         },
                     )
-                    name = cell_name(layout, preset, teacher, variant, seed)
+                    name = cell_name(layout, preset, _slug(folder), variant, seed)
                     batch.append(Cell(teacher, seed, config, Path(out) / name))
             if unknown:
                 raise UsageError(
@@ -218,7 +274,8 @@ def plan(grid: Grid, out: Path, layout: Layout = "sweep") -> list[Cell]:
 def _check_teachers(cells: list[Cell], baseline: str) -> None:
     """Each teacher's (and the baseline's) options, once per teacher."""
     family = get_family(cells[0].config.env)
-    for cell in {c.teacher: c for c in cells}.values():
+    options = {(c.teacher, json.dumps(c.config.teacher_options, sort_keys=True)): c for c in cells}
+    for cell in options.values():
         check_teacher(family, cell.teacher, cell.config.teacher_options, cell.config.learner)
         if baseline != "random":
             check_teacher(family, baseline, cell.config.baseline_options, cell.config.learner)

@@ -10,7 +10,7 @@ baseline, and every paired p-value of the table is adjusted together by
 Benjamini-Hochberg (`scipy.stats.false_discovery_control`).
 
 Only groups that differ in nothing but the teacher (and its options) are compared, on
-the seeds both have; the measure is the mean test return.
+the seeds both have; the measure is the mean test return unless another is named.
 """
 
 from __future__ import annotations
@@ -27,16 +27,20 @@ from acl_llm.runner.grid.stats import adjust, compare_arms, mean_interval, welch
 #: Level of the tests whose adjusted p-values count as resolved differences.
 #: The uniform-sampling teacher, whose rows come first.
 UNIFORM = "dr"
+#: The measure a study's table compares (a benchmark compares others too).
+MEASURE = "mean_return"
 
 
 def _arena(group: Mapping[str, Any]) -> str:
     """What two comparable groups share: their config but the teacher."""
-    config = {k: v for k, v in group["config"].items() if k not in ("teacher", "teacher_options")}
+    config = {
+        k: v for k, v in group["config"].items() if k not in ("teacher", "teacher_options", "label")
+    }
     return json.dumps(config, sort_keys=True)
 
 
-def _per_seed(group: Mapping[str, Any], model: str) -> dict[int, float]:
-    values = group[model]["mean_return"]["per_seed"]
+def _per_seed(group: Mapping[str, Any], model: str, measure: str) -> dict[int, float]:
+    values = group[model][measure]["per_seed"]
     return dict(zip(group["seeds"], values, strict=True))
 
 
@@ -60,21 +64,21 @@ def compare(
     }
 
 
-def rows(groups: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def rows(groups: Sequence[Mapping[str, Any]], measure: str = MEASURE) -> list[dict[str, Any]]:
     """Each teacher against its baseline, then against uniform sampling, then every
-    other pair (the first of the two in the study's order as the teacher)."""
+    other pair (the first of the two in the study's order as the teacher), on
+    ``measure`` (a per-seed measure every group holds)."""
     found: list[dict[str, Any]] = []
     for g in groups:
         if not teacher_warnings.same_run(g):
-            found.append(
-                compare(
-                    g["label"],
-                    g["baseline"],
-                    "baseline",
-                    _per_seed(g, "model1"),
-                    _per_seed(g, "model2"),
-                )
+            row = compare(
+                g["label"],
+                g["baseline"],
+                "baseline",
+                _per_seed(g, "model1", measure),
+                _per_seed(g, "model2", measure),
             )
+            found.append({**row, "preset": g["config"].get("preset")})
     pairs = []
     for a, b in combinations(groups, 2):
         if _arena(a) != _arena(b) or not set(a["seeds"]) & set(b["seeds"]):
@@ -84,16 +88,24 @@ def rows(groups: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         pairs.append((b["teacher"] != UNIFORM, a, b))
     for other, a, b in sorted(pairs, key=lambda p: p[0]):  # stable: study order kept
         kind = "teacher" if other else "uniform"
-        found.append(
-            compare(a["label"], b["label"], kind, _per_seed(a, "model1"), _per_seed(b, "model1"))
+        row = compare(
+            a["label"],
+            b["label"],
+            kind,
+            _per_seed(a, "model1", measure),
+            _per_seed(b, "model1", measure),
         )
+        found.append({**row, "preset": a["config"].get("preset")})
     return found
 
 
-def study_block(groups: Sequence[Mapping[str, Any]], alpha: float = ALPHA) -> dict[str, Any]:
-    """``{"versus": ...}``: the `rows` with ``p_adjusted`` (None without a paired test)
-    and ``resolved``; ``{}`` when the study has no teacher to compare with another."""
-    found = rows(groups)
+def study_block(
+    groups: Sequence[Mapping[str, Any]], alpha: float = ALPHA, measure: str = MEASURE
+) -> dict[str, Any]:
+    """``{"versus": ...}``: the `rows` on ``measure`` with ``p_adjusted`` (None without a
+    paired test) and ``resolved``; ``{}`` when the study has no teacher to compare with
+    another."""
+    found = rows(groups, measure)
     if not any(r["kind"] != "baseline" for r in found):
         return {}
     tests = adjust(found, alpha)

@@ -1,0 +1,258 @@
+"""sfl and accel, the unsupervised-environment-design teachers: options, seeds, state,
+what each one is for, and both in a study and in a user's own `CurriculumEnv` loop."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+
+from acl_llm.envs import EnvParams, get_family
+from acl_llm.teachers import TEACHERS, CurriculumEnv, Feedback, Teacher, build_teacher
+from acl_llm.teachers.synthetic import unit_family
+
+LUNAR = get_family("lunar-lander")
+UNIT = unit_family(2)
+#: Small settings so that each teacher uses its buffer within a few dozen episodes.
+SMALL: dict[str, dict[str, Any]] = {
+    "sfl": {"candidates": 6, "rollouts": 2, "buffer_size": 2, "train_episodes": 8},
+    "accel": {"buffer_size": 6},
+}
+NAMES = list(SMALL)
+
+
+def feedback(i: int, params: EnvParams, family: Any, rng: np.random.Generator) -> Feedback:
+    """An episode that succeeds (return 200, else -50) with probability the first unit
+    coordinate, so that p(1 - p) peaks at 0.5; its score is the first coordinate too."""
+    unit = family.space.to_unit(params)
+    ret = 200.0 if rng.random() < unit[0] else -50.0
+    return Feedback(
+        step=i,
+        env_index=i,
+        params=params,
+        steps_in_env=1,
+        episode_return=ret,
+        episode_score=float(unit[0]),
+    )
+
+
+def drive(
+    teacher: Teacher, episodes: int, start: EnvParams | None = None, seed: int = 0
+) -> list[EnvParams]:
+    rng = np.random.default_rng(seed)
+    params = teacher.initial() if start is None else start
+    played = []
+    for i in range(episodes):
+        played.append(params)
+        params = teacher.next(feedback(i, params, teacher.family, rng))
+    played.append(params)
+    return played
+
+
+def build(name: str, seed: int = 0, family: Any = LUNAR, **extra: Any) -> Teacher:
+    return build_teacher(family, name, {**SMALL[name], **extra}, seed)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_registered_episode_teacher_with_pydantic_options(name: str) -> None:
+    assert TEACHERS.get(name).decides == "episode"
+    with pytest.raises(ValueError, match="no_such_option"):
+        build_teacher(LUNAR, name, {"no_such_option": 1}, 0)
+
+
+@pytest.mark.parametrize(
+    ("name", "options", "error"),
+    [
+        ("sfl", {"candidates": 4, "buffer_size": 5}, "at most candidates"),
+        ("sfl", {"rho": 1.5}, "less than or equal"),
+        ("sfl", {"success_return": float("nan")}, "finite"),
+        ("sfl", {"rollouts": 0}, "greater than or equal"),
+        ("accel", {"mutation_size": 0.0}, "greater than"),
+        ("accel", {"mutation_size": float("inf")}, "less than or equal"),
+        ("accel", {"mutation": "swap"}, "gaussian"),
+    ],
+)
+def test_options_out_of_bounds_are_refused(name: str, options: dict, error: str) -> None:
+    with pytest.raises(ValueError, match=error):
+        build_teacher(LUNAR, name, options, 0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_proposals_stay_inside_the_bounds(name: str) -> None:
+    low, high = LUNAR.space.bounds()
+    for p in drive(build(name), 60):
+        values = LUNAR.space.to_array(p)
+        assert ((values >= low) & (values <= high)).all(), p
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_seed_fixes_the_proposals(name: str) -> None:
+    a, b, c = drive(build(name, 3), 40), drive(build(name, 3), 40), drive(build(name, 4), 40)
+    assert a == b
+    assert a != c
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("stop", [5, 13, 30])  # sfl: scoring, first training, later
+def test_state_round_trip_continues_identically(name: str, stop: int) -> None:
+    """Saved mid-run (through JSON, as teacher_state.json holds it), restored into a
+    teacher built with another seed: both continue with the same proposals and summaries."""
+    a = build(name, 0)
+    last = drive(a, stop)[-1]
+    state = json.loads(json.dumps(a.state_dict()))
+    b = build(name, 99)
+    b.load_state_dict(state)
+    assert drive(a, 30, start=last, seed=5) == drive(b, 30, start=last, seed=5)
+    assert a.summary() == b.summary()
+    assert json.loads(json.dumps(b.state_dict())) == json.loads(json.dumps(a.state_dict()))
+
+
+def test_sfl_keeps_the_most_learnable_candidates_and_trains_on_them() -> None:
+    """Success with probability x0: the buffer holds the candidates whose estimated
+    p(1 - p) is highest, and about rho of the training episodes play them."""
+    teacher = build(
+        "sfl", family=UNIT, candidates=40, rollouts=8, buffer_size=5, train_episodes=400
+    )
+    warmup = 40 * 8
+    played = drive(teacher, warmup + 399)  # the 400th training episode starts a new round
+    assert teacher.summary()["scoring_rounds"] == 1
+    state = teacher.state_dict()
+    candidates = np.array(state["candidates"])
+    p = np.array(state["successes"]) / 8
+    scores = p * (1 - p)
+    kept = np.array(state["buffer"])
+    kept_rows = [int(np.flatnonzero((candidates == k).all(axis=1))[0]) for k in kept]
+    assert scores[kept_rows].min() >= np.delete(scores, kept_rows).max()
+    np.testing.assert_allclose(teacher.learnability(), scores[kept_rows])  # type: ignore[attr-defined]
+    assert abs(kept[:, 0] - 0.5).mean() < 0.2  # p(1 - p) peaks where p = x0 = 0.5
+    # scoring: each candidate played `rollouts` times in a row, in the order drawn
+    units = np.array([UNIT.space.to_unit(q) for q in played[:warmup]])
+    np.testing.assert_allclose(units, np.repeat(candidates, 8, axis=0))
+    training = np.array([UNIT.space.to_unit(q) for q in played[warmup : warmup + 400]])
+    on_buffer = np.array([(np.isclose(kept, u).all(axis=1)).any() for u in training])
+    assert 0.4 < on_buffer.mean() < 0.6  # rho = 0.5
+    assert teacher.summary()["buffer_episodes"] == on_buffer.sum()
+
+
+def test_sfl_success_is_the_family_solved_return_unless_given() -> None:
+    """The unit family is solved at 100: returns of 150 succeed, of 50 do not; with
+    success_return 40 both succeed, and no candidate keeps a p strictly inside (0, 1)."""
+    for threshold, learnable in ((None, True), (40.0, False)):
+        options = {} if threshold is None else {"success_return": threshold}
+        teacher = build("sfl", family=UNIT, **options)
+        assert teacher.success_return == (threshold or UNIT.solved_return)  # type: ignore[attr-defined]
+        p = teacher.initial()
+        for i in range(12):  # rollouts 2: one success, one failure per candidate
+            ret = 150.0 if i % 2 == 0 else 50.0
+            fb = Feedback(step=i, env_index=i, params=p, steps_in_env=1, episode_return=ret)
+            p = teacher.next(fb)
+        assert teacher.summary()["scoring_rounds"] == 1
+        np.testing.assert_allclose(teacher.learnability(), 0.25 if learnable else 0.0)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("mutation", ["gaussian", "step"])
+def test_accel_plays_an_edit_after_every_replay(mutation: str) -> None:
+    """The episode after a replay is a small move of the replayed level, clipped to the
+    cube, and it is offered to the buffer as a new level."""
+    teacher = build("accel", family=UNIT, mutation=mutation, mutation_size=0.03)
+    rng = np.random.default_rng(0)
+    p = teacher.initial()
+    replays, edits = 0, 0
+    for i in range(300):
+        was_replay = teacher._replayed is not None  # type: ignore[attr-defined]
+        before = UNIT.space.to_unit(p)
+        p = teacher.next(feedback(i, p, UNIT, rng))
+        after = UNIT.space.to_unit(p)
+        if was_replay:
+            replays += 1
+            move = np.abs(after - before)
+            assert teacher._replayed is None  # type: ignore[attr-defined]
+            if mutation == "step":
+                inside = (before > 0.03) & (before < 0.97)
+                np.testing.assert_allclose(move[inside], 0.03, atol=1e-9)
+            assert move.max() <= 0.2 and not np.allclose(move, 0.0)
+    edits = teacher.summary()["edits"]
+    assert replays == edits > 30
+    scores = np.array(teacher.state_dict()["scores"])
+    levels = np.array(teacher.state_dict()["levels"])
+    np.testing.assert_allclose(scores, levels[:, 0])  # edits scored like plr's levels
+    assert levels[:, 0].min() > 0.8  # the buffer kept the highest scores (edits among them)
+
+
+def test_accel_needs_the_learner_score_as_plr_does() -> None:
+    teacher = build("accel")
+    assert teacher.needs_score()
+    assert not build("sfl").needs_score()
+
+
+def test_sfl_and_accel_in_runner_list(capsys) -> None:
+    from acl_llm.runner.cli import main
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[1]: line for line in out.splitlines() if line.startswith("teacher")}
+    assert "learnability" in lines["sfl"] and "warm-up" in lines["sfl"]
+    assert "edited" in lines["accel"] and "warm-up" in lines["accel"]
+
+
+def test_smoke_study_with_sfl_and_accel(tmp_path) -> None:
+    from cliargs import split_argv
+    from test_study import TINY
+
+    from acl_llm.runner import cli
+
+    small = [
+        f"--teacher-option={name}.{key}={value}"
+        for name, options in SMALL.items()
+        for key, value in options.items()
+    ]
+    out = tmp_path / "study"
+    argv = split_argv("study --teachers sfl,accel --seeds 0 --out")
+    shorter = split_argv("--total-steps 400 --steps-per-env 400 --eval-every 400 --test-envs 1")
+    assert cli.main([*argv, str(out), *TINY, *shorter, *small]) == 0
+    result = json.loads((out / "study.json").read_text())
+    assert [g["teacher"] for g in result["groups"]] == ["sfl", "accel"]
+    for g in result["groups"]:
+        run = json.loads((out / g["runs"][0] / "summary.json").read_text())
+        assert run["model1"]["teacher"] == g["teacher"]
+        assert run["model1"]["decisions"] >= 2  # asked at episode ends
+
+
+def user_loop(env: CurriculumEnv, episodes: int, score: bool) -> list[dict[str, Any]]:
+    """A user's own loop: random actions, the episode's score reported when asked for."""
+    rng = np.random.default_rng(0)
+    _, info = env.reset(seed=0)
+    infos = [info]
+    done = 0
+    while done < episodes:
+        *_, term, trunc, info = env.step(int(rng.integers(env.action_space.n)))
+        if term or trunc:
+            done += 1
+            if score:
+                env.report_score(float(rng.random()))
+            _, info = env.reset()
+            infos.append(info)
+    return infos
+
+
+def test_sfl_in_a_users_curriculum_env_loop() -> None:
+    options = {"candidates": 3, "rollouts": 2, "buffer_size": 1, "train_episodes": 4}
+    env = CurriculumEnv("mountain-car", "sfl", options, seed=1)
+    assert not env.needs_score
+    user_loop(env, 12, score=False)
+    summary = env.teacher.summary()
+    assert summary["scoring_rounds"] == 1  # 6 scoring episodes, then 4 of training, ...
+    assert summary["buffer_learnability"] == 0.0  # random actions never reach the flag
+
+
+def test_accel_in_a_users_curriculum_env_loop() -> None:
+    env = CurriculumEnv("mountain-car", "accel", {"buffer_size": 3}, seed=1)
+    assert env.needs_score
+    infos = user_loop(env, 20, score=True)
+    summary = env.teacher.summary()
+    assert summary["draws"] == 21 and summary["levels"] == 3
+    assert summary["replays"] - 1 <= summary["edits"] <= summary["replays"]  # the last: a replay
+    assert summary["edits"] >= 1
+    assert all(info["decision"] != "pending" for info in infos[1:])

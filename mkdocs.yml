@@ -70,6 +70,7 @@ nav:
       - The challenge benchmark: benchmark.md
       - Teachers against their references: teachers/comparison.md
       - SPDL, GoalGAN, PLR, LP-bandit against theirs: teachers/field.md
+      - SFL and ACCEL against theirs: teachers/ued.md
       - The synthetic student: teachers/synthetic-student.md
       - ALP-GMM's first fit: teachers/alp-gmm-start.md
   - API reference:

@@ -19,6 +19,7 @@ edit, so the share of edited episodes follows plr's replay schedule.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 import numpy as np
@@ -44,6 +45,21 @@ class AccelTeacher(PlrTeacher):
 
     Config = AccelConfig
     config: AccelConfig
+
+    @classmethod
+    def warmup_episodes(cls, config: Any, dims: int) -> int:
+        """plr's warm-up, within which nothing is replayed and so nothing edited: new
+        levels until ``rho`` of the buffer is filled (1 episode when plr has no ``rho``
+        and replays from its second episode).
+
+        Args:
+            config: the teacher's `AccelConfig`.
+            dims: the number of parameters (unused).
+
+        Returns:
+            The warm-up's length in episodes.
+        """
+        return max(1, math.ceil(getattr(config, "rho", 0.0) * config.buffer_size))
 
     def __post_init__(self) -> None:
         super().__post_init__()

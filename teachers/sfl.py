@@ -24,7 +24,7 @@ plays uniform levels; the buffer exists from the episode after it.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -54,17 +54,28 @@ class SflConfig(TeacherConfig):
             raise ValueError("buffer_size keeps the top candidates: at most candidates")
         return self
 
-    @property
-    def warmup(self) -> int:
-        """Episodes before the first buffer exists (the first scoring phase)."""
-        return self.candidates * self.rollouts
-
 
 class SflTeacher(Teacher[SflConfig]):
     """Sampling for learnability: scores batches of uniform levels by p(1 - p) and trains on
     the most learnable (warm-up: candidates x rollouts episodes, 100 by default)."""
 
     decides = "episode"
+
+    #: What the warm-up plays (`warmup_episodes`).
+    warmup_what: ClassVar[str] = "uniform candidates, each `rollouts` times, until the first buffer"
+
+    @classmethod
+    def warmup_episodes(cls, config: Any, dims: int) -> int:
+        """The first scoring phase: ``candidates * rollouts`` episodes before the buffer.
+
+        Args:
+            config: the teacher's `SflConfig`.
+            dims: the number of parameters (unused: the warm-up does not depend on it).
+
+        Returns:
+            The warm-up's length in episodes.
+        """
+        return int(config.candidates * config.rollouts)
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -181,6 +181,24 @@ def test_accel_plays_an_edit_after_every_replay(mutation: str) -> None:
     assert levels[:, 0].min() > 0.8  # the buffer kept the highest scores (edits among them)
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_the_warm_up_is_what_the_teacher_plays_before_its_buffer(name: str) -> None:
+    """sfl: candidates x rollouts scoring episodes, then the first buffer; accel: no
+    replay (hence no edit) within its warm-up."""
+    cls = TEACHERS.get(name)
+    warmup = cls.warmup_episodes(cls.Config(**SMALL[name]), 2)  # type: ignore[attr-defined]
+    assert warmup >= 1
+    teacher = build(name, family=UNIT)
+    last = drive(teacher, warmup - 1)[-1]
+    if name == "sfl":
+        assert warmup == 6 * 2 and cls.warmup_episodes(cls.Config(), 2) == 100  # type: ignore[attr-defined]
+        assert teacher.summary()["scoring_rounds"] == 0
+        drive(teacher, 1, start=last)
+        assert teacher.summary()["scoring_rounds"] == 1
+    else:
+        assert teacher.summary()["replays"] == teacher.summary()["edits"] == 0
+
+
 def test_accel_needs_the_learner_score_as_plr_does() -> None:
     teacher = build("accel")
     assert teacher.needs_score()

@@ -178,12 +178,12 @@ def test_the_committed_benchmark_split_in_two_and_merged_gives_its_tables(tmp_pa
     expected = json.loads((committed / "benchmark.json").read_text())
     whole = benchmark.tables(study)
     assert merged["challenges"] == json.loads(json.dumps(whole["challenges"]))
-    # the committed table's rows are kept, but for the groups of identical runs, now one
+    # the committed table's rows are kept, but groups of identical results are now one row
     for preset, table in expected["challenges"].items():
         rows = {r["row"]: r for r in merged["challenges"][preset]["rows"]}
-        kept = [r for r in table["rows"] if r["row"] in rows]
-        assert len(kept) >= len(table["rows"]) - 3
-        assert all(rows[r["row"]] == r for r in kept)
+        joined = {n.split(" (")[0] for r in rows for n in r.split(" = ")}
+        assert all(rows[r["row"]] == r for r in table["rows"] if r["row"] in rows)
+        assert {r["row"].split(" (")[0] for r in table["rows"]} <= joined
     expected["versus"] = whole["versus"]
     resolved = [(r["teacher"], r["against"], r["p_adjusted"]) for r in merged["versus"]["rows"]]
     assert resolved == [

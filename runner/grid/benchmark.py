@@ -73,9 +73,10 @@ def _fingerprint(group: Mapping[str, Any]) -> str:
 
 
 def collapse(groups: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """``groups`` with those whose runs are identical (every per-seed value of both
-    models the same: e.g. ALP-GMM and Covar-GMM still in their uniform bootstrap, beside
-    ``dr``) shown as one, labelled ``a = b = c`` and tested once. Uniform sampling
+    """``groups`` with those of identical results (every per-seed value of both models
+    the same: ALP-GMM and Covar-GMM still in their uniform bootstrap beside ``dr``, or
+    teachers whose every run sits at a challenge's floor) shown as one, labelled
+    ``a = b = c`` and tested once. Uniform sampling
     stands for its twins, so the row stays the side others are compared with.
 
     Args:

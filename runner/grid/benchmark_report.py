@@ -127,7 +127,8 @@ def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
         "oracle's gain over its random order. Learning speed: the mean validation return "
         "over training (the area under the validation curve over its length). Worst "
         "10 %: the mean return of the lowest tenth of the test environments. Rows "
-        "joined by `=` are identical runs, shown and tested once.",
+        "joined by `=` have identical results (every per-seed value of both models), "
+        "shown and tested once.",
         "",
     ]
     for preset, table in bench["challenges"].items():

@@ -14,9 +14,12 @@ bound, as in the reference.
 Assumes expert knowledge: a starting point the learner can master, and two return
 thresholds (default: the family's solved return and its low return).
 
-Differs from the reference on one point: a boundary draw picks one of the bounds that can
-still move (the reference picks either bound at random while one of them can move, so it
-may set a parameter to a bound fixed at the space's edge).
+A boundary draw picks either bound of the parameter at random, as the reference does,
+while at least one of its two bounds is inside the space; a parameter whose box spans its
+whole range gets no boundary draw. So a bound at the space's edge still gets returns
+while the other can move, and shrinks inward when they are poor. A move is counted in
+``bound_moves`` only when the bound changed (clipping to the space or to the other bound
+can cancel it).
 """
 
 from __future__ import annotations
@@ -54,6 +57,12 @@ class AdrTeacher(Teacher[AdrConfig]):
     """Automatic domain randomization on the unit box; decides at every episode."""
 
     decides = "episode"
+
+    warmup_what = "the starting point until a bound's queue is full (queue_len)"
+
+    @classmethod
+    def warmup_episodes(cls, config: AdrConfig, dims: int) -> int:
+        return config.queue_len  # the box is a point: every episode counts at every bound
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -110,20 +119,19 @@ class AdrTeacher(Teacher[AdrConfig]):
                     grow = step if side == 0 else -step
                 else:
                     continue
-                self._moves += 1
                 if side == 0:
                     self._lo[i] = float(np.clip(lo + grow, 0.0, self._hi[i]))
                 else:
                     self._hi[i] = float(np.clip(hi + grow, self._lo[i], 1.0))
+                moved = self._lo[i] if side == 0 else self._hi[i]
+                self._moves += int(moved != bound)
 
     def _draw(self) -> EnvParams:
         task = self.rng.uniform(self._lo, self._hi)
         if self.rng.random() < self.config.boundary_p:
             i = int(self.rng.integers(len(task)))
-            movable = [s for s, free in ((0, self._lo[i] > 0.0), (1, self._hi[i] < 1.0)) if free]
-            if movable:
-                side = movable[int(self.rng.integers(len(movable)))]
-                task[i] = self._lo[i] if side == 0 else self._hi[i]
+            if self._lo[i] > 0.0 or self._hi[i] < 1.0:  # not both bounds at the edge
+                task[i] = self._lo[i] if self.rng.random() < 0.5 else self._hi[i]
         return self.family.space.from_unit(task)  # type: ignore[return-value]
 
     @property

@@ -127,6 +127,10 @@ class Teacher(ABC, Generic[ConfigT]):
     #: driver of many runs batches the branches of their decisions.
     lookahead: ClassVar[bool] = False
 
+    #: What the teacher does during its warm-up (`warmup_episodes`), for ``runner list``,
+    #: the docs and the warning of a run that ends inside it; "" when it has none.
+    warmup_what: ClassVar[str] = ""
+
     family: EnvFamily
     config: ConfigT = field(default_factory=_no_settings)
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
@@ -161,6 +165,26 @@ class Teacher(ABC, Generic[ConfigT]):
     @abstractmethod
     def next(self, feedback: Feedback) -> EnvParams:
         """The parameters to train on next: ``feedback.params`` to keep, others to switch."""
+
+    @classmethod
+    def warmup_episodes(cls, config: Any, dims: int) -> int:
+        """Episodes an ``"episode"`` teacher plays before feedback can first change what it
+        draws (ALP-GMM's bootstrap, RIAC's first split, a buffer filled...): a run that
+        ends inside them trained on the warm-up's curriculum (`warmup_what`), not the
+        teacher's. 0: none (every chunk teacher).
+
+        Args:
+            config: the teacher's settings (its `Config`).
+            dims: the number of parameters of the family's space.
+
+        Returns:
+            The warm-up's length in episodes, from the settings alone.
+        """
+        return 0
+
+    def warmup(self) -> int:
+        """`warmup_episodes` of this teacher's settings and family."""
+        return type(self).warmup_episodes(self.config, len(self.family.space.specs))
 
     def horizon(self, default: int) -> int:
         """Steps to train before the next ``"chunk"`` decision (``default``: P_feedback)."""

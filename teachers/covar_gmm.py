@@ -2,20 +2,24 @@
 
 Written from the paper's description and read beside TeachMyAgent's ``covar_gmm.py``.
 Every episode adds a point (task on the unit cube, time, return), where time is the
-episode's position in the current batch of ``fit_every`` episodes, in [0, 1). Every
-``fit_every`` episodes mixtures with ``k_min..k_max`` components are fitted to the
-latest ``fit_every`` points (EM in numpy, `teachers/gmm.py`, from k-means) and the best
-by AIC (or BIC) is kept. A component's learning progress is the covariance of time and
-return inside it: positive when returns rise over the batch (its absolute value with
-``absolute_lp``). New tasks come from a component drawn in proportion to it, the task
-part of a sample clipped to the cube; during the first ``bootstrap`` episodes and for a
+episode's position in the current batch of ``fit_every`` episodes, in [0, 1). After
+the ``bootstrap`` episodes and every ``fit_every`` episodes from then on (as ALP-GMM),
+mixtures with ``k_min..k_max`` components are fitted to the latest ``fit_every`` points
+(EM in numpy, `teachers/gmm.py`, from k-means) and the best by AIC (or BIC) is kept.
+A component's learning progress is the covariance of time and return inside it:
+positive when returns rise over the batch (its absolute value with ``absolute_lp``).
+New tasks come from a component drawn in proportion to it, the task part of a sample
+clipped to the cube; during the first ``bootstrap`` episodes and for a
 ``random_share`` of the draws afterwards, tasks are uniform.
 
 Assumes nothing but the returns: no expert knowledge, no target distribution.
 
 Our choice, not the reference's: before fitting, the return column is scaled to [0, 1]
 over the points fitted (an affine change, which leaves a full-covariance mixture's fit
-the same but makes the k-means start weigh return like the other columns).
+the same but makes the k-means start weigh return like the other columns), and a
+``bootstrap`` shorter than ``fit_every`` is honoured (the reference requires it to be at
+least ``fit_every``): the first fit comes at episode ``bootstrap``, on the points so far,
+and batches are counted from there.
 """
 
 from __future__ import annotations
@@ -43,6 +47,12 @@ class CovarGmmTeacher(Teacher[CovarGmmConfig]):
 
     decides = "episode"
 
+    warmup_what = "uniform draws until the first mixture fit (bootstrap)"
+
+    @classmethod
+    def warmup_episodes(cls, config: CovarGmmConfig, dims: int) -> int:
+        return config.bootstrap
+
     def __post_init__(self) -> None:
         super().__post_init__()
         dim = len(self.family.space.specs)
@@ -62,11 +72,12 @@ class CovarGmmTeacher(Teacher[CovarGmmConfig]):
         """Record one episode; refits when a batch ends after the bootstrap."""
         cfg = self.config
         task = np.clip(self.family.space.to_unit(params), 0.0, 1.0)
-        time = (self._played % cfg.fit_every) / cfg.fit_every
+        time = ((self._played - cfg.bootstrap) % cfg.fit_every) / cfg.fit_every
         point = np.concatenate([task, [time, float(episode_return)]])
         self._points = np.vstack([self._points, point])[-cfg.fit_every :]
         self._played += 1
-        if self._played >= cfg.bootstrap and self._played % cfg.fit_every == 0:
+        due = self._played - cfg.bootstrap
+        if due >= 0 and due % cfg.fit_every == 0:
             self._fit()
 
     def _fit(self) -> None:

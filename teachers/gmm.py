@@ -14,7 +14,6 @@ from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
-from scipy.cluster.vq import kmeans2
 
 from .base import TeacherConfig
 
@@ -160,6 +159,8 @@ def _m_step(x: np.ndarray, resp: np.ndarray, diagonal: bool, reg: float) -> Gaus
 
 def _kmeans_labels(x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     """The cluster of every point under k-means with k-means++ seeding."""
+    from scipy.cluster.vq import kmeans2  # here, not at import: ``runner list`` needs none
+
     with warnings.catch_warnings():  # an empty cluster is a component of weight ~0
         warnings.simplefilter("ignore", UserWarning)
         _, labels = kmeans2(x, k, minit="++", rng=rng)

@@ -5,23 +5,32 @@ A goal is a point of the unit cube of the parameters. The generator maps noise t
 (plus Gaussian noise of ``noise_level``); each generated goal is played ``rollouts``
 times, and its mean return, scaled to [0, 1] (`returns.ReturnScale`), labels it a goal
 of intermediate difficulty (GOID) when it lies within ``[goid_low, goid_high]``. Goals
-scoring above ``goid_high`` join a buffer of mastered goals, from which a ``p_old``
-share of the proposals is replayed (with the same noise). Every ``update_size`` labelled
-goals, the GAN trains for ``gan_iterations`` steps as a least-squares GAN with labels:
-the discriminator pushes GOIDs toward 1 and the other goals and generated ones toward
--1; the generator pushes its goals toward 0. Before any training the generator is fitted
-to uniform goals over the cube (``pretrain``), so the first proposals cover the space.
+scoring above ``goid_high`` join a buffer of mastered goals (only when farther than
+``mastered_distance`` times the cube's diagonal from every goal already there, the
+reference's filter), from which a ``p_old`` share of the proposals is replayed (with the
+same noise). Every ``update_size`` labelled goals, the GAN trains for ``gan_iterations``
+steps (250, the reference's) as a least-squares GAN with labels: each step, the
+discriminator sees a minibatch of ``batch`` labelled goals (taken in turn from the
+labelled set, as the reference's feed cycles through it) and as many generated ones,
+pushing GOIDs toward 1 and the other goals and generated ones toward -1; the generator
+pushes its goals toward 0. Both networks learn with RMSProp (TensorFlow 1's, as the
+reference: decay 0.9, mean square started at 1, ``lr`` 1e-3), or Adam with
+``optimizer="adam"``. While every return seen is the same, the scaled returns are all 0
+(`returns.ReturnScale`): no goal is intermediate, none mastered, and the GAN does not
+train. Before any training the generator is fitted to uniform goals over the cube
+(``pretrain``, with Adam: RMSProp's mean square, started at 1, takes far more steps), so
+the first proposals cover the space.
 
 Our choices, not the paper's: the networks are smaller (``hidden`` units, two layers),
 and every weight and noise draw comes from the teacher's numpy generator, so a seed
-fixes the proposals and `state_dict` holds the whole GAN (weights and Adam moments).
-torch is imported by this module only, when the teacher is built.
+fixes the proposals and `state_dict` holds the whole GAN (weights and optimiser
+moments). torch is imported by this module only, when the teacher is built.
 """
 
 from __future__ import annotations
 
 import itertools
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -40,12 +49,16 @@ class GoalGanConfig(ScaledReturns):
     goid_high: float = Field(0.75, ge=0, le=1, description="largest scaled return of a GOID")
     rollouts: int = Field(2, ge=1, description="episodes per generated goal before labelling")
     update_size: int = Field(100, ge=1, description="labelled goals between two trainings")
-    gan_iterations: int = Field(200, ge=1, description="GAN steps per training")
-    batch: int = Field(64, ge=1, description="generated goals per GAN step")
+    gan_iterations: int = Field(250, ge=1, description="GAN steps per training")
+    batch: int = Field(64, ge=1, description="labelled and generated goals per GAN step")
     noise_level: float = Field(0.01, ge=0, description="std of the noise added to goals")
     p_old: float = Field(0.2, ge=0, le=1, description="share of goals replayed from the mastered")
     hidden: int = Field(64, ge=4, description="units of each hidden layer")
-    lr: float = Field(1e-3, gt=0, description="Adam learning rate of both networks")
+    lr: float = Field(1e-3, gt=0, description="learning rate of both networks")
+    optimizer: Literal["rmsprop", "adam"] = Field("rmsprop", description="of both networks")
+    mastered_distance: float = Field(
+        0.01, ge=0, description="least distance of a new mastered goal to the others (diagonals)"
+    )
     pretrain: bool = Field(True, description="fit the generator to uniform goals first")
 
     @model_validator(mode="after")
@@ -77,14 +90,24 @@ class GoalGanTeacher(Teacher[GoalGanConfig]):
 
     decides = "episode"
 
+    warmup_what = (
+        "near-uniform goals of the pretrained generator until the first GAN training "
+        "(update_size x rollouts)"
+    )
+
+    @classmethod
+    def warmup_episodes(cls, config: GoalGanConfig, dims: int) -> int:
+        return config.update_size * config.rollouts  # labelled goals: rollouts episodes each
+
     def __post_init__(self) -> None:
         super().__post_init__()
         cfg, dim = self.config, len(self.family.space.specs)
         self._dim = dim
         self._gen = _mlp([dim, cfg.hidden, cfg.hidden, dim], self.rng)
         self._dis = _mlp([dim, cfg.hidden, cfg.hidden, 1], self.rng)
-        self._gen_opt = _Adam(list(self._gen.parameters()), cfg.lr)
-        self._dis_opt = _Adam(list(self._dis.parameters()), cfg.lr)
+        optimiser = _Adam if cfg.optimizer == "adam" else _RMSProp
+        self._gen_opt = optimiser(list(self._gen.parameters()), cfg.lr)
+        self._dis_opt = optimiser(list(self._dis.parameters()), cfg.lr)
         self._scale = ReturnScale(cfg.return_range)
         self._queue: list[list[float]] = []  # generated goals still to play
         self._goal: np.ndarray = np.zeros(dim)  # the goal proposed last
@@ -117,18 +140,22 @@ class GoalGanTeacher(Teacher[GoalGanConfig]):
         import torch
 
         cfg = self.config
+        adam = _Adam(list(self._gen.parameters()), cfg.lr)  # ours, as the pretraining is
         for _ in range(cfg.gan_iterations):
             z = self._tensor(self.rng.standard_normal((cfg.batch, self._dim)))
             target = 0.5 * (1.0 + torch.erf(z / np.sqrt(2.0)))
-            self._gen_opt.step(((torch.sigmoid(self._gen(z)) - target) ** 2).mean())
+            adam.step(((torch.sigmoid(self._gen(z)) - target) ** 2).mean())
 
     def _train(self, goals: np.ndarray, labels: np.ndarray) -> None:
         cfg = self.config
         x, y = self._tensor(goals), self._tensor(labels.astype(np.float64))[:, None]
-        for _ in range(cfg.gan_iterations):
+        n = len(goals)
+        for i in range(cfg.gan_iterations):
+            rows = np.arange(n) if n <= cfg.batch else (i * cfg.batch + np.arange(cfg.batch)) % n
+            xb, yb = x[rows], y[rows]
             fake = self._generate(cfg.batch)
-            d_real, d_fake = self._dis(x), self._dis(fake.detach())
-            d_loss = (y * (d_real - 1) ** 2 + (1 - y) * (d_real + 1) ** 2).mean() + (
+            d_real, d_fake = self._dis(xb), self._dis(fake.detach())
+            d_loss = (yb * (d_real - 1) ** 2 + (1 - yb) * (d_real + 1) ** 2).mean() + (
                 (d_fake + 1) ** 2
             ).mean()
             self._dis_opt.step(d_loss)
@@ -155,13 +182,22 @@ class GoalGanTeacher(Teacher[GoalGanConfig]):
         self._pending = []
         self._goals.append(self._goal.tolist())
         self._labels.append(cfg.goid_low <= score <= cfg.goid_high)
-        if score > cfg.goid_high:
+        if score > cfg.goid_high and self._far_from_mastered(self._goal):
             self._mastered.append(self._goal.tolist())
         if len(self._goals) >= cfg.update_size:
             if any(self._labels):
                 self._train(np.array(self._goals), np.array(self._labels))
                 self._trainings += 1
             self._goals, self._labels = [], []
+
+    def _far_from_mastered(self, goal: np.ndarray) -> bool:
+        """True when ``goal`` lies farther than ``mastered_distance`` diagonals of the cube
+        from every mastered goal (always, with none yet or a distance of 0)."""
+        limit = self.config.mastered_distance * np.sqrt(self._dim)
+        if not self._mastered or limit <= 0:
+            return True
+        gaps = np.linalg.norm(np.asarray(self._mastered) - goal, axis=1)
+        return bool(gaps.min() > limit)
 
     def _propose(self) -> EnvParams:
         cfg = self.config
@@ -191,8 +227,8 @@ class GoalGanTeacher(Teacher[GoalGanConfig]):
             **super().state_dict(),
             "generator": _plain(self._gen.state_dict()),
             "discriminator": _plain(self._dis.state_dict()),
-            "generator_adam": self._gen_opt.state_dict(),
-            "discriminator_adam": self._dis_opt.state_dict(),
+            "generator_optimizer": self._gen_opt.state_dict(),
+            "discriminator_optimizer": self._dis_opt.state_dict(),
             "scale": self._scale.state_dict(),
             "queue": [list(g) for g in self._queue],
             "goal": self._goal.tolist(),
@@ -208,8 +244,8 @@ class GoalGanTeacher(Teacher[GoalGanConfig]):
         super().load_state_dict(state)
         self._gen.load_state_dict(_tensors(state["generator"]))
         self._dis.load_state_dict(_tensors(state["discriminator"]))
-        self._gen_opt.load_state_dict(state["generator_adam"])
-        self._dis_opt.load_state_dict(state["discriminator_adam"])
+        self._gen_opt.load_state_dict(state["generator_optimizer"])
+        self._dis_opt.load_state_dict(state["discriminator_optimizer"])
         self._scale.load_state_dict(state["scale"])
         self._queue = [list(g) for g in state["queue"]]
         self._goal = np.asarray(state["goal"], dtype=np.float64)
@@ -283,3 +319,32 @@ class _Adam:
         self.t = int(state["t"])
         self.m = [torch.tensor(m, dtype=torch.float32) for m in state["m"]]
         self.v = [torch.tensor(v, dtype=torch.float32) for v in state["v"]]
+
+
+class _RMSProp(_Adam):
+    """RMSProp as TensorFlow 1's ``RMSPropOptimizer`` (the reference's): a mean square of
+    the gradients that starts at 1 and decays by 0.9, no momentum, epsilon 1e-10.
+
+    Its moments are kept in `_Adam`'s fields (``v`` the mean square; ``m`` unused), so
+    the state is the same shape.
+    """
+
+    decay = 0.9
+    eps = 1e-10
+
+    def __init__(self, params: list[torch.Tensor], lr: float) -> None:
+        import torch
+
+        super().__init__(params, lr)
+        self.v = [torch.ones_like(p) for p in params]
+
+    def step(self, loss: torch.Tensor) -> None:
+        """One RMSProp step down the gradient of ``loss``."""
+        import torch
+
+        grads = torch.autograd.grad(loss, self.params)
+        self.t += 1
+        with torch.no_grad():
+            for p, g, v in zip(self.params, grads, self.v, strict=True):
+                v.mul_(self.decay).addcmul_(g, g, value=1 - self.decay)
+                p.sub_(self.lr * g / (v + self.eps).sqrt())

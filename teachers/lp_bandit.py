@@ -12,9 +12,10 @@ between the two, read through Kanitscheider et al.'s reweighting with ``p_theta`
 drawn with probability proportional to the sigmoid of its z-scored progress
 (``sampling="sigmoid"``, Kanitscheider et al.) or the arm of largest progress is played
 (``"greedy"``, TSCL's epsilon-greedy), and a ``random_share`` of the draws is uniform
-over the arms. With the sigmoid, arms showing neither progress nor a scaled average
-above 0 (with a success signal: never a success) get no share beyond the uniform one,
-as in Syllabus's implementation: otherwise a grid of mostly flat arms keeps spreading
+over the arms (0.25, Syllabus's ``uniform_prob``, the setting its comparison ran at).
+With the sigmoid, arms showing neither progress nor a scaled average above 0 (with a
+success signal: never a success) get no share beyond the uniform one, as in Syllabus's
+implementation: otherwise a grid of mostly flat arms keeps spreading
 its draws over them (their z-scores sit just below 0, their sigmoids near 0.4).
 """
 
@@ -43,13 +44,21 @@ class LpBanditConfig(ScaledReturns):
     sampling: Literal["sigmoid", "greedy"] = Field(
         "sigmoid", description="sigmoid of z-scored progress, or the arm of largest progress"
     )
-    random_share: float = Field(0.1, ge=0, le=1, description="share of uniform draws")
+    random_share: float = Field(
+        0.25, ge=0, le=1, description="share of uniform draws (Syllabus's uniform_prob)"
+    )
 
 
 class LpBanditTeacher(Teacher[LpBanditConfig]):
     """Learning progress (fast minus slow average return) over grid cells; per episode."""
 
     decides = "episode"
+
+    warmup_what = "every arm of the grid played once, in a random order (bins ** parameters)"
+
+    @classmethod
+    def warmup_episodes(cls, config: LpBanditConfig, dims: int) -> int:
+        return int(config.bins**dims)
 
     def __post_init__(self) -> None:
         super().__post_init__()

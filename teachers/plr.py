@@ -3,14 +3,18 @@
 Written from the paper's description and the level-sampling ideas Syllabus implements
 for an unbounded level space. A level is a point of the unit cube of the parameters. At
 every episode end the teacher either replays a level of its buffer or proposes a new one
-(uniform over the cube): it replays with probability ``min(filled share of the buffer,
-replay_prob)`` (the "proportionate" schedule). A replayed level is drawn from
+(uniform over the cube). Once the filled share of the buffer reaches ``rho`` (default
+1.0, Syllabus's: only a full buffer is replayed from), it replays with probability
+``min(filled share, replay_prob)`` (the "proportionate" schedule); before, every level is
+new. A replayed level is drawn from
 
     P = (1 - staleness_coef) * P_score + staleness_coef * P_staleness,
 
 where ``P_score`` is rank prioritisation (the level of rank r, 1 for the highest score,
-weighs ``r ** (-1 / temperature)``) and ``P_staleness`` is proportional to the draws
-since a level was last drawn. A level's score is the learner's score of its last episode
+weighs ``r ** (-1 / temperature)``) and ``P_staleness`` is proportional to the replay
+draws since a level was last replayed or entered the buffer (as Syllabus's task sampler
+counts staleness for an unbounded level space: the draws of new levels do not count).
+A level's score is the learner's score of its last episode
 (``Feedback.episode_score``: for DQN the mean absolute TD error of the episode's
 transitions), blended into a replayed level's score with weight ``score_ema``. A new
 level enters the buffer while it has room, and afterwards replaces the lowest-scoring
@@ -19,6 +23,7 @@ level when it scores higher. The teacher needs that learner score (`needs_score`
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -34,6 +39,9 @@ class PlrConfig(TeacherConfig):
     replay_prob: float = Field(0.5, ge=0, le=1, description="replay probability once filled")
     temperature: float = Field(0.1, gt=0, description="rank prioritisation: rank**(-1/T)")
     staleness_coef: float = Field(0.1, ge=0, le=1, description="weight of staleness in draws")
+    rho: float = Field(
+        1.0, ge=0, le=1, description="filled share of the buffer before any replay (1: full)"
+    )
     score_ema: float = Field(1.0, gt=0, le=1, description="weight of a new score on a replay")
 
 
@@ -42,12 +50,18 @@ class PlrTeacher(Teacher[PlrConfig]):
 
     decides = "episode"
 
+    warmup_what = "new uniform levels only, until rho of the buffer is filled"
+
+    @classmethod
+    def warmup_episodes(cls, config: PlrConfig, dims: int) -> int:
+        return max(1, math.ceil(config.rho * config.buffer_size))  # new levels only
+
     def __post_init__(self) -> None:
         super().__post_init__()
         dim = len(self.family.space.specs)
         self._levels = np.empty((0, dim))  # the buffer, in unit-cube coordinates
         self._scores = np.empty(0)
-        self._last_drawn = np.empty(0, dtype=np.int64)  # draw count at each level's last draw
+        self._last_drawn = np.empty(0, dtype=np.int64)  # replay count at a level's last draw
         self._draws = 0
         self._playing: np.ndarray = np.empty(dim)  # the level proposed last
         self._replayed: int | None = None  # its buffer index when it was a replay
@@ -77,12 +91,12 @@ class PlrTeacher(Teacher[PlrConfig]):
         elif len(self._scores) < self.config.buffer_size:
             self._levels = np.vstack([self._levels, self._playing])
             self._scores = np.append(self._scores, score)
-            self._last_drawn = np.append(self._last_drawn, self._draws)
+            self._last_drawn = np.append(self._last_drawn, self._replays)
         else:
             worst = int(np.argmin(self._scores))
             if score > self._scores[worst]:
                 self._levels[worst], self._scores[worst] = self._playing, score
-                self._last_drawn[worst] = self._draws
+                self._last_drawn[worst] = self._replays
 
     def replay_probabilities(self) -> np.ndarray:
         """P over the buffer's levels: rank-prioritised scores blended with staleness."""
@@ -92,18 +106,19 @@ class PlrTeacher(Teacher[PlrConfig]):
         ranks[order] = np.arange(1, n + 1)
         p_score = ranks ** (-1.0 / cfg.temperature)
         p_score /= p_score.sum()
-        stale = (self._draws - self._last_drawn).astype(np.float64)
+        stale = (self._replays - self._last_drawn).astype(np.float64)
         p_stale = stale / stale.sum() if stale.sum() > 0 else np.full(n, 1.0 / n)
         return (1.0 - cfg.staleness_coef) * p_score + cfg.staleness_coef * p_stale
 
     def _draw(self) -> EnvParams:
         cfg, n = self.config, len(self._scores)
         self._draws += 1
-        if n and self.rng.random() < min(n / cfg.buffer_size, cfg.replay_prob):
+        filled = n / cfg.buffer_size
+        if n and filled >= cfg.rho and self.rng.random() < min(filled, cfg.replay_prob):
             i = int(self.rng.choice(n, p=self.replay_probabilities()))
             self._replayed, self._playing = i, self._levels[i].copy()
-            self._last_drawn[i] = self._draws
             self._replays += 1
+            self._last_drawn[i] = self._replays
         else:
             self._replayed = None
             self._playing = self.rng.uniform(0.0, 1.0, size=self._levels.shape[1])

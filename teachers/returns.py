@@ -4,7 +4,11 @@ GoalGAN's "intermediate difficulty" band, SPDL's performance threshold and the
 learning-progress bandit's reweighting all read a return as a number in [0, 1], as the
 references read a success rate. `ReturnScale` maps a return there with a fixed
 ``(low, high)`` range when one is given, or else with the lowest and highest returns
-seen so far (the first returns then all map to 0.5 until they differ).
+seen so far. While every return seen so far is the same (a range of one point: every
+MountainCar episode at -200), there is no information, and every return maps to 0: "not
+yet competent". Mapping it to the middle of the range instead would pass SPDL's
+performance threshold (0.5) and GoalGAN's band of intermediate difficulty on a student
+that never succeeded.
 """
 
 from __future__ import annotations
@@ -49,11 +53,12 @@ class ReturnScale:
         self.low, self.high = min(self.low, float(value)), max(self.high, float(value))
 
     def __call__(self, values: Any) -> np.ndarray:
-        """``values`` scaled to [0, 1] (0.5 while the range seen is still a point)."""
+        """``values`` scaled to [0, 1] (0: not yet competent, while the range seen is
+        still a point or empty)."""
         low, high = self.fixed if self.fixed is not None else (self.low, self.high)
         x = np.asarray(values, dtype=np.float64)
         if not high > low:
-            return np.full_like(x, 0.5)
+            return np.zeros_like(x)
         scaled: np.ndarray = np.clip((x - low) / (high - low), 0.0, 1.0)
         return scaled
 

@@ -21,7 +21,9 @@ Assumes nothing but the returns: no expert knowledge, no target distribution.
 Differs from the reference: the split score multiplies the children's pair counts as the
 paper says (the reference multiplies the length of a two-item list, so its score is
 ``4 |ALP1 - ALP2|``), and new children start with their own ALP (the reference gives
-both the ALPs of its last attempted cut until their next update).
+both the ALPs of its last attempted cut until their next update), and ``mutate_std`` is
+in unit coordinates (the reference's 0.1 is in raw units, which depend on the family:
+a hundred times the range of MountainCar's force).
 """
 
 from __future__ import annotations
@@ -57,7 +59,9 @@ class RiacConfig(TeacherConfig):
     )
     random_share: float = Field(0.2, ge=0, le=1, description="share of uniform draws")
     mutate_share: float = Field(0.1, ge=0, le=1, description="share of mutated worst tasks")
-    mutate_std: float = Field(0.1, gt=0, description="std of a mutation, unit coordinates")
+    mutate_std: float = Field(
+        0.1, gt=0, description="std of a mutation, unit coordinates (the reference's: raw units)"
+    )
     leaves_only: bool = Field(False, description="draw from leaves only, not every region")
 
 
@@ -90,6 +94,12 @@ class RiacTeacher(Teacher[RiacConfig]):
     """Region splitting by learning progress on the unit box; decides at every episode."""
 
     decides = "episode"
+
+    warmup_what = "one region (uniform draws) until the first split (max_region_size + 1)"
+
+    @classmethod
+    def warmup_episodes(cls, config: RiacConfig, dims: int) -> int:
+        return config.max_region_size + 1  # the root overflows: the first split, at the earliest
 
     def __post_init__(self) -> None:
         super().__post_init__()

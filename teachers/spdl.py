@@ -10,13 +10,18 @@ the distribution takes the step of the constrained version (Klink et al. 2021):
 
 * if the importance-weighted performance ``J(p) = mean(p(c_i) / q(c_i) * R_i)`` of ``q``
   itself reaches ``delta``: minimise ``KL(p || target)`` subject to ``J(p) >= delta``
-  and ``KL(p || q) <= max_kl``;
-* otherwise: maximise ``J(p)`` subject to ``KL(p || q) <= max_kl``,
+  and ``KL(q || p) <= max_kl``;
+* otherwise: maximise ``J(p)`` subject to ``KL(q || p) <= max_kl``,
 
 solved with scipy's SLSQP over the mean and the Cholesky factor (log diagonal). The
-target is the Gaussian with the mean and covariance of the uniform distribution over
-the whole space (the test set's distribution), or over ``target`` (a box of parameter
-ranges; unlisted parameters take their whole range). The start is a Gaussian of
+trust region is KL(old || new), as in Klink et al.'s code (TeachMyAgent's copy,
+``_compute_context_kl``). The target is the Gaussian with the mean and covariance of the
+uniform distribution over the family's test distribution: a challenge's target region
+where it declares one (`envs.challenge.Challenge.target`, e.g. the hard corner of
+``mountain-car-target``), else the whole space; the ``target`` option (a box of
+parameter ranges; unlisted parameters take their whole range) replaces it. While every
+return seen is the same, the scaled returns are all 0 (`returns.ReturnScale`), so the
+step maximises performance and never moves toward the target. The start is a Gaussian of
 standard deviation ``initial_std`` centred at difficulty ``initial_difficulty`` of every
 parameter (the family's "harder" direction; 0 the easiest end).
 
@@ -32,7 +37,6 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
-from scipy import optimize
 
 from acl_llm.envs import EnvParams
 
@@ -48,7 +52,9 @@ class SpdlConfig(ScaledReturns):
     max_kl: float = Field(0.1, gt=0, description="KL bound between successive distributions")
     delta: float = Field(0.5, ge=0, le=1, description="scaled return the distribution keeps")
     target: dict[str, tuple[float, float]] = Field(
-        default_factory=dict, description="parameter -> [low, high] of the target region"
+        default_factory=dict,
+        description="parameter -> [low, high] of the target region (default: the test "
+        "distribution's: a challenge's target region, else the whole space)",
     )
     initial_difficulty: float = Field(0.1, ge=0, le=1, description="start mean's difficulty")
     initial_std: float = Field(0.1, gt=0, description="start standard deviation (unit cube)")
@@ -69,6 +75,17 @@ class _KlTo:
         return 0.5 * (trace + float(diff @ self.inv @ diff) - len(m) + self.log_det - log_det0)
 
 
+def kl_from(mean: np.ndarray, cov: np.ndarray, m: np.ndarray, chol: np.ndarray) -> float:
+    """KL(N(mean, cov) || N(m, chol chol^T)): from a fixed Gaussian to a moving one."""
+    inv_chol = np.linalg.inv(chol)
+    inv = inv_chol.T @ inv_chol
+    diff = m - mean
+    log_det1 = 2.0 * float(np.log(np.abs(np.diag(chol))).sum())
+    log_det0 = float(np.linalg.slogdet(cov)[1])
+    trace = float((inv * cov).sum())
+    return 0.5 * (trace + float(diff @ inv @ diff) - len(m) + log_det1 - log_det0)
+
+
 def log_pdf(x: np.ndarray, mean: np.ndarray, chol: np.ndarray) -> np.ndarray:
     """Log-density of the rows of ``x`` under N(mean, chol chol^T)."""
     z = np.linalg.solve(chol, (x - mean).T)
@@ -83,6 +100,12 @@ class SpdlTeacher(Teacher[SpdlConfig]):
 
     decides = "episode"
 
+    warmup_what = "the starting Gaussian until the first update (max(offset, update_every))"
+
+    @classmethod
+    def warmup_episodes(cls, config: SpdlConfig, dims: int) -> int:
+        return max(config.offset, config.update_every)
+
     def __post_init__(self) -> None:
         super().__post_init__()
         cfg, space = self.config, self.family.space
@@ -92,9 +115,10 @@ class SpdlTeacher(Teacher[SpdlConfig]):
             raise TeacherError(f"spdl target: unknown parameter(s) {', '.join(unknown)}")
         low, high = np.zeros(dim), np.ones(dim)
         bounds = space.bounds()
+        region = dict(cfg.target or self.test_region())
         for i, spec in enumerate(space.specs):
-            if spec.name in cfg.target:
-                lo, hi = cfg.target[spec.name]
+            if spec.name in region:
+                lo, hi = region[spec.name]
                 if not spec.low <= lo <= hi <= spec.high:
                     raise TeacherError(
                         f"spdl target: {spec.name} [{lo:g}, {hi:g}] must be an ordered "
@@ -117,6 +141,13 @@ class SpdlTeacher(Teacher[SpdlConfig]):
         self._drawn = np.empty(dim)
         self._episodes = 0
         self._updates = 0
+
+    def test_region(self) -> dict[str, tuple[float, float]]:
+        """The region the family's test set is drawn from: a challenge's target region, or
+        {} (the whole space)."""
+        challenge = self.family.challenge
+        target = challenge.target if challenge is not None else None
+        return {k: (float(a), float(b)) for k, (a, b) in (target or {}).items()}
 
     @property
     def mean(self) -> np.ndarray:
@@ -163,15 +194,16 @@ class SpdlTeacher(Teacher[SpdlConfig]):
         cfg = self.config
         c, r = self._contexts, self._scale(self._returns)
         old_mean, old_chol = self._mean, self._chol
-        old_log_q, to_old = log_pdf(c, old_mean, old_chol), _KlTo(old_mean, self.cov)
+        old_log_q, old_cov = log_pdf(c, old_mean, old_chol), self.cov
 
         def perf(x: np.ndarray) -> float:
             m, ch = self._unpack(x)
             w = np.exp(np.clip(log_pdf(c, m, ch) - old_log_q, -50.0, 50.0))
             return float(np.mean(w * r))
 
-        def step_kl(x: np.ndarray) -> float:
-            return to_old(*self._unpack(x))
+        def step_kl(x: np.ndarray) -> float:  # KL(old || new), Klink et al.'s trust region
+            m, ch = self._unpack(x)
+            return kl_from(old_mean, old_cov, m, ch)
 
         def target_kl(x: np.ndarray) -> float:
             return self._to_target(*self._unpack(x))
@@ -186,6 +218,8 @@ class SpdlTeacher(Teacher[SpdlConfig]):
         d = len(old_mean)
         log_std = (np.log(max(cfg.std_min, 1e-3)), np.log(2.0))
         bounds = [(-1.0, 2.0)] * d + [log_std] * d + [(-2.0, 2.0)] * (len(x0) - 2 * d)
+        from scipy import optimize  # here, not at import: ``runner list`` needs no scipy
+
         result = optimize.minimize(
             objective,
             np.clip(x0, [b[0] for b in bounds], [b[1] for b in bounds]),

@@ -227,7 +227,13 @@ def main(argv: list[str] | None = None) -> int:
     # The settings both sides share: SPDL's start, target, step bound and update period;
     # PLR's buffer, replay probability, temperature and staleness; LP's arms and averages.
     spdl = {"update_every": 50, "max_kl": 0.1, "return_range": [low, high]}
-    plr = {"buffer_size": 64, "replay_prob": 0.5, "temperature": 0.1, "staleness_coef": 0.1}
+    plr = {
+        "buffer_size": 64,
+        "replay_prob": 0.5,
+        "temperature": 0.1,
+        "staleness_coef": 0.1,
+        "rho": 1.0,
+    }
     lp = {"bins": 3, "ema": 0.1, "p_theta": 0.1, "random_share": 0.25}
     goal_gan = {"return_range": [low, high]}
     runs: dict[str, Callable[[int], Any]] = {}
@@ -263,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         runs["plr (Syllabus)"] = lambda s: PlrReference(
             sampler, s, dim, sample_full_distribution=True, task_buffer_size=plr["buffer_size"],
             replay_prob=plr["replay_prob"], temperature=plr["temperature"],
-            staleness_coef=plr["staleness_coef"], rho=0.0, score_transform="rank",
+            staleness_coef=plr["staleness_coef"], rho=plr["rho"], score_transform="rank",
             replay_schedule="proportionate",
         )  # fmt: skip
         probe = build_teacher(family, "lp-bandit", lp, 0)

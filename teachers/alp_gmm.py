@@ -47,6 +47,12 @@ class AlpGmmTeacher(Teacher[AlpGmmConfig]):
 
     decides = "episode"
 
+    warmup_what = "uniform draws until the first mixture fit (bootstrap)"
+
+    @classmethod
+    def warmup_episodes(cls, config: AlpGmmConfig, dims: int) -> int:
+        return config.bootstrap
+
     def __post_init__(self) -> None:
         super().__post_init__()
         dim = len(self.family.space.specs)

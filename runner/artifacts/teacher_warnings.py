@@ -12,6 +12,11 @@ reads a model's curriculum and its teacher's summary and names three such cases:
   (no valid answer: the current environment kept), from its summary's ``llm_decisions``
   and ``llm_fallbacks``.
 
+An episode teacher is judged on one thing: ``warm_up``, the run ended within the
+teacher's warm-up (`Teacher.warmup_episodes`: ALP-GMM's bootstrap, RIAC's first split,
+PLR's buffer fill...), so its curriculum is the warm-up's (mostly uniform draws), not
+what the teacher's rule would have made of the feedback.
+
 When Model 2 replays Model 1's environments in random order and Model 1 trained on one
 environment with the same budget, Model 2 is Model 1 trained again: `run_notes` says so
 (``model2_is_model1``) and the final line, report.md and study.md say it instead of
@@ -88,24 +93,61 @@ def warnings(
     return found
 
 
+def warmup_warnings(episodes: int, warmup: int, what: str, who: str) -> list[dict[str, Any]]:
+    """``warm_up`` when a run of ``episodes`` episodes ended within the teacher's warm-up of
+    ``warmup`` episodes (no episode after it; ``what`` says what it draws meanwhile).
+
+    Args:
+        episodes: the episodes the teacher was told of (its episode-end decisions).
+        warmup: its warm-up in episodes (`Teacher.warmup_episodes`; 0: none).
+        what: `Teacher.warmup_what`.
+        who: names the model and teacher in the message.
+
+    Returns:
+        The warning (a list of one), or an empty list.
+    """
+    if warmup <= 0 or episodes > warmup:
+        return []
+    return [
+        {
+            "kind": "warm_up",
+            "share": episodes / warmup,
+            "message": f"{who}: the run ended after {episodes} episodes, within the "
+            f"teacher's warm-up of {warmup} ({what}): its curriculum is the warm-up's, "
+            f"not the teacher's",
+        }
+    ]
+
+
 def run_notes(
     steps_per_env: int,
     baseline: str,
     budget: str,
     models: Sequence[tuple[str, str, str, Sequence[Mapping[str, Any]], Mapping[str, Any]]],
+    warmups: Mapping[str, tuple[int, int, str]] | None = None,
 ) -> dict[str, Any]:
     """``teacher_warnings`` and ``model2_is_model1`` of one comparison, for summary.json.
 
     ``models``: (name, label, decides, curriculum, teacher summary) of Model 1 and Model 2.
-    Episode teachers and Model 2's random order (Model 1's environments) are not judged.
+    Episode teachers are judged by ``warmups`` only: model name -> (episodes, warm-up in
+    episodes, what the warm-up draws), `warmup_warnings`. Model 2's random order (Model
+    1's environments) is not judged.
     """
     found = []
     for name, label, decides, curriculum, summary in models:
-        if decides != "chunk" or (name == "model2" and baseline == "random"):
+        if name == "model2" and baseline == "random":
+            continue
+        who = f"{name} ({label})"
+        if decides != "chunk":
+            if warmups and name in warmups:
+                found += [
+                    {"model": name, "teacher": label, **w}
+                    for w in warmup_warnings(*warmups[name], who)
+                ]
             continue
         found += [
             {"model": name, "teacher": label, **w}
-            for w in warnings(curriculum, summary, steps_per_env, f"{name} ({label})")
+            for w in warnings(curriculum, summary, steps_per_env, who)
         ]
     one_env = any(w["model"] == "model1" and w["kind"] == "one_environment" for w in found)
     return {

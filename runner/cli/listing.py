@@ -2,10 +2,12 @@
 ``runner challenges``: the measured solvability of the challenge variants.
 
 One line per entry, from the registries' entry-point metadata: a name and the first
-sentence of the class's docstring, without reST or Markdown markup. The docstrings of
-learners are read from their source files (`doc_of`), so listing them imports no
-torch; teachers and env families are light and loaded for their decision point and
-parameter bounds.
+sentence of the class's docstring, without reST or Markdown markup (a teacher's line
+also has its decision point and its warm-up in episodes with its default settings,
+`Teacher.warmup_episodes`). The docstrings of learners are read from their source
+files (`doc_of`), so listing them imports no torch; teachers and env families are
+light and loaded for their decision point and parameter bounds (an episode teacher's
+module, for its warm-up, only when its class defines `warmup_episodes`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ from acl_llm.teachers import TEACHERS
 
 #: ``name``, `name`, **bold**, *emphasis* -> name (the inner text is kept).
 _MARKUP = re.compile(r"``(.+?)``|`(.+?)`|\*\*(.+?)\*\*|\*(\S.*?)\*")
+#: Parameters a teacher's warm-up is listed for when it depends on their number.
+LISTED_DIMS = 2
 #: The end of a sentence: a period, ! or ? before a space (or the end).
 _SENTENCE_END = re.compile(r"(?<=[.!?])\s")
 
@@ -114,10 +118,33 @@ def _teacher_line(name: str, ep: EntryPoint | None) -> str:
     if node is not None and decides is None and isinstance(node, ast.ClassDef):
         bases = [ast.unparse(b) for b in node.bases]
         decides = "chunk" if any(b.split("[")[0] == "Teacher" for b in bases) else None
+    cls = None
     if doc is None or decides is None:  # load this teacher's module only, not every one
         cls = ep.load() if ep is not None else TEACHERS.get(name)
         doc, decides = cls.__doc__, cls.decides
-    return f"teacher  {name:<18} {decides:<7} {summary(doc, name)}"
+    declares = node is None or any(
+        isinstance(stmt, ast.FunctionDef) and stmt.name == "warmup_episodes"
+        for stmt in getattr(node, "body", ())
+    )
+    warm = "no warm-up"
+    if decides == "episode" and declares:  # its module loads light (no torch, no scipy)
+        cls = cls or (ep.load() if ep is not None else TEACHERS.get(name))
+        warm = warmup_text(cls)
+    return f"teacher  {name:<18} {decides:<7} {warm:<18} {summary(doc, name)}"
+
+
+def warmup_text(cls: Any) -> str:
+    """``warm-up N`` of a teacher class with its default settings (N episodes; on
+    `LISTED_DIMS` parameters, said when N depends on their number); ``no warm-up``."""
+    try:
+        config = cls.Config()
+    except ValueError:  # settings without defaults: nothing to tell
+        return "warm-up ?"
+    n = cls.warmup_episodes(config, LISTED_DIMS)
+    if not n:
+        return "no warm-up"
+    per_dims = n != cls.warmup_episodes(config, LISTED_DIMS + 1)
+    return f"warm-up {n}" + (f" ({LISTED_DIMS}-D)" if per_dims else "")
 
 
 def _learner_line(name: str, ep: EntryPoint | None) -> str:

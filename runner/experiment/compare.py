@@ -298,6 +298,10 @@ def compare_many(
                     model2.teacher_summary,
                 ),
             ],
+            {
+                name: (model.decisions, spec.teacher.warmup(), spec.teacher.warmup_what)
+                for name, spec, model in (("model1", spec1, model1), ("model2", spec2, model2))
+            },
         )
         summary = report.summarize(
             out,

@@ -286,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         started = time.process_time()
         inside = [base.run_one(make, cfg, s, args.episodes) for s in seeds]
         results[label] = {
+            "seeds": seeds,
             "shares": [phase_shares(x, phases) for x in inside],
             "cpu_seconds": round(time.process_time() - started, 1),
         }

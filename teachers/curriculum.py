@@ -93,16 +93,17 @@ class CurriculumCore:
         self.credited = step
         return self.switch(params)
 
-    def switch(self, params: EnvParams) -> int:
-        """Make ``params`` the current environment; the seed its env is built with."""
+    def switch(self, params: EnvParams, left: int | None = None) -> int:
+        """Make ``params`` the current environment; the seed its env is built with.
+        ``left``: the entry the history records as left (default: the current one)."""
         params = self.family.params(params)
         if self.entries:
-            i = self.index
+            i = self.index if left is None else left
             self.history.append(
                 EnvRecord(
                     index=i,
-                    params=self.current.params,
-                    steps=self.current.steps,
+                    params=self.entries[i].params,
+                    steps=self.entries[i].steps,
                     final_return=self.last_return(i),
                 )
             )
@@ -125,14 +126,15 @@ class CurriculumCore:
         self.rows.extend(new)
         return new
 
-    def feedback(self, step: int, **episode: float | int) -> Feedback:
+    def feedback(self, step: int, played: int | None = None, **episode: float | int) -> Feedback:
         """What the teacher reads at ``step`` (``episode``: the episode teacher's return
-        and length)."""
+        and length; ``played``: the entry they were played on, by default the current one)."""
+        entry = self.current if played is None else self.entries[played]
         return Feedback(
             step=step,
-            env_index=self.index,
-            params=self.current.params,
-            steps_in_env=self.current.steps + step - self.credited,
+            env_index=self.index if played is None else played,
+            params=entry.params,
+            steps_in_env=entry.steps + (step - self.credited if played is None else 0),
             rows=tuple(self.rows),
             history=tuple(self.history),
             rows_source=self.rows_source,
@@ -156,22 +158,24 @@ class CurriculumCore:
         episode_return: float,
         episode_length: int,
         episode_score: float | None = None,
+        played: int | None = None,
     ) -> Decision:
         """Ask an episode teacher at the end of an episode (with the learner's score of it,
-        when there is one); a switch plays from the next one."""
+        when there is one); a switch plays from the next one. ``played``: the entry the
+        episode was played on when it is not the current one (one of many workers)."""
         episode: dict[str, float | int] = {
             "episode_return": episode_return,
             "episode_length": episode_length,
         }
         if episode_score is not None:
             episode["episode_score"] = episode_score
-        fb = self.feedback(step, **episode)
+        fb = self.feedback(step, played, **episode)
         proposal = self.teacher.next(fb)
         self.decisions += 1
-        if proposal == self.current.params:
-            return Decision("keep", self.current.params)
+        if proposal == fb.params:
+            return Decision("keep", fb.params)
         self.credit(step)
-        seed = self.switch(proposal)
+        seed = self.switch(proposal, played)
         return Decision("switch", self.current.params, seed)
 
     def drop_unplayed(self) -> None:

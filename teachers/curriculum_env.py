@@ -30,66 +30,24 @@ build copies with seeds ``seed + i``), or all copies share one teacher and one
 curriculum through `CurriculumEnv.shared`: steps of every copy count towards the
 horizon, each copy picks up a new environment at its next reset (or its next step,
 with ``switch="now"``), and rows are reported to copy 0 (the others ignore `report`).
+Those copies share it within one process only (``SyncVectorEnv``): a factory of
+`CurriculumEnv.shared` called in another process raises. Worker processes
+(``AsyncVectorEnv``, ``SubprocVecEnv``, Ray) share one teacher through `SharedCurriculum`.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
-from acl_llm.envs import EnvFamily, EnvParams, get_family
+from acl_llm.envs import EnvFamily, EnvParams
 
 from .base import Teacher
-from .curriculum import EVALUATION, TRAINING_EPISODES, CurriculumCore, CurriculumEntry
-from .registry import build_teacher
-
-Switch = Literal["episode_end", "now"]
-
-
-@dataclass
-class _Schedule:
-    """What the copies of one curriculum share: the core and the step count."""
-
-    core: CurriculumCore
-    switch: Switch
-    total_steps: int | None
-    seeds: list[int] = field(default_factory=list)  # the seed of each entry's env
-    steps: int = 0
-    chunk_end: int = 0
-    done: bool = False
-    reported: bool = False
-
-    def next_chunk(self) -> None:
-        left = None if self.total_steps is None else self.total_steps - self.steps
-        if left is not None and left <= 0:
-            self.done = True
-        else:
-            self.chunk_end = self.steps + self.core.chunk_length(left)
-
-    def chunk_decision(self) -> None:
-        """The runner's decision point after a chunk (``experiment.loop.CurriculumRun``)."""
-        core = self.core
-        if (self.total_steps is not None and self.steps >= self.total_steps) or core.teacher.done():
-            self.done = True
-            return
-        decision = core.apply(core.teacher.next(core.feedback(self.steps)), self.steps)
-        if decision.kind == "stop":
-            self.done = True
-            return
-        if decision.seed is not None:
-            self.seeds.append(decision.seed)
-        self.next_chunk()
-
-
-def _copy_seed(seed: int, copy: int) -> int:
-    """Copy 0 builds an entry's env with the entry's seed; copy i > 0 with one of its own."""
-    if copy == 0:
-        return seed
-    return int(np.random.SeedSequence([seed, copy]).generate_state(1)[0] % (2**31 - 1))
+from .curriculum import CurriculumEntry
+from .curriculum_state import CurriculumSettings, Schedule, Switch, copy_seed, new_schedule
 
 
 class CurriculumEnv(gym.Env):
@@ -121,12 +79,10 @@ class CurriculumEnv(gym.Env):
         n_envs: int | None = None,
         total_steps: int | None = None,
     ) -> None:
-        self._attach(
-            _new_schedule(
-                family, teacher, teacher_options, horizon, seed, switch, n_envs, total_steps
-            ),
-            0,
+        settings = CurriculumSettings.checked(
+            horizon=horizon, switch=switch, n_envs=n_envs, total_steps=total_steps
         )
+        self._attach(new_schedule(family, teacher, teacher_options, seed, settings), 0)
 
     @classmethod
     def shared(
@@ -143,15 +99,27 @@ class CurriculumEnv(gym.Env):
         total_steps: int | None = None,
     ) -> list[Callable[[], CurriculumEnv]]:
         """``copies`` env factories (for ``gymnasium.vector.SyncVectorEnv``) sharing one
-        teacher and one curriculum; copy 0 plays what a lone `CurriculumEnv` would."""
+        teacher and one curriculum; copy 0 plays what a lone `CurriculumEnv` would.
+
+        The copies share it only within the process that called `shared`: a factory
+        called in another process (``AsyncVectorEnv``, ``SubprocVecEnv``) raises
+        `RuntimeError` (there, use `SharedCurriculum`)."""
         if copies < 1:
             raise ValueError(f"copies must be at least 1 (got {copies})")
-        schedule = _new_schedule(
-            family, teacher, teacher_options, horizon, seed, switch, n_envs, total_steps
+        settings = CurriculumSettings.checked(
+            horizon=horizon, switch=switch, n_envs=n_envs, total_steps=total_steps
         )
+        schedule = new_schedule(family, teacher, teacher_options, seed, settings)
+        owner = os.getpid()
 
         def factory(copy: int) -> Callable[[], CurriculumEnv]:
             def make() -> CurriculumEnv:
+                if os.getpid() != owner:
+                    raise RuntimeError(
+                        "CurriculumEnv.shared copies share one curriculum only in the process "
+                        "that made them (SyncVectorEnv); in worker processes each would get "
+                        "a copy of its own: use acl_llm.teachers.SharedCurriculum"
+                    )
                 env = cls.__new__(cls)
                 env._attach(schedule, copy)
                 return env
@@ -160,11 +128,11 @@ class CurriculumEnv(gym.Env):
 
         return [factory(i) for i in range(copies)]
 
-    def _attach(self, schedule: _Schedule, copy: int) -> None:
+    def _attach(self, schedule: Schedule, copy: int) -> None:
         self._schedule, self._copy = schedule, copy
         core = schedule.core
         self._playing = core.index
-        self._env_seed = _copy_seed(schedule.seeds[self._playing], copy)
+        self._env_seed = copy_seed(schedule.seeds[self._playing], copy)
         self._env = core.family.make(core.current.params, self._env_seed)
         self.observation_space = self._env.observation_space
         self.action_space = self._env.action_space
@@ -233,9 +201,7 @@ class CurriculumEnv(gym.Env):
         if self._pending is None:
             return
         (step, ret, length), self._pending = self._pending, None
-        decision = self._schedule.core.episode_end(step, ret, length, score)
-        if decision.seed is not None:
-            self._schedule.seeds.append(decision.seed)
+        self._schedule.episode_decision(step, ret, length, score)
 
     def report(self, row: dict[str, Any]) -> None:
         """A metrics row from the training loop; the first one replaces the rows built
@@ -243,16 +209,8 @@ class CurriculumEnv(gym.Env):
         the current environment. Copies of a `shared` curriculum other than copy 0
         ignore it, so that a row sent to every copy (``envs.call("report", row)``)
         counts once."""
-        if self._copy > 0:
-            return
-        s, core = self._schedule, self._schedule.core
-        if not s.reported:
-            s.reported = True
-            core.rows, core.rows_source = [], EVALUATION
-        new = {k: float(v) for k, v in row.items() if k != "env_index"}
-        new.setdefault("step", float(s.steps))
-        new["env_index"] = int(row.get("env_index", core.index))
-        core.rows.append(new)
+        if self._copy == 0:
+            self._schedule.report(row)
 
     # -- gymnasium ---------------------------------------------------------------------
     def reset(
@@ -273,24 +231,18 @@ class CurriculumEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() first (after building or loading)")
         s, core = self._schedule, self._schedule.core
         obs, reward, terminated, truncated, info = self._env.step(action)
-        s.steps += 1
-        core.entries[self._playing].steps += 1  # steps count where they are played
-        core.credited += 1
+        s.count(self._playing, 1)
         self._ep_return += float(reward)
         self._ep_length += 1
         ended = bool(terminated or truncated)
-        if ended and not s.reported:
-            core.rows.append(self._episode_row())
-            core.rows_source = TRAINING_EPISODES
-        decides = core.teacher.decides
-        if decides == "chunk" and not s.done and s.steps >= s.chunk_end:
-            s.chunk_decision()
-        if ended and decides == "episode" and not s.done:
+        if ended:
+            s.episode_row(self._playing, self._ep_return, self._ep_length)
+        s.after_steps()
+        if ended and s.decides == "episode" and not s.done:
             self._pending = (s.steps, self._ep_return, self._ep_length)
             if not core.teacher.needs_score():
                 self._decide_pending(None)
-        if decides == "episode" and s.total_steps is not None and s.steps >= s.total_steps:
-            s.done = True
+        s.end_by_total()
         switched = core.index != self._playing
         if switched and s.switch == "now" and not ended:
             truncated = ended = True
@@ -308,23 +260,12 @@ class CurriculumEnv(gym.Env):
     def _info(self, decision: str) -> dict[str, Any]:
         return {"params": self.params.as_dict(), "env_index": self._playing, "decision": decision}
 
-    def _episode_row(self) -> dict[str, float]:
-        ret, length = self._ep_return, float(self._ep_length)
-        return {
-            "step": float(self._schedule.steps),
-            "env_index": self._playing,
-            "eval_return_mean": ret,
-            "eval_return_max": ret,
-            "eval_return_min": ret,
-            "eval_length_mean": length,
-        }
-
     def _take_current(self) -> None:
         """Play the curriculum's current environment from this reset on (as the runner:
         an episode teacher's env re-parametrised in place when the family can)."""
         core = self._schedule.core
         self._playing = core.index
-        self._env_seed = _copy_seed(self._schedule.seeds[self._playing], self._copy)
+        self._env_seed = copy_seed(self._schedule.seeds[self._playing], self._copy)
         if core.teacher.decides == "episode":
             self._env = core.family.switch(self._env, core.current.params, self._env_seed)
         else:
@@ -335,15 +276,8 @@ class CurriculumEnv(gym.Env):
     def state_dict(self) -> dict[str, Any]:
         """Teacher, curriculum and this copy's environment, at an episode boundary: after
         `load_state_dict`, `reset` starts the episode the saved env would have started."""
-        s = self._schedule
         return {
-            "core": s.core.state_dict(),
-            "rows_source": s.core.rows_source,
-            "seeds": list(s.seeds),
-            "steps": s.steps,
-            "chunk_end": s.chunk_end,
-            "done": s.done,
-            "reported": s.reported,
+            **self._schedule.state_dict(),
             "playing": self._playing,
             "env_seed": self._env_seed,
             "generator": self._env.unwrapped.np_random.bit_generator.state,
@@ -352,11 +286,7 @@ class CurriculumEnv(gym.Env):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         s = self._schedule
-        s.core.load_state_dict(state["core"])
-        s.core.rows_source = state["rows_source"]
-        s.seeds = list(state["seeds"])
-        s.steps, s.chunk_end = state["steps"], state["chunk_end"]
-        s.done, s.reported = state["done"], state["reported"]
+        s.load_state_dict(state)
         self._env.close()
         self._playing, self._env_seed = state["playing"], state["env_seed"]
         self._env = s.core.family.make(s.core.entries[self._playing].params, self._env_seed)
@@ -364,37 +294,3 @@ class CurriculumEnv(gym.Env):
         self._needs_reset, self._first = True, False
         p = state.get("pending")  # an ended episode whose score the teacher waits for
         self._pending = (int(p[0]), float(p[1]), int(p[2])) if p else None
-
-
-def _new_schedule(
-    family: str | EnvFamily,
-    teacher: str | Teacher,
-    teacher_options: dict[str, Any] | None,
-    horizon: int,
-    seed: int,
-    switch: Switch,
-    n_envs: int | None,
-    total_steps: int | None,
-) -> _Schedule:
-    fam = get_family(family) if isinstance(family, str) else family
-    if isinstance(teacher, Teacher):
-        if teacher_options:
-            raise ValueError("teacher_options are for a teacher given by name, not an instance")
-        if teacher.family.name != fam.name:
-            raise ValueError(f"the teacher was built for {teacher.family.name!r}, not {fam.name!r}")
-        teach = teacher
-    else:
-        teacher_seed = int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
-        teach = build_teacher(fam, teacher, dict(teacher_options or {}), teacher_seed)
-    if switch not in ("episode_end", "now"):
-        raise ValueError(f"switch must be 'episode_end' or 'now' (got {switch!r})")
-    for name, value in (("horizon", horizon), ("n_envs", n_envs), ("total_steps", total_steps)):
-        if value is not None and value < 1:
-            raise ValueError(f"{name} must be at least 1 (got {value})")
-    core = CurriculumCore(
-        fam, teach, np.random.default_rng(seed), horizon, n_envs, rows_source=TRAINING_EPISODES
-    )
-    schedule = _Schedule(core, switch, total_steps)
-    schedule.seeds.append(core.begin(0, teach.initial()))
-    schedule.next_chunk()
-    return schedule

@@ -239,7 +239,10 @@ def test_total_steps_and_n_envs_end_the_curriculum() -> None:
         ({"teacher": "nope"}, "unknown teacher 'nope'"),
         ({"family": "nope"}, "unknown env family 'nope' (known: cart-pole, cart-pole-infeasible"),
         ({"teacher_options": {"nope": 1}}, "nope"),
-        ({"horizon": 0}, "horizon must be at least 1"),
+        ({"horizon": 0}, "horizon must be a whole number, at least 1"),
+        ({"horizon": float("nan")}, "horizon must be a whole number"),
+        ({"horizon": 2.5}, "horizon must be a whole number"),
+        ({"total_steps": float("inf")}, "total_steps must be a whole number"),
         ({"switch": "later"}, "switch must be"),
     ],
 )

@@ -119,3 +119,14 @@ def test_the_readme_example_runs(capsys: Any) -> None:
     env, steps = namespace["env"], namespace["model"].num_timesteps  # one rollout at least
     assert sum(c["steps"] for c in env.curriculum) == steps >= 512 and len(env.curriculum) > 1
     assert str(env.curriculum[-1]["params"]) in capsys.readouterr().out
+
+
+def test_shared_workers_fill_one_curriculum(monkeypatch: pytest.MonkeyPatch, capsys: Any) -> None:
+    pytest.importorskip("stable_baselines3")
+    namespace = run_example("shared_workers.py", monkeypatch, "1024")
+    curriculum, episodes = namespace["curriculum"], namespace["episodes"]
+    assert namespace["steps"] == 1024  # one rollout: 256 steps a worker, an episode each
+    assert sorted(episodes) == [0, 1, 2, 3] and all(n >= 1 for n in episodes.values())
+    for worker, n in episodes.items():  # each ended episode: a proposal for its worker
+        assert sum(1 for e in curriculum if e["worker"] == worker) == n
+    assert "environments in one curriculum" in capsys.readouterr().out

@@ -236,6 +236,32 @@ def test_a_killed_and_a_hung_worker_do_not_stop_the_others() -> None:
         shared.close()
 
 
+def score_loop(env: Any, steps: int, seed: int) -> None:
+    """Random actions; after each ended episode, a learner's score of it."""
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    for t in range(steps):
+        _, reward, term, trunc, info = env.step(int(rng.integers(3)))
+        if term or trunc:
+            assert info["decision"] == "pending"
+            env.report_score(float(rng.random()))
+            env.reset()
+    env.close()
+
+
+def test_a_teacher_waiting_for_the_score_gets_it_from_the_worker() -> None:
+    """PLR: the worker's ``report_score`` reaches the teacher, as in a lone env."""
+    lone = CurriculumEnv("mountain-car", "plr", {"buffer_size": 4}, seed=8)
+    score_loop(lone, 2_000, seed=1)
+    with SharedCurriculum("mountain-car", "plr", {"buffer_size": 4}, seed=8) as shared:
+        proc = FORK.Process(target=lambda: score_loop(shared.env_fn(0)(), 2_000, seed=1))
+        proc.start()
+        proc.join(timeout=60)
+        assert proc.exitcode == 0
+        assert shared.state_dict()["core"] == lone.state_dict()["core"]
+        assert shared.decisions == 10
+
+
 @dataclass
 class Failing(Teacher):
     """An episode teacher that raises at its third decision."""

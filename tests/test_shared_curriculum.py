@@ -240,8 +240,8 @@ def score_loop(env: Any, steps: int, seed: int) -> None:
     """Random actions; after each ended episode, a learner's score of it."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    for t in range(steps):
-        _, reward, term, trunc, info = env.step(int(rng.integers(3)))
+    for _ in range(steps):
+        _, _, term, trunc, info = env.step(int(rng.integers(3)))
         if term or trunc:
             assert info["decision"] == "pending"
             env.report_score(float(rng.random()))

@@ -233,7 +233,10 @@ class Hub:
         made by the main process."""
         s = self.schedule
         if op == "report":
-            s.report(request["row"])
+            try:
+                s.report(request["row"])
+            except (TypeError, ValueError) as exc:
+                raise _Refused(f"a metrics row holds numbers only: {exc}") from None
             return None
         if op == "load":
             self.load_state_dict(request["state"])
@@ -285,7 +288,7 @@ class Hub:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if self.workers:
-            raise RuntimeError(
+            raise _Refused(
                 f"load the state before any worker connects ({len(self.workers)} connected)"
             )
         self.schedule.load_state_dict(state)

@@ -279,6 +279,7 @@ class Failing(Teacher):
         return feedback.params
 
 
+@pytest.mark.filterwarnings("ignore::UserWarning:gymnasium.vector.async_vector_env")
 def test_a_teacher_that_raises_ends_the_loop_with_its_message() -> None:
     family = get_family("mountain-car")
     shared = SharedCurriculum(family, Failing(family), seed=0)
@@ -306,6 +307,11 @@ def test_state_round_trips_across_processes() -> None:
     b = fresh()
     b.load_state_dict(state)
     assert b.state_dict() == state and b.curriculum == a.curriculum
+    env = b.env_fn(0)()  # a worker connected: loading now is refused, the hub goes on
+    with pytest.raises(ValueError, match="before any worker connects"):
+        b.load_state_dict(state)
+    env.close()
+    assert b.state_dict() == state
     for shared in (a, b):  # both go on the same way, in a new worker process
         envs = gym.vector.AsyncVectorEnv([shared.env_fn(0)])
         step_async(envs, 450, seed=11)

@@ -44,7 +44,9 @@ class SharedCurriculum:
         teacher: teacher name (built with ``teacher_options``) or a `Teacher` instance.
         horizon: steps of all workers between a chunk teacher's decisions.
         seed: as `CurriculumEnv`'s (worker 0 plays what a lone env of this seed plays).
-        switch, n_envs, total_steps: as `CurriculumEnv`'s.
+        switch: as `CurriculumEnv`'s.
+        n_envs: as `CurriculumEnv`'s.
+        total_steps: as `CurriculumEnv`'s (the steps of all workers).
         backend: ``"process"`` (threads of this process serve a Unix socket) or ``"ray"``
             (a Ray actor; call ``ray.init`` first).
         timeout: seconds a worker waits for an answer before it raises (None: no limit).

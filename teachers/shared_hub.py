@@ -6,8 +6,9 @@ request per worker is in flight). Every answer is the worker's *assignment*: the
 it plays (index, parameters, seed), whether the curriculum is done, whether its ended
 episode waits for the learner's score, and ``until``: after how many more steps it must
 report, so that the steps of all workers reach a chunk teacher's horizon (or
-``total_steps``) on time. That is the remaining steps split over the workers connected:
-one worker reports exactly at the horizon, as a lone `CurriculumEnv` decides.
+``total_steps``) on time: its share of the steps left, and no more than the budgets of
+the others leave. One worker reports exactly at the horizon, as a lone `CurriculumEnv`
+decides; N workers pass it by a step each at most.
 
 An ``"episode"`` teacher is asked at every episode end of every worker, about the entry
 that worker played, and its proposal is that worker's next environment (an entry of the
@@ -60,6 +61,7 @@ class Hub:
         self.owner: list[int | None] = [None]  # per entry: the worker it was proposed for
         self.assigned: dict[int, int] = {}  # an episode teacher's worker -> its entry
         self.dropped: set[int] = set()
+        self.budget: dict[int, int] = {}  # the steps each worker may take before it reports
         self.episodes: dict[int, int] = {}  # ended episodes reported, per worker
         self.error: str | None = None
         self.saved: dict[int, tuple[int, float, int]] = {}  # pending episodes of a loaded state
@@ -182,11 +184,14 @@ class Hub:
             "params": s.core.entries[index].params.as_dict(),
             "seed": s.seeds[index],
             "done": s.done,
-            "until": self._until(),
+            "until": self._until(worker),
             "pending": self.workers[worker].pending is not None,
         }
 
-    def _until(self) -> int | None:
+    def _until(self, worker: int) -> int | None:
+        """Steps ``worker`` may take before it reports: its share of the steps left to the
+        horizon (or ``total_steps``), and no more than the others' budgets leave, so that
+        all of them together do not pass it (by more than a step each)."""
         s = self.schedule
         if s.done:
             return None
@@ -196,13 +201,17 @@ class Hub:
             left = s.total_steps - s.steps
         else:
             return None
-        return max(1, left // max(1, len(self.workers)))
+        others = sum(b for w, b in self.budget.items() if w != worker)
+        budget = max(1, min(left // max(1, len(self.workers)), left - others))
+        self.budget[worker] = budget
+        return budget
 
     def leave(self, worker: int, clean: bool) -> None:
         """``worker`` is gone: it closed its env (``clean``: its next environment and an
         episode waiting for its score wait for it to come back), or its connection broke
         (both are dropped, and logged)."""
         state = self.workers.pop(worker, None)
+        self.budget.pop(worker, None)
         if state is None:
             return
         if clean:

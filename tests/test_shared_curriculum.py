@@ -5,6 +5,7 @@ tests/test_shared_faults.py."""
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -12,7 +13,8 @@ import numpy as np
 import pytest
 from shared_checks import FORK, check_one_curriculum, children, shared_threads, step_async
 
-from acl_llm.teachers import CurriculumEnv, SharedCurriculum
+from acl_llm.envs import EnvParams, get_family
+from acl_llm.teachers import CurriculumEnv, Feedback, SharedCurriculum, Teacher
 
 
 def test_async_vector_env_workers_share_one_curriculum() -> None:
@@ -50,6 +52,36 @@ def test_subproc_vec_env_and_ppo_learn_from_one_curriculum() -> None:
     shared.close()
     assert children() == before and not any(pid in children() for pid in workers)
     assert not shared_threads()
+
+
+@dataclass
+class Stepper(Teacher):
+    """A chunk teacher: one step harder at every decision; records the feedback."""
+
+    seen: list[Feedback] = field(default_factory=list)
+
+    def initial(self) -> EnvParams:
+        return self.family.space.from_difficulty(np.zeros(2))  # type: ignore[return-value]
+
+    def next(self, feedback: Feedback) -> EnvParams:
+        self.seen.append(feedback)
+        level = min(0.1 * len(self.seen), 1.0)
+        return self.family.space.from_difficulty(np.full(2, level))  # type: ignore[return-value]
+
+
+def test_the_steps_of_every_worker_count_towards_the_horizon() -> None:
+    family = get_family("mountain-car")
+    teacher = Stepper(family)
+    with SharedCurriculum(family, teacher, horizon=300, seed=0) as shared:
+        envs = gym.vector.AsyncVectorEnv([shared.env_fn(i) for i in range(4)])
+        step_async(envs, 500)
+        envs.close()
+        steps = [fb.step for fb in teacher.seen]
+        # 4 x 500 vector steps, less the resets: a decision every 300 steps of all four
+        assert len(steps) == shared.state_dict()["steps"] // 300 >= 5
+        assert all(0 <= s - 300 * (k + 1) < 4 for k, s in enumerate(steps)), steps
+        curriculum = shared.curriculum
+        assert len(curriculum) == len(steps) + 1 and {e["worker"] for e in curriculum} == {None}
 
 
 def lone_play(env: CurriculumEnv, steps: int, seed: int) -> None:

@@ -11,8 +11,9 @@ repo root, inside the environment the project is installed in:
 
 With several ``--runner`` scripts (two checkouts: before and after a change) the starts
 alternate between them, so a load that comes and goes weighs on each alike; a column per
-runner. The goals of issue 26 (on an idle machine): help at most 1.0 s, ``runner list``
-at most 1.5 s, an argument error at most 1.0 s.
+runner. The goals of issues 26 and 39 (on an idle machine): help at most 1.0 s, ``runner
+list`` at most 1.5 s, an argument error of any command at most 1.0 s. Run it where no file
+or folder called ``none`` exists: the bad arguments name it.
 """
 
 from __future__ import annotations
@@ -30,6 +31,25 @@ COMMANDS = (
     ("runner compare --help", ["compare", "--help"], 1.0, 0),
     ("runner list", ["list"], 1.5, 0),
     ("runner probe --answer nonsense", ["probe", "--answer", "nonsense"], 1.0, 2),
+    # a bad argument of every command, refused before torch, scipy or matplotlib load
+    # (issue 39; tests/test_cli_startup.py checks the modules; "none" names nothing)
+    ("compare --teacher none", ["compare", "--teacher", "none", "--out", "none"], 1.0, 2),
+    ("compare --preset paper-50kk", ["compare", "--preset", "paper-50kk", "--out", "none"], 1.0, 2),
+    ("resume none", ["resume", "none"], 1.0, 2),
+    ("train --learner none", ["train", "--learner", "none", "--out", "none"], 1.0, 2),
+    ("evaluate none", ["evaluate", "none"], 1.0, 2),
+    ("study --teachers rules,none", ["study", "--teachers", "rules,none", "--out", "none"], 1.0, 2),
+    (
+        "sweep --presets none",
+        ["sweep", "--teachers", "rules", "--presets", "none", "--out", "none"],
+        1.0,
+        2,
+    ),
+    ("benchmark --spec none.toml", ["benchmark", "--spec", "none.toml", "--out", "none"], 1.0, 2),
+    ("study-files none none2", ["study-files", "none", "none2"], 1.0, 2),
+    ("bench --env none", ["bench", "--env", "none"], 1.0, 2),
+    ("probe --env none", ["probe", "--env", "none"], 1.0, 2),
+    ("challenges none", ["challenges", "none"], 1.0, 2),
 )
 
 

@@ -49,6 +49,18 @@ class Registry(Generic[T]):
             known = ", ".join(sorted(self._items)) or "none"
             raise UnknownNameError(f"unknown {self.kind} {name!r} (known: {known})") from None
 
+    def require(self, name: str) -> None:
+        """Raise `UnknownNameError` (the message of `get`) unless ``name`` is registered,
+        reading only the entry points' metadata: nothing is imported, so a command
+        refuses an unknown name before it loads any heavy module.
+
+        Args:
+            name: the name asked for.
+        """
+        if name not in self.names():
+            known = ", ".join(self.names()) or "none"
+            raise UnknownNameError(f"unknown {self.kind} {name!r} (known: {known})")
+
     def names(self) -> list[str]:
         """Registered names, sorted: the entry points' names from package metadata (none
         is loaded, so help texts cost no imports) and the items registered by code."""

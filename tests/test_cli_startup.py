@@ -1,8 +1,9 @@
 """The ``runner`` command starts without its heavy dependencies: building the parser,
 every command's help, ``runner list`` and an argument error import none of torch,
 scipy, matplotlib, litellm or the TensorBoard writer (they load inside the commands
-that use them). Checked in a fresh interpreter, whose ``sys.modules`` nothing else
-has filled; ``benchmarks/startup.py`` times the same commands."""
+that use them), and neither does a bad argument to any command (`acl_llm.runner.cli.checks`
+refuses it first: exit code 2). Checked in a fresh interpreter, whose ``sys.modules``
+nothing else has filled; ``benchmarks/startup.py`` times the same commands."""
 
 from __future__ import annotations
 
@@ -11,6 +12,9 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
+
+import pytest
 
 HEAVY = ("torch", "scipy", "matplotlib", "litellm", "tensorboardX")
 
@@ -60,3 +64,64 @@ def test_parser_help_list_and_argument_errors_import_nothing_heavy() -> None:
     fast = next(ln for ln in result["listed"] if ln.split()[:2] == ["learner", "fast-dqn"])
     assert fast.endswith("without autograd (the default learner).")
     assert "invalid choice: 'nonsense'" in result["error"]
+
+
+#: A bad argument of every command (OUT: a folder that must not be created), and what
+#: its one-line message says.
+BAD_ARGUMENTS = {
+    "compare-teacher": (["compare", "--teacher", "no-such", "--out", "OUT"], "unknown teacher"),
+    "compare-preset": (["compare", "--preset", "paper-50kk", "--out", "OUT"], "unknown preset"),
+    "compare-seeds": (["compare", "--seeds", "4-0", "--out", "OUT"], "--seeds"),
+    "resume": (["resume", "OUT"], "not a run directory"),
+    "train": (["train", "--learner", "no-such", "--out", "OUT"], "unknown learner"),
+    "evaluate": (["evaluate", "OUT"], "not a run directory"),
+    "study": (["study", "--teachers", "rules,no-such", "--out", "OUT"], "unknown teacher"),
+    "sweep": (["sweep", "--teachers", "rules", "--presets", "no-such", "--out", "OUT"], "preset"),
+    "benchmark": (["benchmark", "--spec", "no-such.toml", "--out", "OUT"], "no-such.toml"),
+    "study-files": (["study-files", "OUT", "elsewhere"], "is not a directory"),
+    "bench": (["bench", "--env", "no-such"], "unknown env family"),
+    "probe": (["probe", "--env", "no-such", "--out", "OUT"], "unknown env family"),
+    "challenges": (["challenges", "no-such"], "unknown env family"),
+    "list": (["list", "--no-such-flag"], "unrecognized arguments"),
+}
+
+ONE_COMMAND = textwrap.dedent(
+    """
+    import contextlib, io, json, sys
+    from acl_llm.runner.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        try:
+            code = main(json.loads(sys.argv[1]))
+        except SystemExit as exc:  # argparse's own errors
+            code = exc.code
+    print(json.dumps({
+        "code": code,
+        "loaded": sorted(m for m in sys.modules if m.split(".")[0] in %r),
+        "error": err.getvalue(),
+    }))
+    """
+)
+
+
+@pytest.mark.parametrize("case", list(BAD_ARGUMENTS))
+def test_a_bad_argument_is_refused_before_anything_heavy_loads(case: str, tmp_path: Path) -> None:
+    argv, says = BAD_ARGUMENTS[case]
+    out = tmp_path / "out"
+    argv = [str(out) if a == "OUT" else a for a in argv]
+    env = {**os.environ, "LITELLM_LOCAL_MODEL_COST_MAP": "True"}
+    done = subprocess.run(
+        [sys.executable, "-c", ONE_COMMAND % (HEAVY,), json.dumps(argv)],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    result = json.loads(done.stdout.splitlines()[-1])
+    assert result["code"] == 2, result["error"]
+    assert says in result["error"], result["error"]
+    assert result["loaded"] == [], result["error"]
+    assert not out.exists()

@@ -58,6 +58,26 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def checked_run(args: argparse.Namespace) -> int:
+    """The command's input checks (`checks`: no heavy import), then torch's thread count
+    (``--threads``), then the command.
+
+    Args:
+        args: the parsed command line (``check`` and ``run`` set by the command's parser).
+
+    Returns:
+        The command's exit code.
+    """
+    check = getattr(args, "check", None)
+    if check is not None:
+        check(args)
+    if getattr(args, "threads", None):
+        import torch
+
+        torch.set_num_threads(args.threads)
+    return int(args.run(args))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
@@ -65,13 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.WARNING if args.quiet else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
-    if getattr(args, "threads", None):
-        import torch
-
-        torch.set_num_threads(args.threads)
     started = time.perf_counter()
     with tensorboard.turned_off(getattr(args, "no_tensorboard", False)):
-        code = run_command(args, lambda: args.run(args))
+        code = run_command(args, lambda: checked_run(args))
     if code or not getattr(args, "timed", True):  # runner list: no timing line
         return code
     log.info("%s finished in %.1f s", args.command, time.perf_counter() - started)

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from acl_llm.runner.artifacts import rundir
+from acl_llm.runner.cli import checks
 from acl_llm.runner.cli.flags import family_names
 
 log = logging.getLogger("acl_llm")
@@ -38,7 +39,7 @@ def add_parsers(sub: Any) -> None:
     b.add_argument("--study-steps", type=int, help="steps a model of the study row")
     b.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     b.add_argument("--quiet", action="store_true")
-    b.set_defaults(run=cmd_bench)
+    b.set_defaults(run=cmd_bench, check=checks.check_bench)
 
 
 def _ks(text: str) -> tuple[int, ...]:

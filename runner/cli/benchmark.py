@@ -7,6 +7,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from acl_llm.runner.cli import checks
 from acl_llm.runner.cli.grid import AGAIN, print_result
 from acl_llm.runner.cli.signals import GracefulStop
 
@@ -28,7 +29,7 @@ def add_parsers(sub: Any) -> None:
     b.add_argument("--force", action="store_true", help="redo cells run with other settings")
     b.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
     b.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
-    b.set_defaults(run=cmd_benchmark)
+    b.set_defaults(run=cmd_benchmark, check=checks.check_benchmark)
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:

@@ -8,15 +8,13 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
-
 from acl_llm.runner.artifacts import rundir, teacher_warnings
-from acl_llm.runner.cli import flags
-from acl_llm.runner.cli.errors import message, resume_command
-from acl_llm.runner.cli.guards import say_if_finished
+from acl_llm.runner.cli import checks, flags
+from acl_llm.runner.cli.errors import resume_command
+from acl_llm.runner.cli.guards import run_config, say_if_finished
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.runner.cli.signals import GracefulStop
-from acl_llm.runner.experiment.config import RunConfig, UsageError, load_run_config
+from acl_llm.runner.experiment.config import RunConfig, UsageError
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.teachers import TEACHERS
 
@@ -50,11 +48,11 @@ def add_parsers(sub: Any) -> None:
         help="draw no figures of the run (of each seed with --seeds: about a second of CPU "
         "each; the aggregate's are drawn)",
     )
-    c.set_defaults(run=cmd_compare)
+    c.set_defaults(run=cmd_compare, check=checks.check_compare)
     r = sub.add_parser("resume", help="continue a compare run that was stopped or killed")
     r.add_argument("run_dir", type=Path)
     flags.add_process_flags(r)
-    r.set_defaults(run=cmd_resume)
+    r.set_defaults(run=cmd_resume, check=checks.check_run_dir)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -133,18 +131,6 @@ def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
         )
     print_result(result, f"{len(seeds)} seeds", out)
     return 0
-
-
-def run_config(run_dir: Path) -> RunConfig:
-    """The configuration a run directory was written with."""
-    path = run_dir / "config.json"
-    try:
-        return load_run_config(rundir.read_json(path))
-    except FileNotFoundError:
-        raise rundir.RunDirError(f"{run_dir} holds no config.json: not a run directory") from None
-    except (ValidationError, AttributeError, TypeError) as exc:  # JSON, not a run's settings
-        text = message(exc) if isinstance(exc, ValidationError) else "not a JSON object"
-        raise rundir.BadFileError(f"{path}: not a run's configuration: {text}") from None
 
 
 def cmd_resume(args: argparse.Namespace) -> int:

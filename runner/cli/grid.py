@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from acl_llm.runner.artifacts import teacher_warnings
-from acl_llm.runner.cli import flags
+from acl_llm.runner.cli import checks, flags
 from acl_llm.runner.cli.signals import GracefulStop
 from acl_llm.runner.experiment.config import RunConfig, UsageError
 
@@ -31,7 +31,7 @@ def add_parsers(sub: Any) -> None:
         default=1,
         help="processes; the seeds of a teacher train together (default 1: in this process)",
     )
-    s.set_defaults(run=cmd_study)
+    s.set_defaults(run=cmd_study, check=checks.check_study)
     w = sub.add_parser("sweep", help="a grid of comparisons on a process pool or on Ray")
     w.add_argument("--out", type=Path, required=True, help="sweep directory to write")
     w.add_argument("--spec", type=Path, help="TOML file holding the grid (instead of its flags)")
@@ -63,7 +63,7 @@ def add_parsers(sub: Any) -> None:
     w.add_argument("--force", action="store_true", help="redo cells run with other settings")
     w.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
     w.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
-    w.set_defaults(run=cmd_sweep)
+    w.set_defaults(run=cmd_sweep, check=checks.check_sweep)
 
 
 def _grid_options(p: Any) -> None:
@@ -93,11 +93,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     from acl_llm.runner.grid.plan import parse_seeds
     from acl_llm.runner.grid.study import StudyConfig, run_study
 
-    if args.seed is not None:
-        raise UsageError("runner study takes --seeds (e.g. 0-4), not --seed")
-    if args.workers < 1:
-        raise UsageError(f"--workers must be >= 1 (got {args.workers})")
-    overrides = {
+    overrides = {  # --seed, --workers and the names: refused before (checks.check_study)
         k: v for k, v in flags.run_overrides(args).items() if k != "seed" and v is not None
     }
     if args.baseline_budget is not None:

@@ -22,6 +22,7 @@ from acl_llm.envs import FAMILIES
 from acl_llm.envs.challenge import SHARES
 from acl_llm.envs.solvability import map_text, outside, solvability
 from acl_llm.runner.artifacts import rundir
+from acl_llm.runner.cli import checks
 from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.experiment.presets import PRESETS
 from acl_llm.runner.experiment.registry import LEARNERS
@@ -56,7 +57,7 @@ def add_parsers(sub: Any) -> None:
     c.add_argument("--learn-grid", type=int, default=5, help="grid points per parameter (5)")
     c.add_argument("--learn-every", type=int, default=2500, help="steps between checks (2500)")
     c.add_argument("--quiet", action="store_true")
-    c.set_defaults(run=cmd_challenges)
+    c.set_defaults(run=cmd_challenges, check=checks.check_challenges)
 
 
 def summary(doc: str | None, name: str = "") -> str:

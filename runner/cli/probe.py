@@ -25,7 +25,7 @@ from typing import Any
 from acl_llm.envs import EnvFamily, get_family
 from acl_llm.runner import local_llm
 from acl_llm.runner.artifacts import rundir
-from acl_llm.runner.cli import flags
+from acl_llm.runner.cli import checks, flags
 from acl_llm.runner.cli.errors import undone_on_failed_start
 from acl_llm.runner.cli.llm_flags import add_llm_flags, llm_options
 from acl_llm.runner.experiment.config import UsageError
@@ -81,7 +81,7 @@ def add_parsers(sub: Any) -> None:
         help="--suite outcomes: a teacher to grade, with its defaults (repeatable; "
         "default rules; llm: the LLM teacher of the flags above)",
     )
-    p.set_defaults(run=cmd_probe)
+    p.set_defaults(run=cmd_probe, check=checks.check_probe)
 
 
 def cmd_probe(args: argparse.Namespace) -> int:

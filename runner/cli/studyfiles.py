@@ -31,6 +31,7 @@ from typing import Any
 
 from acl_llm.runner.artifacts import integrity, lock, rundir
 from acl_llm.runner.artifacts.rundir import OPTIONAL_SMALL_FILES, SMALL_FILES, SUMMARY
+from acl_llm.runner.cli import checks
 
 #: Per finished run: the files kept (relative to the run directory).
 RUN_FILES = SMALL_FILES
@@ -132,7 +133,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("src", type=Path, help="a study's or sweep's --out")
     p.add_argument("dst", type=Path, help="where to copy them (e.g. docs/studies/NAME)")
     p.add_argument("--quiet", action="store_true")
-    p.set_defaults(run=cmd_study_files)
+    p.set_defaults(run=cmd_study_files, check=checks.check_study_files)
 
 
 #: What a study's small files may take in the repository (docs/studies/NAME).

@@ -11,17 +11,12 @@ from typing import Any
 
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import evaluations, lock, rundir
-from acl_llm.runner.cli import flags
-from acl_llm.runner.cli.compare import run_config
-from acl_llm.runner.cli.guards import params_file, refuse_unfinished
+from acl_llm.runner.cli import checks, flags
+from acl_llm.runner.cli.guards import LUNAR_FLAGS, fixed_params, refuse_unfinished, run_config
 from acl_llm.runner.cli.signals import GracefulStop
-from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.experiment.registry import make_learner
 from acl_llm.teachers import build_teacher
-
-#: ``runner train`` flags kept from when LunarLander was the only family.
-LUNAR_FLAGS = ("gravity", "wind_power", "turbulence_power")
 
 
 def add_parsers(sub: Any) -> None:
@@ -43,7 +38,7 @@ def add_parsers(sub: Any) -> None:
             help=f"lunar-lander: same as --param {name}=VALUE",
         )
     t.add_argument("--steps", type=int, help="training steps (default: P_feedback)")
-    t.set_defaults(run=cmd_train)
+    t.set_defaults(run=cmd_train, check=checks.check_train)
     e = sub.add_parser("evaluate", help="evaluate the models of a run on its test set")
     e.add_argument("run_dir", type=Path)
     e.add_argument(
@@ -56,27 +51,7 @@ def add_parsers(sub: Any) -> None:
     e.add_argument("--test-envs", type=int)
     e.add_argument("--test-episodes", type=int)
     e.add_argument("--quiet", action="store_true")
-    e.set_defaults(run=cmd_evaluate)
-
-
-def fixed_params(args: argparse.Namespace, family_name: str) -> dict[str, Any]:
-    """The family's defaults, then ``--params FILE``, the LunarLander flags and ``--param``."""
-    family = get_family(family_name)
-    values: dict[str, Any] = dict(family.default_params)
-    if args.params is not None:
-        values = params_file(args.params)
-    for key in LUNAR_FLAGS:
-        if getattr(args, key) is not None:
-            values[key] = getattr(args, key)
-    for pair in args.param:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise UsageError(f"--param {pair!r}: expected KEY=VALUE")
-        try:
-            values[key] = float(value)
-        except ValueError:
-            raise UsageError(f"--param {pair!r}: {value!r} is not a number") from None
-    return family.params(values).as_dict()
+    e.set_defaults(run=cmd_evaluate, check=checks.check_run_dir)
 
 
 def cmd_train(args: argparse.Namespace) -> int:

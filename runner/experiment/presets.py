@@ -102,10 +102,19 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
-    """The preset's values with ``overrides`` on top (``dqn`` merged key by key)."""
+def require_preset(preset: str) -> None:
+    """Raise `UnknownPresetError` unless ``preset`` is one of `PRESETS`.
+
+    Args:
+        preset: the name given (``--preset``, a grid's ``presets``).
+    """
     if preset not in PRESETS:
         raise UnknownPresetError(f"unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})")
+
+
+def resolve(preset: str, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """The preset's values with ``overrides`` on top (``dqn`` merged key by key)."""
+    require_preset(preset)
     values: dict[str, Any] = {**PRESETS[preset], "preset": preset}
     for key, value in (overrides or {}).items():
         if key == "dqn":

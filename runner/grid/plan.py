@@ -31,28 +31,12 @@ from acl_llm.runner.experiment.compare import check_teacher
 from acl_llm.runner.experiment.config import RunConfig, UsageError, same_settings, seedless_key
 from acl_llm.runner.experiment.presets import resolve
 from acl_llm.runner.grid.aggregate import is_complete
+from acl_llm.runner.grid.inputs import parse_seeds
 
 #: Set by the grid's own axes, so neither ``set`` nor ``vary`` may name them.
 AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_options", "seed"})
 #: How each front end names its cells' directories.
 Layout = Literal["seeds", "study", "sweep"]
-
-
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """``"0-4"`` -> (0, 1, 2, 3, 4); ``"0,3,7"`` and ``"0-2,9"`` work too."""
-    seeds: list[int] = []
-    for part in text.split(","):
-        lo, sep, hi = part.strip().partition("-")
-        try:
-            first, last = int(lo), int(hi if sep else lo)
-        except ValueError:
-            raise UsageError(f"--seeds {text!r}: expected e.g. 0-4 or 0,3,7") from None
-        if first < 0 or last < first:
-            raise UsageError(f"--seeds {text!r}: {part!r} is not a range of seeds >= 0")
-        seeds.extend(range(first, last + 1))
-    if len(set(seeds)) != len(seeds):
-        raise UsageError(f"--seeds {text!r} names a seed twice")
-    return tuple(seeds)
 
 
 class Grid(BaseModel):

@@ -10,13 +10,12 @@ others go on; the failures are listed in ``study.json``, ``study.md``, the statu
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from acl_llm.runner.experiment.config import UsageError
 from acl_llm.runner.grid.execute import STATUS, ExecutorSpec
+from acl_llm.runner.grid.inputs import read_spec
 from acl_llm.runner.grid.plan import Grid
 from acl_llm.runner.grid.run import MARKERS, run_grid
 
@@ -28,14 +27,7 @@ SWEEP_CONFIG = MARKERS["sweep"]
 
 def load_spec(path: Path) -> tuple[Grid, dict[str, Any]]:
     """The grid and the ``[executor]`` table of a TOML sweep file."""
-    try:
-        with Path(path).open("rb") as fh:
-            data = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise UsageError(f"--spec {path}: {getattr(exc, 'strerror', None) or exc}") from None
-    executor = data.pop("executor", {})
-    if not isinstance(executor, dict):
-        raise UsageError(f"{path}: executor must be a table")
+    data, executor = read_spec(path)
     return Grid.model_validate(data), executor
 
 

@@ -117,3 +117,48 @@ def test_resume_of_something_else_exits_2(tmp_path, capsys):
     assert main(["resume", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
     assert not any(Path(tmp_path).iterdir())
+
+
+def test_a_resumed_runs_report_counts_every_parts_time(tmp_path, monkeypatch):
+    """report.md's wall time and summary.json's teacher wait sum the stopped part's (as its
+    checkpoint recorded them) and the resumed part's, not the resumed part's alone."""
+    import re
+
+    from acl_llm.runner import cli
+    from acl_llm.runner.experiment import compare, models
+    from acl_llm.teachers.rules import RuleTeacher
+
+    pause, asked, earlier = 0.3, {"n": 0}, 1000.0
+    decide = RuleTeacher.next
+
+    def slow_next(self, feedback):  # a teacher that takes its time to decide
+        asked["n"] += 1
+        time.sleep(pause)
+        return decide(self, feedback)
+
+    class LongAgo(models.PartClock):  # the stopped part began `earlier` seconds ago
+        def __init__(self) -> None:
+            super().__init__(started=time.perf_counter() - earlier)
+
+    monkeypatch.setattr(RuleTeacher, "next", slow_next)
+    original = cli.compare.GracefulStop
+
+    class StopAfterADecision(original):
+        def requested(self) -> bool:
+            return asked["n"] >= 1
+
+    monkeypatch.setattr(cli.compare, "GracefulStop", StopAfterADecision)
+    monkeypatch.setattr(compare, "PartClock", LongAgo)
+    out = tmp_path / "run"
+    assert main([*ARGS, "--out", str(out)]) == 130
+    assert asked["n"] == 1 and (out / "model1" / "checkpoint" / "latest.json").exists()
+    monkeypatch.setattr(cli.compare, "GracefulStop", original)
+    monkeypatch.setattr(compare, "PartClock", models.PartClock)
+    began = time.perf_counter()
+    assert main(["resume", str(out), "--quiet"]) == 0
+    resumed = time.perf_counter() - began
+    assert asked["n"] == 2  # Model 1's second decision, in the resumed part
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["model1"]["teacher_wait_s"] >= 2 * pause
+    wall = re.search(r"Wall time: ([\d.]+) s\.", (out / "report.md").read_text())
+    assert wall is not None and earlier < float(wall[1]) < earlier + resumed + 300

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from acl_llm.runner.artifacts import (
 )
 from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
 from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set
-from acl_llm.runner.experiment.models import ModelSpec, check_resume, train_models
+from acl_llm.runner.experiment.models import ModelSpec, PartClock, check_resume, train_models
 from acl_llm.runner.experiment.registry import LEARNERS
 from acl_llm.teachers import Stage, Teacher, build_teacher, get_teacher
 from acl_llm.teachers.llm import LOCAL_MODEL
@@ -185,11 +184,12 @@ def compare_many(
 
     All Model 1 runs train side by side, then all Model 2 runs (`lockstep.run_together`);
     each config's run directory ends as `compare` alone would write it (wall time
-    aside). One local LLM server, if any teacher asks for it, serves all of them.
+    aside: report.md's is the batch's, summed over the parts of a resumed run). One
+    local LLM server, if any teacher asks for it, serves all of them.
     Without ``plots`` the runs' figures are not drawn (a large grid: about a second of
     CPU per figure).
     """
-    started = time.perf_counter()
+    clocks = [PartClock() for _ in configs]  # the earlier parts' from the checkpoints
     if len({c.env for c in configs}) != 1:
         raise UsageError("runs compared together must share one env family")
     family = get_family(configs[0].env)
@@ -244,7 +244,12 @@ def compare_many(
                 rundir.create(out)
                 rundir.write_json(out / "config.json", _config_record(config, server))
         server.settle(outs[0])
-        opts: dict[str, Any] = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
+        opts: dict[str, Any] = {
+            "quiet": quiet,
+            "resume": resume,
+            "stop_requested": stop_requested,
+            "clocks": clocks,
+        }
         specs1 = [
             ModelSpec("model1", c.teacher, t, c.n_envs, c.total_steps)
             for c, t in zip(configs, teachers1, strict=True)
@@ -256,8 +261,8 @@ def compare_many(
         ]
         models2 = train_models(configs, family, specs2, [o / "model2" for o in outs], **opts)
     summaries = []
-    for config, out, spec1, spec2, model1, model2 in zip(
-        configs, outs, specs1, specs2, models1, models2, strict=True
+    for config, out, spec1, spec2, model1, model2, clock in zip(
+        configs, outs, specs1, specs2, models1, models2, clocks, strict=True
     ):
         evaluations = {
             name: evaluate_model(
@@ -316,7 +321,7 @@ def compare_many(
             config.model_dump(),
             summary,
             labels,
-            wall_seconds=time.perf_counter() - started,
+            wall_seconds=clock.seconds(),
             plots=plots,
         )
         report.finish(out, summary)  # last: the run is finished

@@ -25,6 +25,7 @@ its first environment).
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -127,6 +128,9 @@ class CurriculumRun:
     _env_started: bool = field(default=False, init=False, repr=False)
     #: The learner's step at the last checkpoint (None: none yet in this process).
     _saved_at: int | None = field(default=None, init=False, repr=False)
+    #: Seconds spent waiting for the teacher's answers, over every part of the run (a
+    #: resumed run starts from its checkpoint's figure).
+    teacher_wait_s: float = field(default=0.0, init=False)
 
     def __post_init__(self) -> None:
         self._core = CurriculumCore(
@@ -167,7 +171,7 @@ class CurriculumRun:
                     ]
                 )
             self._first_step = self.learner.step
-            params = yield TeacherCall(self.teacher.initial, self.teacher.lookahead)
+            params = yield TeacherCall(self._timed(self.teacher.initial), self.teacher.lookahead)
             self._start_env(self._core.begin(self.learner.step, params))
         try:
             yield from self._loop(progress)
@@ -192,7 +196,7 @@ class CurriculumRun:
             if self.teacher.decides == "chunk":
                 feedback = self._core.feedback(self.learner.step)
                 proposal = yield TeacherCall(
-                    partial(self.teacher.next, feedback), self.teacher.lookahead
+                    self._timed(partial(self.teacher.next, feedback)), self.teacher.lookahead
                 )
                 decision = self._core.apply(proposal, self.learner.step)
                 if decision.kind == "stop":
@@ -204,6 +208,18 @@ class CurriculumRun:
                     saved = self._saved_at
                     if saved is None or self.learner.step - saved >= self.eval_every:
                         self._checkpoint()
+
+    def _timed(self, ask: Callable[[], EnvParams]) -> Callable[[], EnvParams]:
+        """``ask`` adding the seconds it takes to `teacher_wait_s`."""
+
+        def timed() -> EnvParams:
+            began = time.monotonic()
+            try:
+                return ask()
+            finally:
+                self.teacher_wait_s += time.monotonic() - began
+
+        return timed
 
     @property
     def steps_done(self) -> int:
@@ -276,6 +292,7 @@ class CurriculumRun:
             "pending": self._pending,
             "env_started": self._env_started,
             "first_step": self._first_step,
+            "teacher_wait_s": self.teacher_wait_s,
             "env": {"params": self.current.params.as_dict(), **self._env.snapshot()},
             "eval_envs": [
                 {"params": p.as_dict(), "seed": seed, "state": generator_state(env)}
@@ -291,6 +308,7 @@ class CurriculumRun:
         self._core.load_state_dict(s)
         self._chunk_left, self._first_step = s["chunk_left"], s["first_step"]
         self._pending = bool(s.get("pending", False))
+        self.teacher_wait_s = float(s.get("teacher_wait_s", 0.0))  # 0: saved before it was kept
         self._saved_at = self.learner.step
         self._env_started = bool(s.get("env_started", True))
         if not self._env_started:  # saved at a switch: the learner's episode was the old env's

@@ -5,14 +5,19 @@ checkpoints, resumes from the last one, advances the runs in lock-step through
 `progress.train_watched`, and writes each model's ``curriculum.json``, ``metrics.jsonl``,
 ``model.pt`` and, last, ``done.json``: the sha256 of each of those files and the run's
 config, checked when the model is loaded again (`load_model`, `check_resume`).
+
+A run's wall time and teacher wait are summed over its parts (a run stopped and
+resumed): each checkpoint and done.json records the figures so far (`PartClock`, the
+run's ``teacher_wait_s``), and a resumed part starts from them.
 """
 
 from __future__ import annotations
 
 import logging
 import shutil
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +36,8 @@ from acl_llm.teachers import Teacher
 
 #: Written last when a model has finished training: its presence means "done".
 DONE = "done.json"
+#: The key of the run's wall time so far in a checkpoint's run state and in done.json.
+WALL = "run_wall_s"
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +63,27 @@ class TrainedModel:
     curriculum: list[dict[str, Any]]
     decisions: int
     teacher_summary: dict[str, Any]
+
+
+@dataclass
+class PartClock:
+    """A run's wall time over its parts: the earlier parts' (as their last checkpoint or
+    done.json recorded it: time after it is lost with the stop) and this part's so far."""
+
+    earlier: float = 0.0
+    started: float = field(default_factory=time.perf_counter)
+
+    def seconds(self) -> float:
+        """The wall time so far, the earlier parts' included."""
+        return self.earlier + time.perf_counter() - self.started
+
+    def resumed_from(self, record: dict[str, Any]) -> None:
+        """Count the earlier parts as a checkpoint's run state or a done.json records them.
+
+        Args:
+            record: the run state or done.json (without `WALL`: written before it was kept).
+        """
+        self.earlier = max(self.earlier, float(record.get(WALL, 0.0)))
 
 
 def load_model(learner: Learner, model_dir: Path) -> None:
@@ -126,18 +154,23 @@ def train_models(
     quiet: bool = False,
     resume: bool = False,
     stop_requested: Callable[[], bool] | None = None,
+    clocks: Sequence[PartClock] | None = None,
 ) -> list[TrainedModel]:
     """`train_model` for K runs at once, advanced together (`lockstep.run_together`).
 
     The learners are built together (`Learner.for_envs`: `FastDQN` batches their
     networks); each run ends as it would alone and writes its own ``outs`` entry.
+    ``clocks``: each run's wall time over its parts (recorded in its checkpoints and
+    done.json; with ``resume``, told the earlier parts' figures); default: this call's.
     """
     results: list[TrainedModel | None] = [None] * len(configs)
+    clocks = list(clocks) if clocks is not None else [PartClock() for _ in configs]
     todo = []
     for i, (config, out) in enumerate(zip(configs, outs, strict=True)):
         if resume and (out / DONE).exists():
             learner = _new_learner(config, family)
             done = verify_done(out)
+            clocks[i].resumed_from(done)
             learner.load(out / "model.pt")
             results[i] = TrainedModel(
                 learner,
@@ -152,12 +185,14 @@ def train_models(
         learners = make_learners([configs[i] for i in todo], probe)
         probe.close()
         runs = [
-            _new_run(configs[i], family, specs[i], outs[i], learner, resume, stop_requested)
+            _new_run(
+                configs[i], family, specs[i], outs[i], learner, resume, stop_requested, clocks[i]
+            )
             for i, learner in zip(todo, learners, strict=True)
         ]
         label = specs[todo[0]].label if len({specs[i].label for i in todo}) == 1 else "runs"
         desc = f"{specs[todo[0]].name} ({label})" + (f" x {len(todo)}" if len(todo) > 1 else "")
-        waits = progress.train_watched(
+        progress.train_watched(
             runs,
             [specs[i] for i in todo],
             [outs[i] for i in todo],
@@ -167,10 +202,9 @@ def train_models(
             resume=resume,
             total=sum(specs[i].total_steps for i in todo),
         )
-        for i, run, wait in zip(todo, runs, waits, strict=True):
-            results[i] = _finish_run(
-                specs[i], run, outs[i], {"teacher_wait_s": round(wait, 3)}, configs[i]
-            )
+        for i, run in zip(todo, runs, strict=True):
+            figures = {"teacher_wait_s": round(run.teacher_wait_s, 3)}  # every part's
+            results[i] = _finish_run(specs[i], run, outs[i], figures, configs[i], clocks[i])
     return results  # type: ignore[return-value]
 
 
@@ -182,9 +216,10 @@ def _new_run(
     learner: Learner,
     resume: bool,
     stop_requested: Callable[[], bool] | None,
+    clock: PartClock,
 ) -> CurriculumRun:
-    """One model's run: checkpoints wired, restored from the last one with ``resume``;
-    its metrics.jsonl holds the rows so far."""
+    """One model's run: checkpoints wired (each records ``clock``'s wall time so far),
+    restored from the last one with ``resume``; its metrics.jsonl holds the rows so far."""
     out.mkdir(parents=True, exist_ok=True)
     validation: list[EnvParams] = []
     validation_seed = 0
@@ -215,7 +250,7 @@ def _new_run(
         checkpoint.save(
             folder,
             r.learner.step,
-            r.state_dict(),
+            {**r.state_dict(), WALL: clock.seconds()},
             lambda path: r.learner.save(path, include_memory=True),
             out.parent if out.name in report.MODELS else None,
             settings,
@@ -227,18 +262,25 @@ def _new_run(
     rundir.write_text(metrics, "")
     if latest is not None:
         learner.load(latest / "learner.pt")
-        run.load_state_dict(checkpoint.load_run_state(latest))
+        state = checkpoint.load_run_state(latest)
+        run.load_state_dict(state)
+        clock.resumed_from(state)
         log.info("%s: resuming from %s at step %d", spec.name, latest.name, learner.step)
         rundir.append_jsonl(metrics, run.rows)
     return run
 
 
 def _finish_run(
-    spec: ModelSpec, run: CurriculumRun, out: Path, figures: dict[str, Any], config: RunConfig
+    spec: ModelSpec,
+    run: CurriculumRun,
+    out: Path,
+    figures: dict[str, Any],
+    config: RunConfig,
+    clock: PartClock,
 ) -> TrainedModel:
-    """Write a trained model's files, done.json last (their sha256 and ``config``'s);
-    drop its checkpoints. ``figures`` (the teacher wait) join the teacher's own in the
-    summary."""
+    """Write a trained model's files, done.json last (their sha256, ``config``'s and
+    ``clock``'s wall time so far); drop its checkpoints. ``figures`` (the teacher wait)
+    join the teacher's own in the summary."""
     files = {
         "curriculum.json": rundir.write_json(
             out / "curriculum.json", [s.to_json() for s in run.curriculum]
@@ -268,6 +310,7 @@ def _finish_run(
             "files": dict(sorted(files.items())),
             "config_sha256": checkpoint.config_hash(settings),
             "config": settings,
+            WALL: round(clock.seconds(), 3),
         },
     )
     shutil.rmtree(out / "checkpoint", ignore_errors=True)

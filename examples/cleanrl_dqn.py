@@ -1,11 +1,14 @@
 """A complete DQN loop written CleanRL-style over a `CurriculumEnv`.
 
-Run: `python examples/cleanrl_dqn.py` (about 15 CPU-seconds at these sizes; scale
-`TOTAL_STEPS` and `horizon` up for real training). The rules teacher moves the car
-between MountainCar environments every 500 steps, reading the evaluations reported.
+Run: `python examples/cleanrl_dqn.py [TOTAL_STEPS]` (about 15 CPU-seconds at the default
+2,000; scale `TOTAL_STEPS` and `horizon` up for real training). The rules teacher moves the
+car between MountainCar environments every 500 steps, reading the evaluations reported.
+Seeded throughout (the environments, the exploration and the network's initial weights),
+so a second run on the same machine repeats the first exactly.
 """
 
 import copy
+import sys
 
 import numpy as np
 import torch
@@ -13,13 +16,15 @@ from torch import nn
 
 from acl_llm.teachers import CurriculumEnv
 
-TOTAL_STEPS, EVAL_EVERY = 2_000, 250
+TOTAL_STEPS, EVAL_EVERY = int(sys.argv[1]) if len(sys.argv) > 1 else 2_000, 250
 env = CurriculumEnv(
     "mountain-car", teacher="rules", horizon=500, seed=0, switch="now", total_steps=TOTAL_STEPS
 )
 n_obs, n_actions = env.observation_space.shape[0], int(env.action_space.n)
 rng = np.random.default_rng(0)
-q = nn.Sequential(nn.Linear(n_obs, 64), nn.ReLU(), nn.Linear(64, n_actions))
+with torch.random.fork_rng():  # the initial weights from seed 0; torch's own RNG left as it was
+    torch.manual_seed(0)
+    q = nn.Sequential(nn.Linear(n_obs, 64), nn.ReLU(), nn.Linear(64, n_actions))
 target = copy.deepcopy(q)
 optimizer = torch.optim.Adam(q.parameters(), lr=1e-3)
 memory: list[tuple] = []

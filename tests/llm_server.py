@@ -80,8 +80,37 @@ def first_attempts(broken: Reply) -> Callable[[int, Messages], Reply]:
     return script
 
 
+def llama_cpp(requests: list[dict[str, Any]]) -> Callable[[int, Messages], Reply]:
+    """A script answering as llama.cpp's server does for a small model: under a bare
+    ``{"type": "json_object"}`` its grammar admits any JSON object and the model writes
+    ``{}``; given the answer's schema (``json_object`` with ``schema``, llama.cpp's own
+    form, or ``json_schema``) the answer follows it (the rules' choice here).
+
+    Args:
+        requests: the server's `FakeLLMServer.requests`, read for each request's body.
+
+    Returns:
+        The script, for `FakeLLMServer.script`.
+    """
+
+    def script(n: int, messages: Messages) -> Reply:
+        fmt = requests[n]["body"].get("response_format") or {}
+        if "schema" in fmt or fmt.get("type") == "json_schema":
+            return answer(messages)
+        return content("{}")
+
+    return script
+
+
 class FakeLLMServer:
     """See the module docstring; use as a context manager."""
+
+    @classmethod
+    def llama_cpp(cls) -> FakeLLMServer:
+        """A server that answers as llama.cpp's does (`llama_cpp`)."""
+        server = cls()
+        server.script = llama_cpp(server.requests)
+        return server
 
     def __init__(self, script: Callable[[int, Messages], Reply] | None = None) -> None:
         self.script = script or (lambda n, messages: answer(messages))

@@ -89,6 +89,9 @@ def load_litellm() -> ModuleType:
     if not os.environ.get("LITELLM_LOG"):  # its INFO lines would flood the run's log
         for name in ("LiteLLM", "LiteLLM Router", "LiteLLM Proxy"):
             logging.getLogger(name).setLevel(logging.WARNING)
+    http = logging.getLogger("httpx")  # an INFO line per request: one per LLM call
+    if http.level == logging.NOTSET:  # a level the user set is kept
+        http.setLevel(logging.WARNING)
     from .mock import register
 
     register(litellm)

@@ -4,7 +4,7 @@ At every decision point (every P_feedback steps) it reads the last evaluation re
 at or above ``threshold`` (default: the family's "low" return) it moves one ``step`` up
 the family's difficulty axis, below it half a step down. Install this folder
 (`pip install examples/own_teacher`) and `runner list` shows `ladder`; then
-`runner compare --teacher ladder --baseline random --teacher-option step=0.25`.
+`runner compare --teacher ladder --baseline random --teacher-option step=0.25 --out runs/ladder`.
 """
 
 from __future__ import annotations

@@ -104,6 +104,30 @@ def test_the_readme_quick_start_is_the_measured_run():
     assert config.model_dump(exclude=same) == measured.model_dump(exclude=same)
 
 
+@pytest.mark.parametrize("page", ["README.md", "docs/getting-started.md"])
+def test_the_quick_start_states_the_measured_runs_figures(page):
+    """The Quick start's result is the committed run's summary.json, so neither drifts."""
+    text = (ROOT / page).read_text()
+    section = " ".join(text.split("## Quick start", 1)[1].split("\n## ", 1)[0].split())
+    summary = json.loads((MEASURED.parent / "summary.json").read_text())
+    found = re.search(
+        r"mean test return (-?[\d.]+) against (-?[\d.]+) \(delta (-?[\d.]+)\)", section
+    )
+    assert found is not None, "the Quick start states no mean test returns"
+    stated = tuple(float(x) for x in found.groups())
+    made = (
+        summary["model1"]["mean_return"],
+        summary["model2"]["mean_return"],
+        summary["delta_mean_return"],
+    )
+    assert stated == tuple(round(x, 2) for x in made)
+    decisions = re.search(r"at all (\d+) decisions", section)
+    assert decisions is not None and int(decisions[1]) == summary["model1"]["llm_decisions"]
+    (warning,) = summary["teacher_warnings"]
+    assert f"`{warning['message'].rsplit(' (', 1)[0]}`" in section
+    assert "CPU" in section and "deterministic on one kind of CPU" in section
+
+
 def _client(model: str, schema: dict[str, Any]) -> LLMClient:
     return LLMClient(ClientSettings(model=model), rng=np.random.default_rng(0), schema=schema)
 

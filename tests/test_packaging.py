@@ -9,6 +9,8 @@ from packaging.requirements import Requirement
 
 ROOT = Path(__file__).resolve().parents[1]
 MALICIOUS_LITELLM = ("1.82.7", "1.82.8", "1.107.0")
+#: PyTorch's CPU index, added to pip's command only when TORCH_CPU_INDEX is set.
+OPTIONAL_INDEX = '${TORCH_CPU_INDEX:+--extra-index-url "$TORCH_CPU_INDEX"}'
 
 
 def requirements() -> dict[str, Requirement]:
@@ -49,10 +51,12 @@ def test_the_readme_test_command_adds_pytorchs_cpu_index_without_naming_a_host()
     command = next(
         line for line in readme.splitlines() if "--require-hashes" in line and "pytest" in line
     )
-    assert '--extra-index-url "$TORCH_CPU_INDEX"' in command and "-r requirements-ci.txt" in command
+    # the flag only when the variable is set: an empty --extra-index-url "" makes pip warn
+    # that the index URL is invalid
+    assert f" {OPTIONAL_INDEX} " in command and "-r requirements-ci.txt" in command
     assert "export TORCH_CPU_INDEX=" in readme and "pytorch.org's install page" in readme
     ci = (ROOT / ".ci" / "run").read_text()
-    assert '${TORCH_CPU_INDEX:+--extra-index-url "$TORCH_CPU_INDEX"}' in ci
+    assert OPTIONAL_INDEX in ci
     for text in (readme, ci):  # the index is named by the variable, never by its host
         assert not [x for x in text.splitlines() if "TORCH_CPU_INDEX" in x and "://" in x]
 
@@ -65,3 +69,64 @@ def test_the_version_is_written_once_and_cited_as_it_is() -> None:
     releases = re.findall(r"^## \[([^\]]+)\]", changelog, flags=re.M)
     assert releases and releases[0] in ("Unreleased", version), releases[:2]
     assert version in releases, "CHANGELOG.md has no section for the version being released"
+
+
+def lock_pins() -> dict[str, str]:
+    text = (ROOT / "requirements-ci.txt").read_text()
+    return dict(re.findall(r"^([A-Za-z0-9_.\-]+)==([^\s\\]+)", text, flags=re.M))
+
+
+def extras() -> dict[str, list[Requirement]]:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    return {k: [Requirement(r) for r in v] for k, v in project["optional-dependencies"].items()}
+
+
+def test_the_local_extra_gets_the_lock_s_llama_cpp_python():
+    """A fresh ``pip install '.[local]'`` builds no newer llama-cpp-python than the lock."""
+    (llama,) = [r for r in extras()["local"] if r.name == "llama-cpp-python"]
+    pinned = lock_pins()["llama-cpp-python"]
+    major, minor, patch = (int(x) for x in pinned.split("."))
+    assert llama.specifier.contains(pinned)
+    for newer in (f"{major}.{minor}.{patch + 1}", f"{major}.{minor + 1}.0", f"{major + 1}.0.0"):
+        assert not llama.specifier.contains(newer), newer
+
+
+def compile_commands(text: str) -> list[str]:
+    return re.findall(r"`(pip-compile [^`]+)`", text)
+
+
+def test_the_lock_s_extras_and_command_are_one_in_every_text():
+    """The README and getting-started.md give the lock's own pip-compile command (its
+    header's extras) and name those extras."""
+    header = (ROOT / "requirements-ci.txt").read_text().split("\n\n", 1)[0]
+    locked = sorted(re.findall(r"--extra=(\w+)", header))
+    assert locked and set(locked) <= set(extras())
+    for page in ("README.md", "docs/getting-started.md"):
+        text = (ROOT / page).read_text()
+        (command,) = compile_commands(text)
+        assert sorted(re.findall(r"--extra (\w+)", command)) == locked, page
+        flat = " ".join(text.split())
+        named = re.search(r"which holds the ((?:`\w+`(?:, | and )?)+) extras", flat)
+        assert named is not None, page
+        assert sorted(re.findall(r"`(\w+)`", named[1])) == locked, page
+
+
+def test_the_lock_s_platform_is_stated():
+    """The lock holds one torch wheel: the README says which Python and platform it serves."""
+    text = (ROOT / "requirements-ci.txt").read_text()
+    torch = text.split("\ntorch==", 1)[1].split("\n    #", 1)[0]
+    assert torch.count("--hash=") == 1  # the one wheel (CPython 3.11, x86-64 Linux)
+    flat = " ".join((ROOT / "README.md").read_text().split())
+    assert "CPython 3.11 on x86-64 Linux" in flat
+
+
+def test_the_docs_build_installs_the_docs_extra_alone():
+    """The README's docs build installs the ``docs`` extra's packages, not the package
+    (whose dependencies hold torch): mkdocstrings reads the sources without importing."""
+    flat = " ".join((ROOT / "README.md").read_text().split())
+    (command,) = re.findall(r"`(pip install [^`]*&& mkdocs serve)`", flat)
+    wanted = sorted(str(r) for r in extras()["docs"])
+    given = sorted(str(Requirement(w.strip("'"))) for w in command.split("&&")[0].split()[2:])
+    assert given == wanted
+    mkdocs = (ROOT / "mkdocs.yml").read_text()
+    assert "paths: [.ci/mypy_path]" in mkdocs  # read from the source files

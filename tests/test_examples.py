@@ -84,6 +84,10 @@ def test_llm_example_runs_against_a_llama_cpp_server(
     the model's (none kept by a fallback). No INFO line of httpx per call reaches the log."""
     argv = ["--model", "openai/fake", "--steps", "2500", "--transcript-dir", str(tmp_path)]
     caplog.set_level(logging.INFO)
+    import litellm  # noqa: F401  (imported first: its own logging set-up has run)
+
+    # as a litellm that leaves httpx's logger alone (1.111 sets it to WARNING itself)
+    monkeypatch.setattr(logging.getLogger("httpx"), "level", logging.NOTSET)
     with FakeLLMServer.llama_cpp() as server:
         run_example(
             "llm_local_server.py",

@@ -89,8 +89,10 @@ def load_litellm() -> ModuleType:
     if not os.environ.get("LITELLM_LOG"):  # its INFO lines would flood the run's log
         for name in ("LiteLLM", "LiteLLM Router", "LiteLLM Proxy"):
             logging.getLogger(name).setLevel(logging.WARNING)
-    http = logging.getLogger("httpx")  # an INFO line per request: one per LLM call
-    if http.level == logging.NOTSET:  # a level the user set is kept
+    # httpx logs an INFO line per request, one per LLM call: litellm 1.111 quiets it, not
+    # every release does (a fresh install resolves another); a level set by the user is kept
+    http = logging.getLogger("httpx")
+    if http.level == logging.NOTSET:
         http.setLevel(logging.WARNING)
     from .mock import register
 

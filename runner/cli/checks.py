@@ -64,8 +64,6 @@ def check_compare(args: argparse.Namespace) -> None:
         parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be at least 1 (got {args.workers})")
-    if args.curriculum is not None and not args.curriculum.is_file():
-        raise UsageError(f"--curriculum {args.curriculum}: no such file")
 
 
 def check_run_dir(args: argparse.Namespace) -> None:

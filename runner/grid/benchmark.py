@@ -121,10 +121,14 @@ def _label(group: Mapping[str, Any]) -> str:
     return name(group) + (" (uniform sampling)" if is_uniform(group) else "")
 
 
-def challenge_table(groups: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """The rows of one challenge (its groups, `collapse`d)."""
+def challenge_table(
+    groups: Sequence[Mapping[str, Any]], everyone: Sequence[Mapping[str, Any]] | None = None
+) -> dict[str, Any]:
+    """The rows of one challenge: its groups (`collapse`d), and the oracle's random order
+    and ceiling, found among ``everyone`` (the groups before collapsing; default
+    ``groups``), since the oracle may stand in a row led by another teacher."""
     rows = [_row(_label(g), g, "model1") for g in groups]
-    oracle = next((g for g in groups if g["teacher"] == ORACLE), None)
+    oracle = next((g for g in everyone or groups if g["teacher"] == ORACLE), None)
     ceiling = mdd = p = None
     if oracle is not None:
         rows.append(_row("random order (oracle's curriculum)", oracle, "model2"))
@@ -183,7 +187,7 @@ def tables(result: Mapping[str, Any]) -> dict[str, Any]:
     every = [g for gs in merged.values() for g in gs]
     blocks = {k: versus.study_block(every, measure=k).get("versus") for k in _measures(every)}
     block = blocks.get("mean_return")
-    challenges = {p: challenge_table(gs) for p, gs in merged.items()}
+    challenges = {p: challenge_table(gs, by_preset[p]) for p, gs in merged.items()}
     for preset, table in challenges.items():
         found = controls(block, merged[preset])
         if found:

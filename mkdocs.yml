@@ -19,11 +19,19 @@ validation:
   unrecognized_links: warn
   anchors: warn
 # run outputs kept as data (a study's own study.md, a probe's report): read, not pages
+# (`/**/` reaches every subfolder); results data (the studies' and benchmarks' JSON, and
+# the figures only those outputs show) stays in the repository, out of the site: pages
+# name those files by their repository path (.ci/docs fails on a link to one of them).
 exclude_docs: |
   /studies/**/*.md
   /probe/**/*.md
-  /benchmark/*.md
+  /benchmark/**/*.md
   /teachers/comparison-*.md
+  *.json
+  /benchmark/**/study_*.png
+  /benchmark/full-32-100k/*.png
+  /benchmark/full-32-100k-rest/*.png
+  /studies/**/study_returns.png
 plugins:
   - search
   - mkdocstrings:

@@ -49,6 +49,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
             quiet=args.quiet,
             command=command,
             stop_requested=stop.requested,
+            estimate=True,
         )
     counts = (
         f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "

@@ -84,6 +84,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             stop_requested=stop.requested,
             eval_workers=os.cpu_count() or 1,
             plots=args.run_plots,
+            estimate=True,  # says how long it will take here, before training
         )
     print_summary(config, summary, out)
     return 0
@@ -130,6 +131,7 @@ def _compare_seeds(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
             command="runner " + shlex.join(args.argv),
             stop_requested=stop.requested,
             plots=args.run_plots,
+            estimate=True,
         )
     print_result(result, f"{len(seeds)} seeds", out)
     return 0

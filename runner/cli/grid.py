@@ -120,6 +120,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             quiet=args.quiet,
             command="runner " + shlex.join(args.argv),
             stop_requested=stop.requested,
+            estimate=True,
         )
     print_result(result, f"ran {result['ran']}, reused {result['reused']}", args.out)
     return 0
@@ -189,6 +190,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             quiet=args.quiet,
             command="runner " + shlex.join(args.argv),
             stop_requested=stop.requested,
+            estimate=True,
         )
     counts = (
         f"{result['cells']} cells: ran {result['ran']}, reused {result['reused']}, "

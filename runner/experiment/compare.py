@@ -20,7 +20,7 @@ from acl_llm.runner.artifacts import (
     teacher_warnings,
     tensorboard,
 )
-from acl_llm.runner.experiment.config import RESOLVED, RunConfig, UsageError
+from acl_llm.runner.experiment.config import ESTIMATE, RESOLVED, RunConfig, UsageError
 from acl_llm.runner.experiment.evaluation import default_env_seed, evaluate_test_set
 from acl_llm.runner.experiment.models import ModelSpec, check_resume, train_models
 from acl_llm.runner.experiment.registry import LEARNERS
@@ -149,9 +149,11 @@ def compare(
     stop_requested: Callable[[], bool] | None = None,
     eval_workers: int = 1,
     plots: bool = True,
+    estimate: bool = False,
 ) -> dict[str, Any]:
     """Run Model 1 and Model 2, evaluate both, write the whole run directory (without
-    ``plots``: without its figures).
+    ``plots``: without its figures). With ``estimate``, a short calibration first says
+    (logged) how long the run will take here, and config.json's `ESTIMATE` record keeps it.
 
     ``resume`` continues a run directory that a stop or a kill left unfinished: finished
     models are reused, an unfinished one goes on from its last checkpoint, once every
@@ -168,6 +170,7 @@ def compare(
         stop_requested=stop_requested,
         eval_workers=eval_workers,
         plots=plots,
+        estimate=estimate,
     )[0]
 
 
@@ -180,6 +183,7 @@ def compare_many(
     stop_requested: Callable[[], bool] | None = None,
     eval_workers: int = 1,
     plots: bool = True,
+    estimate: bool = False,
 ) -> list[dict[str, Any]]:
     """`compare` for K configs (e.g. seeds) of one env family, trained together.
 
@@ -237,12 +241,13 @@ def compare_many(
                     f"environments; {config.teacher} changes them every episode: use 'same'"
                 )
             teachers1.append(teacher1)
+        expected = _estimate(configs) if estimate and not resume else None
         if not resume:  # validated: held before the first file is written
             for out in outs:
                 lock.acquire(out)  # until the process ends
             for config, out in zip(configs, outs, strict=True):
                 rundir.create(out)
-                rundir.write_json(out / "config.json", _config_record(config, server))
+                rundir.write_json(out / "config.json", _config_record(config, server, expected))
         server.settle(outs[0])
         opts: dict[str, Any] = {"quiet": quiet, "resume": resume, "stop_requested": stop_requested}
         specs1 = [
@@ -324,15 +329,38 @@ def compare_many(
     return summaries
 
 
-def _config_record(config: RunConfig, server: local_llm.Serving) -> dict[str, Any]:
-    """config.json: the settings, and the models the LLM teachers reach (`RESOLVED`)."""
+def _estimate(configs: Sequence[RunConfig]) -> dict[str, Any]:
+    """Calibrate, log how long the runs will take here, and return the estimate's record."""
+    from acl_llm.runner.experiment import estimate
+
+    c = configs[0]
+    what = (
+        f"Model 1 ({c.teacher}) and Model 2 ({c.baseline}) of up to {c.total_steps:,} steps "
+        f"each on {c.env}, {c.total_steps // c.steps_per_env} decisions"
+    )
+    if len(configs) > 1:
+        what = f"{len(configs)} runs trained together: {what} each"
+    found = estimate.estimate([(c, len(configs))], workers=1, what=what)
+    log.info("%s", found.text)
+    return found.record
+
+
+def _config_record(
+    config: RunConfig, server: local_llm.Serving, expected: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """config.json: the settings, the models the LLM teachers reach (`RESOLVED`) and the
+    run's time ``expected`` before its start (`ESTIMATE`)."""
     teachers = {"model1": (config.teacher, config.teacher_options)}
     if config.baseline != "random":
         teachers["model2"] = (config.baseline, config.baseline_options)
-    resolved = {name: server.resolved(*teacher) for name, teacher in teachers.items()}
-    resolved = {name: found for name, found in resolved.items() if found is not None}
+    found = {name: server.resolved(*teacher) for name, teacher in teachers.items()}
+    resolved = {name: record for name, record in found.items() if record is not None}
     data = config.model_dump(mode="json")
-    return {**data, RESOLVED: resolved} if resolved else data
+    if resolved:
+        data[RESOLVED] = resolved
+    if expected is not None:
+        data[ESTIMATE] = expected
+    return data
 
 
 def _baseline_spec(

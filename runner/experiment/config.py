@@ -90,10 +90,15 @@ class RunConfig(BaseModel):
 #: config.json's record, beside the settings, of the models a run reached (the GGUF
 #: file behind model 'local', its chat format): written by the runner, not a setting.
 RESOLVED = "resolved"
+#: config.json's record, beside the settings, of the time a run was expected to take
+#: before its start (`estimate.Estimate.record`): measured, not a setting.
+ESTIMATE = "estimate"
+#: The records config.json holds beside the settings.
+RECORDS = (RESOLVED, ESTIMATE)
 
 
 def load_run_config(data: dict[str, Any]) -> RunConfig:
-    """The settings of a run's config.json (without its `RESOLVED` record)."""
+    """The settings of a run's config.json (without its `RECORDS`)."""
     return RunConfig.model_validate(settings_of(data))
 
 
@@ -121,8 +126,8 @@ def seedless_key(config: RunConfig, also: tuple[str, ...] = ()) -> str:
 
 
 def settings_of(data: dict[str, Any]) -> dict[str, Any]:
-    """A config.json's settings: everything but the `RESOLVED` record."""
-    return {k: v for k, v in data.items() if k != RESOLVED}
+    """A config.json's settings: everything but its `RECORDS` (`RESOLVED`, `ESTIMATE`)."""
+    return {k: v for k, v in data.items() if k not in RECORDS}
 
 
 class UsageError(ValueError):

@@ -4,7 +4,8 @@
   as a whole (the union of the waits: runs trained together ask their teachers at once).
 * `TrainBar` is a tqdm bar over training steps whose rate and ETA leave those waits out,
   and whose postfix reads ``waiting for llm (12 s)`` while a teacher decides (a `Ticker`
-  thread refreshes it every second).
+  thread refreshes it every second). Where the output is not a terminal it writes a line
+  per evaluation period of its runs instead, and no ticker runs (`lines.LineBar`).
 * `Watch` follows one `CurriculumRun`: its progress hook appends the metrics rows to
   ``metrics.jsonl``, moves the bar and feeds the TensorBoard log (runner/tensorboard.py);
   `Watch.plan` wraps the run's plan so that every teacher call is timed and logged.
@@ -16,6 +17,7 @@ Every clock is injectable (tests drive a fake one).
 from __future__ import annotations
 
 import contextlib
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -23,15 +25,18 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from acl_llm.runner.artifacts import rundir, tensorboard
 from acl_llm.runner.artifacts.tensorboard import RunLog
+from acl_llm.runner.experiment.estimate import duration
+from acl_llm.runner.experiment.lines import LineBar
 from acl_llm.runner.experiment.lockstep import run_together
 from acl_llm.runner.experiment.loop import CurriculumRun, Plan, ProgressHook, TeacherCall
 
 Clock = Callable[[], float]
+
+log = logging.getLogger(__name__)
 
 
 class TeacherWaits:
@@ -82,7 +87,7 @@ class TeacherWaits:
         return f"waiting for {', '.join(labels)}{many} ({longest:.0f} s)"
 
 
-class TrainBar(tqdm):
+class TrainBar(LineBar):
     """Training steps; rate and ETA over training time only (teacher waits left out)."""
 
     def __init__(
@@ -237,10 +242,31 @@ class Watch:
             finally:
                 self._last_wait = self.bar.waits.stop(self.index)
                 self.bar.tick()
+                self._say_first_wait()
 
         return timed
 
     _last_wait = 0.0
+    _answered = False
+
+    def _say_first_wait(self) -> None:
+        """After the first run's first teacher answer, when it took a second or more (a
+        model's reply, which no calibration times before the start): its pace for the
+        run's decisions, logged once."""
+        if self._answered or self.index != 0:
+            return
+        self._answered = True
+        if self._last_wait < 1.0 or self.run.teacher.decides != "chunk":
+            return
+        decisions = self.run.total_steps // self.run.steps_per_env
+        log.info(
+            "%s answered its first decision in %.1f s: at that pace its %d decisions "
+            "add %s of waiting",
+            self.label,
+            self._last_wait,
+            decisions,
+            duration(self._last_wait * decisions),
+        )
 
     def close(self) -> None:
         if self.log is not None:
@@ -271,6 +297,7 @@ def train_watched(
         disable=quiet,
         leave=False,
         initial=sum(r.steps_done for r in runs),
+        line_every=sum(r.eval_every for r in runs),  # off a terminal: a line per period
     ) as bar:
         watches = [
             Watch(
@@ -286,7 +313,10 @@ def train_watched(
             )
         ]
         # log lines go above the bar, not glued to it
-        with Ticker(bar.tick), contextlib.ExitStack() as logs, logging_redirect_tqdm():
+        ticker: contextlib.AbstractContextManager[Any] = (
+            contextlib.nullcontext() if bar.lines else Ticker(bar.tick)
+        )
+        with ticker, contextlib.ExitStack() as logs, logging_redirect_tqdm():
             for watch in watches:
                 logs.callback(watch.close)
             run_together([w.plan(run.plan(w.hook())) for w, run in zip(watches, runs, strict=True)])
@@ -309,7 +339,7 @@ class CellBar:
         file: Any = None,
     ) -> None:
         self.done, self.failed, self.reused = 0, 0, reused
-        self.bar = tqdm(
+        self.bar = LineBar(
             total=total,
             initial=reused,
             desc=desc,

@@ -24,11 +24,12 @@ from acl_llm.runner.grid.execute import (
     Executor,
     ExecutorSpec,
     Progress,
+    batch_pieces,
     is_loopback,
     run_batched,
     run_local,
 )
-from acl_llm.runner.grid.plan import Grid, Layout, check_out, plan, unfinished
+from acl_llm.runner.grid.plan import Cell, Grid, Layout, check_out, plan, unfinished
 
 log = logging.getLogger(__name__)
 
@@ -79,8 +80,12 @@ def run_grid(
     quiet: bool = False,
     command: str | None = None,
     stop_requested: Callable[[], bool] | None = None,
+    estimate: bool = False,
 ) -> dict[str, Any]:
     """Run the cells not finished yet, then write the aggregate; returns the result.
+
+    With ``estimate``, a short calibration first says (logged) how long the pending
+    cells will take here; the result (study.json) keeps it as ``estimate``.
 
     ``settings`` is the front end's own record (its marker file and the result's
     ``layout`` key); ``reuse=False`` runs every cell anew. A sweep records failed cells
@@ -102,6 +107,7 @@ def run_grid(
         executor.kind,
     )
     execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now
+    expected = _estimate(pending, executor, len(cells)) if pending and estimate else None
     lock.acquire(out)  # validated: held from the first write to the process's end
     rundir.write_json(out / MARKERS[layout], settings)
     progress = Progress(
@@ -134,9 +140,30 @@ def run_grid(
         "ran": len(progress.done),
         "reused": len(cells) - len(pending),
         "failed": failed,
+        **({"estimate": expected} if expected is not None else {}),
         **result,
     }
     return aggregate.write_study(out, result)
+
+
+def _estimate(pending: list[Cell], executor: ExecutorSpec, cells: int) -> dict[str, Any]:
+    """Calibrate the pending cells' learners as the executor will train them (batched:
+    its pieces of cells trained together), log how long they will take, return the record."""
+    from acl_llm.runner.experiment import estimate
+
+    if executor.kind == "batched":
+        cut = batch_pieces(pending, executor.workers, executor.batch)
+        pieces = [(piece[0].config, len(piece)) for piece in cut]
+    else:
+        pieces = [(c.config, 1) for c in pending]
+    workers = executor.workers if executor.kind != "ray" else os.cpu_count() or 1
+    what = (
+        f"{len(pending)} of {cells} cells to run in {len(pieces)} piece(s) on "
+        f"{workers} worker(s) ({executor.kind} executor)"
+    )
+    found = estimate.estimate(pieces, workers=workers, what=what)
+    log.info("%s", found.text)
+    return found.record
 
 
 def planned_cells(out: Path) -> list[aggregate.RunFiles] | None:

@@ -47,9 +47,11 @@ def compare_seeds(
     command: str | None = None,
     stop_requested: Callable[[], bool] | None = None,
     plots: bool = True,
+    estimate: bool = False,
 ) -> dict[str, Any]:
     """Compare Model 1 and Model 2 for every seed; write per-seed dirs and the aggregate
-    (without ``plots``: without each seed's own figures; the aggregate's are drawn)."""
+    (without ``plots``: without each seed's own figures; the aggregate's are drawn;
+    ``estimate``: say how long it will take first, `run.run_grid`)."""
     if not seeds:
         raise UsageError("no seeds to run")
     workers = max(1, min(workers or multiprocessing.cpu_count(), len(seeds)))
@@ -67,4 +69,5 @@ def compare_seeds(
         quiet=quiet,
         command=command,
         stop_requested=stop_requested,
+        estimate=estimate,
     )

@@ -61,9 +61,11 @@ def run_study(
     command: str | None = None,
     stop_requested: Callable[[], bool] | None = None,
     plots: bool = True,
+    estimate: bool = False,
 ) -> dict[str, Any]:
     """Run what is missing, then write study.json, study.md and the plots (``plots``
-    False: without each run's own figures)."""
+    False: without each run's own figures; ``estimate``: say how long it will take
+    first, `run.run_grid`)."""
     return run_grid(
         study.grid(),
         "study",
@@ -74,4 +76,5 @@ def run_study(
         quiet=quiet,
         command=command,
         stop_requested=stop_requested,
+        estimate=estimate,
     )

@@ -48,8 +48,10 @@ def run_sweep(
     quiet: bool = False,
     command: str | None = None,
     stop_requested: Callable[[], bool] | None = None,
+    estimate: bool = False,
 ) -> dict[str, Any]:
-    """Run the cells not finished yet, then write the aggregate; returns the result."""
+    """Run the cells not finished yet, then write the aggregate; returns the result
+    (``estimate``: say how long they will take first, `run.run_grid`)."""
     settings = {
         "grid": grid.model_dump(mode="json", by_alias=True),
         "executor": executor.model_dump(mode="json"),
@@ -64,4 +66,5 @@ def run_sweep(
         quiet=quiet,
         command=command,
         stop_requested=stop_requested,
+        estimate=estimate,
     )

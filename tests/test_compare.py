@@ -8,6 +8,7 @@ from cliargs import split_argv
 from wall_time import contents
 
 from acl_llm.runner.cli import main
+from acl_llm.runner.experiment.config import settings_of
 from acl_llm.runner.experiment.presets import PRESETS, resolve
 
 #: The smoke preset at under half its training (2 environments of 1000 steps) and fewer
@@ -56,7 +57,8 @@ def test_smoke_compare_writes_the_whole_contract(smoke_runs):
     out = smoke_runs[0]
     config = json.loads((out / "config.json").read_text())
     overrides = {"teacher": "rules", **SIZES, "teacher_options": RULES}
-    assert config == resolve("smoke", overrides).model_dump(mode="json")
+    assert settings_of(config) == resolve("smoke", overrides).model_dump(mode="json")
+    assert set(config) - set(settings_of(config)) == {"estimate"}  # said before the start
     smoke = {**PRESETS["smoke"], **SIZES}
     for model in ("model1", "model2"):
         d = out / model

@@ -29,7 +29,7 @@ ESTIMATE = re.compile(
     r"estimate: Model 1 \(rules\) and Model 2 \(random\) of up to 4,500 steps each on "
     r"lunar-lander, 3 decisions; about \d+ (s|min) on this machine \(.+, \d+ cores\): "
     r"measured [\d,]+ training steps/s a run \(1 trained together\) in a [\d.]+ s "
-    r"calibration, evaluation episodes counted at their longest"
+    r"calibration, evaluations timed on an untrained policy.s episodes"
 )
 
 

@@ -157,11 +157,15 @@ def _estimate(pending: list[Cell], executor: ExecutorSpec, cells: int) -> dict[s
     else:
         pieces = [(c.config, 1) for c in pending]
     workers = executor.workers if executor.kind != "ray" else os.cpu_count() or 1
+    # the torch threads each worker trains with (`execute.run_cells`, `sweep_ray`)
+    threads = {"local": executor.threads, "batched": 1}.get(
+        executor.kind, max(1, int(executor.num_cpus))
+    )
     what = (
         f"{len(pending)} of {cells} cells to run in {len(pieces)} piece(s) on "
         f"{workers} worker(s) ({executor.kind} executor)"
     )
-    found = estimate.estimate(pieces, workers=workers, what=what)
+    found = estimate.estimate(pieces, workers=workers, what=what, threads=threads)
     log.info("%s", found.text)
     return found.record
 

@@ -92,3 +92,32 @@ def test_the_overall_bar_counts_cells_done_and_failed_with_an_eta():
     text = cells.text()
     assert "3/6" in text and "<03:00" in text  # 2 runs in 120 s: 3 left, 60 s each
     cells.close()
+
+
+def test_the_first_slow_answer_says_its_pace_over_the_runs_decisions(caplog, tmp_path):
+    import logging
+    from types import SimpleNamespace
+
+    from acl_llm.runner.experiment.progress import Watch
+
+    clock = Clock()
+    run = SimpleNamespace(
+        teacher=SimpleNamespace(decides="chunk"), total_steps=50_000, steps_per_env=2_500
+    )
+    watch = Watch(bar(clock), 0, "llm", run, tmp_path / "metrics.jsonl")  # type: ignore[arg-type]
+
+    def answer(seconds: float):
+        def ask():
+            clock.now += seconds
+            return "params"
+
+        return watch._timed(ask)
+
+    with caplog.at_level(logging.INFO, logger="acl_llm.runner.experiment.progress"):
+        assert answer(12.0)() == "params"
+        answer(30.0)()  # once only
+    (said,) = [r.getMessage() for r in caplog.records]
+    assert said == (
+        "llm answered its first decision in 12.0 s: at that pace its 20 decisions add "
+        "about 4 min of waiting"
+    )

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from acl_llm.envs import get_family
-from acl_llm.runner.artifacts import integrity, plots, teacher_warnings
+from acl_llm.runner.artifacts import integrity, machine, plots, teacher_warnings
 from acl_llm.runner.artifacts.rundir import SUMMARY, json_text, read_json, read_jsonl, write_text
 
 MODELS = ("model1", "model2")
@@ -59,6 +59,7 @@ def summarize(
     if default:
         summary["default_env"] = default
     summary.update(notes or {})
+    summary["machine"] = machine.record()  # where it was made (the CPU kind: machine.kind)
     if write:
         finish(out, summary)
     return summary

@@ -20,17 +20,16 @@ from __future__ import annotations
 
 import logging
 import os
-import platform
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from acl_llm.envs import get_family
 from acl_llm.runner.artifacts import evaluations, integrity, plots, teacher_warnings
+from acl_llm.runner.artifacts import machine as hardware
 from acl_llm.runner.artifacts.report import MODELS
 from acl_llm.runner.artifacts.rundir import (
     OPTIONAL_SMALL_FILES,
@@ -190,7 +189,10 @@ def aggregate(run_dirs: Iterable[Path | RunFiles], root: Path | None = None) -> 
         group["robust"] = robust(group)
         result.append(group)
     _label(result)
-    return {"groups": result}
+    kinds = hardware.mixed(run.summary.get("machine") for runs in groups.values() for run in runs)
+    if kinds:
+        log.warning("%s", hardware.warning(kinds, "runs"))
+    return {"groups": result, **({"cpu_kinds": kinds} if kinds else {})}
 
 
 def robust(group: dict[str, Any]) -> dict[str, Any]:
@@ -240,20 +242,17 @@ def _label(groups: list[dict[str, Any]]) -> None:
 
 
 def machine() -> dict[str, Any]:
-    """What the runs ran on, for the record."""
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or None,
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-    }
+    """What this process runs on, for the record (`artifacts.machine.record`), and the
+    threads torch uses here."""
+    import torch
+
+    return {**hardware.record(), "torch_threads": torch.get_num_threads()}
 
 
 def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
     """Write ``study.json``, ``study.md``, ``study_returns.png`` and the profiles (the
-    default-environment comparison, `default_env`, computed from the groups first)."""
+    default-environment comparison, `default_env`, computed from the groups first),
+    then their sha256 in `integrity.STUDY_MANIFEST`."""
     write_json(out / "study.json", versus.with_study_block(default_env.with_study_block(result)))
     if result["groups"]:
         plot_study(out / "study_returns.png", result["groups"])
@@ -261,6 +260,12 @@ def write_study(out: Path, result: dict[str, Any]) -> dict[str, Any]:
             out / PROFILE_PNG, rows(result["groups"]), result["groups"][0]["mastered_at"]
         )
     write_text(out / "study.md", study_markdown(result))
+    names = [n for n in ("study.json", "study.md", "study_returns.png", PROFILE_PNG)]
+    integrity.write_manifest(
+        out,
+        integrity.record(out, [n for n in names if (out / n).is_file()]),
+        integrity.STUDY_MANIFEST,
+    )
     return result
 
 
@@ -279,11 +284,9 @@ def study_markdown(result: dict[str, Any]) -> str:
     if result.get("command"):
         lines += [f"Command: `{result['command']}`", ""]
     if result.get("machine"):
-        m = result["machine"]
-        lines += [
-            f"Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
-            f"torch {m['torch']} ({m['torch_threads']} thread(s))."
-        ]
+        lines += [hardware.line(result["machine"])]
+    if mixed := hardware.warning(result.get("cpu_kinds", {}), "runs"):
+        lines += ["", f"**Warning:** {mixed}.", ""]
     walls = [w for g in groups for w in g["wall_seconds"] if w is not None]
     if walls:
         lines += [

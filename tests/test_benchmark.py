@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from acl_llm.runner.artifacts import integrity, lock
 from acl_llm.runner.cli import main
 from acl_llm.runner.grid import benchmark
+
+DOCS = Path(__file__).parent.parent / "docs" / "benchmark"
 
 
 def group(preset: str, teacher: str, model1: list[float], model2: list[float]) -> dict:
@@ -135,10 +142,19 @@ def _study_files(tmp_path, parts: dict[str, list[str]]) -> list:
         path = tmp_path / f"{name}.json"
         chosen = [g for g in groups if g["config"]["preset"] in presets]
         path.write_text(
-            json.dumps({"command": f"runner benchmark {name}", "cells": 8, "groups": chosen})
+            json.dumps(
+                {"sweep": {}, "command": f"runner benchmark {name}", "cells": 8, "groups": chosen}
+            )
         )
         paths.append(path)
+    record(tmp_path)
     return paths
+
+
+def record(folder) -> None:
+    """The study manifest of every JSON file in ``folder`` (as the runner writes it)."""
+    names = sorted(p.name for p in folder.glob("*.json") if p.name != integrity.STUDY_MANIFEST)
+    integrity.write_manifest(folder, integrity.record(folder, names), integrity.STUDY_MANIFEST)
 
 
 def test_a_benchmark_merged_from_its_parts_is_the_benchmark_of_all_its_groups(tmp_path):
@@ -170,6 +186,7 @@ def test_the_committed_benchmark_split_in_two_and_merged_gives_its_tables(tmp_pa
         part = {**study, "groups": [g for g in study["groups"] if keep(g["config"]["preset"])]}
         paths.append(tmp_path / f"{name}.json")
         paths[-1].write_text(json.dumps(part))
+    record(tmp_path)
     out = tmp_path / "merged"
     assert main(["benchmark", "--from", *map(str, paths), "--out", str(out), "--quiet"]) == 0
     merged = json.loads((out / "benchmark.json").read_text())
@@ -190,3 +207,84 @@ def test_a_challenge_two_parts_hold_is_refused(tmp_path):
     out = tmp_path / "merged"
     assert main(["benchmark", "--from", *map(str, paths), "--out", str(out)]) == 2
     assert main(["benchmark", "--from", str(tmp_path / "none.json"), "--out", str(out)]) == 2
+
+
+@pytest.mark.parametrize(
+    "name", ["study.json", "full-32", "full-32-100k", "full-32-100k-rest", "full-32-100k-all"]
+)
+def test_the_committed_benchmarks_pass_the_checks_of_from(name):
+    """Every committed benchmark's study.json is recorded by the study_manifest.json
+    beside it (made from the files as committed) and reads as a part; the two parts of
+    the 100,000-step benchmark merge into the groups of the committed joined one (whose
+    tables test_the_committed_benchmark_split_in_two... checks the same way)."""
+    path = DOCS / name if name.endswith(".json") else DOCS / name / "study.json"
+    assert benchmark.read_part(path)["groups"]
+    if name == "full-32-100k-all":
+        parts = [DOCS / "full-32-100k" / "study.json", DOCS / "full-32-100k-rest" / "study.json"]
+        merged = benchmark.merge(parts)
+        assert merged["groups"] == benchmark.read_part(path)["groups"]
+
+
+# issue 37, item 5: what --from reads it checks
+
+
+def test_an_edited_part_is_refused(tmp_path, capsys):
+    paths = _study_files(tmp_path, {"first": ["a"], "second": ["b"]})
+    study = json.loads(paths[0].read_text())
+    study["groups"][0]["model1"]["mean_return"]["per_seed"][0] = 0.0
+    paths[0].write_text(json.dumps(study))
+    out = tmp_path / "merged"
+    assert main(["benchmark", "--from", *map(str, paths), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{paths[0]} does not match the sha256 recorded in" in err
+    assert not out.exists()
+    (tmp_path / integrity.STUDY_MANIFEST).unlink()
+    assert main(["benchmark", "--from", *map(str, paths), "--out", str(out)]) == 2
+    assert f"no {integrity.STUDY_MANIFEST} beside it" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("content", "said"),
+    [
+        ({"model1": {"mean_return": 1.0}, "delta_mean_return": 0.0}, "not a benchmark's"),
+        ([1, 2], "a JSON list"),
+        ({"seeds": {}, "groups": []}, "runner compare --seeds"),
+    ],
+)
+def test_what_is_not_a_benchmarks_study_json_is_refused_naming_it(tmp_path, capsys, content, said):
+    paths = _study_files(tmp_path, {"first": ["a"]})
+    odd = tmp_path / "summary.json"
+    odd.write_text(json.dumps(content))
+    record(tmp_path)
+    out = tmp_path / "merged"
+    assert main(["benchmark", "--from", str(paths[0]), str(odd), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{odd}: " in err and said in err
+    assert "KeyError" not in err and "AttributeError" not in err
+
+
+def test_from_refuses_a_parts_own_folder_and_a_held_one(tmp_path, capsys):
+    folder = tmp_path / "part"
+    folder.mkdir()
+    (path,) = _study_files(folder, {"study": ["a", "b"]})
+    before = path.read_bytes()
+    assert main(["benchmark", "--from", str(path), "--out", str(folder)]) == 2
+    assert "would write over the part" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    held = tmp_path / "held"
+    hold = (
+        "import sys, time\nfrom acl_llm.runner.artifacts import lock\n"
+        "lock.acquire(sys.argv[1])\nprint('held', flush=True)\ntime.sleep(600)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", hold, str(held)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+        assert main(["benchmark", "--from", str(path), "--out", str(held)]) == 1
+        assert "in use by another runner process" in capsys.readouterr().err
+        assert [p.name for p in held.iterdir()] == [lock.LOCKFILE]
+    finally:
+        proc.kill()
+        proc.wait()
+    shutil.rmtree(held)

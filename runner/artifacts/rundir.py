@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -42,8 +44,14 @@ class BadFileError(RunDirError):
 
 
 def check_names(path: Path, flag: str = "--out") -> None:
-    """`RunDirError` when a component of ``path`` is longer than the file system takes
-    (checked before anything is made, so no folder is left half-created)."""
+    """`RunDirError` when a component of ``path`` is longer than the file system takes,
+    or ``path`` is a symbolic link to nothing (checked before anything is made, so no
+    folder is left half-created)."""
+    if Path(path).is_symlink() and not Path(path).exists():
+        raise RunDirError(
+            f"{flag} {path} is a symbolic link to {os.readlink(path)}, which does not "
+            "exist: create that folder, remove the link, or give another path"
+        )
     most = name_max(path)
     for part in Path(path).parts:
         size = len(os.fsencode(part))
@@ -163,10 +171,37 @@ def atomic_path(path: Path) -> Iterator[Path]:
         with tmp.open("rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename in (None, str(tmp)):
+            exc.filename = str(path)  # the file meant, not its temporary name
+        raise
+    except RuntimeError as exc:
+        tmp.unlink(missing_ok=True)
+        if not any(mark in str(exc) for mark in TORCH_WRITE_FAILED):
+            raise
+        raise OSError(*_write_failure(path, exc)) from exc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     fsync_dir(path.parent)
+
+
+#: What torch's writers say when a write fails (a full disk, among others): they raise
+#: RuntimeError with no errno and no path.
+TORCH_WRITE_FAILED = ("inline_container.cc", "basic_ios::clear", "file write failed")
+
+
+def _write_failure(path: Path, exc: RuntimeError) -> tuple[int, str, str]:
+    """The errno, text and file of the OSError a torch write failure becomes: ENOSPC
+    when the disk holding ``path`` has less than 1 MiB free, else EIO."""
+    try:
+        full = shutil.disk_usage(path.parent).free < 1 << 20
+    except OSError:
+        full = False
+    code = errno.ENOSPC if full else errno.EIO
+    said = " ".join(str(exc).split())[:160]
+    return code, f"{os.strerror(code)} (torch: {said})", str(path)
 
 
 def fsync_dir(folder: Path) -> None:

@@ -61,6 +61,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _merged(args: argparse.Namespace, command: str) -> int:
+    from acl_llm.runner.artifacts import lock, rundir
     from acl_llm.runner.experiment.config import UsageError
     from acl_llm.runner.grid import benchmark
     from acl_llm.runner.grid.aggregate import write_study
@@ -68,11 +69,16 @@ def _merged(args: argparse.Namespace, command: str) -> int:
     missing = [str(p) for p in args.parts if not p.is_file()]
     if missing:
         raise UsageError(f"--from: no such study file: {', '.join(missing)}")
+    own = [p for p in args.parts if p.resolve() == (args.out / "study.json").resolve()]
+    if own:
+        raise UsageError(f"--out {args.out} would write over the part {own[0]}: give another --out")
+    rundir.check_names(args.out)
+    lock.check_free(args.out)  # a benchmark running there: refused before any work
     try:
         result = benchmark.merge(args.parts)
-    except ValueError as exc:  # a challenge that two parts hold
+    except ValueError as exc:  # not a benchmark's study.json, or a challenge two parts hold
         raise UsageError(f"--from: {exc}") from exc
-    args.out.mkdir(parents=True, exist_ok=True)
+    lock.acquire(rundir.create(args.out))  # held from the first write to the end
     write_study(args.out, {**result, "command": command})
     benchmark.write(args.out, result, command)
     print(f"benchmark: {args.out / 'benchmark.md'} ({len(result['groups'])} groups)")

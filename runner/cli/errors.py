@@ -19,6 +19,7 @@ terminal.
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import os
 import shlex
@@ -95,14 +96,48 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"{name}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
         return exit_code(signum)
-    except Exception as exc:  # a failure during the work
+    except OSError as exc:
+        if exc.errno not in DISK_ERRORS:
+            return _failed(exc, name, debug)
         _show(debug)
-        ours = type(exc).__module__.startswith("acl_llm")  # says all there is to say
-        hint = "" if debug or ours else " (--debug shows the traceback)"
-        print(f"{name}: error: {redact(message(exc))}{hint}", file=sys.stderr)
+        print(f"{name}: error: {redact(disk_message(exc, args))}", file=sys.stderr)
         return 1
+    except Exception as exc:  # a failure during the work
+        return _failed(exc, name, debug)
     finally:
         lock.release_all()
+
+
+#: A write that failed for want of room (or of a working disk): said with its file and
+#: how to continue once the cause is fixed.
+DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EIO)
+
+
+def disk_message(exc: OSError, args: argparse.Namespace) -> str:
+    """``writing FILE failed: no space left on device; free some space, then ...``."""
+    cause = "no space left on device" if exc.errno == errno.ENOSPC else exc.strerror or exc
+    where = f"writing {exc.filename}" if exc.filename else "a write"
+    return f"{where} failed: {cause}; free some space, then {again(args)}"
+
+
+def again(args: argparse.Namespace) -> str:
+    """How to continue what ``args`` started after it failed midway."""
+    if args.command == "resume":
+        return f"continue with: {resume_command(args.run_dir)}"
+    if args.command == "compare" and not getattr(args, "seeds", None):
+        return f"continue with: {resume_command(args.out)}"
+    if args.command in ("study", "sweep", "benchmark", "compare"):
+        return "run the same command again: its finished cells are kept"
+    return "run the same command again"
+
+
+def _failed(exc: Exception, name: str, debug: bool) -> int:
+    """A failure during the work: its line, exit code 1."""
+    _show(debug)
+    ours = type(exc).__module__.startswith("acl_llm")  # says all there is to say
+    hint = "" if debug or ours else " (--debug shows the traceback)"
+    print(f"{name}: error: {redact(message(exc))}{hint}", file=sys.stderr)
+    return 1
 
 
 #: Files that mean something was trained or measured: a folder holding one is kept.

@@ -169,7 +169,7 @@ def probe(
         ],
     }
     rundir.write_json(out / "probe.json", result)
-    (out / "probe.md").write_text(markdown(result), encoding="utf-8")
+    rundir.write_text(out / "probe.md", markdown(result))
     if stopped:
         print(f"interrupted after {len(done)} of {len(cases)} cases: {summary_line(result)}")
         raise KeyboardInterrupt

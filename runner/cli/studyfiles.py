@@ -14,10 +14,13 @@ JSON files are written compactly (no indentation; the same content): an episode 
 ``curriculum.json`` holds one entry per training episode, and its indentation was about
 half of its bytes. Each copied run gets a ``manifest.json`` of the copies' sha256.
 
-The copy holds ``DST``'s lock and writes every file atomically, each run's
-``summary.json`` last (after its manifest). A copy that fails (a full disk) removes the
-files it wrote and names the one it was writing: no half-copied run is left that a
-later study would take for a finished one.
+The copy holds ``DST``'s lock and writes every file into a hidden folder beside
+``DST`` first, each run's ``summary.json`` last (after its manifest), then moves them
+into ``DST`` (renames, which take no space). A copy that fails (a full disk) removes that
+folder and names the file it was writing: ``DST`` is left as it was, an earlier complete
+copy included. A ``DST`` holding another study's settings or a run of other settings at
+the place of one of ``SRC``'s is refused before anything is written: a copy never mixes
+two studies.
 """
 
 from __future__ import annotations
@@ -26,11 +29,14 @@ import argparse
 import errno
 import hashlib
 import json
+import os
+import shutil
 from pathlib import Path
 from typing import Any
 
 from acl_llm.runner.artifacts import integrity, lock, rundir
 from acl_llm.runner.artifacts.rundir import OPTIONAL_SMALL_FILES, SMALL_FILES, SUMMARY
+from acl_llm.runner.experiment.config import UsageError, settings_of
 
 #: Per finished run: the files kept (relative to the run directory).
 RUN_FILES = SMALL_FILES
@@ -55,7 +61,10 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     """Copy the small files of ``src``'s finished runs into ``dst``; what was copied.
 
     Returns the number of runs, the files and their total bytes. ``dst`` may hold an
-    earlier copy (files are overwritten), but not be ``src`` or lie inside it.
+    earlier copy of the same study (its files are replaced), but not be ``src`` or lie
+    inside it, nor hold another study's runs or settings (`UsageError`). Every file is
+    first written to a folder beside ``dst`` (`staging`), then moved into place: a copy
+    that fails midway leaves ``dst`` as it was (`CopyFailed`).
     """
     from acl_llm.runner.grid.aggregate import find_runs
 
@@ -65,27 +74,75 @@ def copy_small_files(src: Path, dst: Path) -> dict[str, Any]:
     if not src.is_dir():
         raise ValueError(f"{src} is not a directory")
     runs = find_runs(src)
+    refuse_foreign(src, dst, runs)
     written: list[Path] = []
+    stage = staging(dst)
     with lock.hold(dst):
+        shutil.rmtree(stage, ignore_errors=True)
         try:
             for run in runs:
-                _copy_run(run, dst / run.relative_to(src), written)
-            for name in TOP_FILES:
-                if (src / name).is_file():
-                    _write(dst / name, _content(src / name), written)
+                _copy_run(run, stage / run.relative_to(src), written)
+            _copy_top(src, stage, written)
         except OSError as exc:
-            for path in written:
-                path.unlink(missing_ok=True)
+            shutil.rmtree(stage, ignore_errors=True)
             cause = "no space left on device" if exc.errno == errno.ENOSPC else exc.strerror
+            where = Path(str(exc.filename)) if exc.filename else None
+            named = dst / where.relative_to(stage) if where and stage in where.parents else dst
             raise CopyFailed(
-                f"writing {exc.filename or dst} failed: {cause or exc}; the files this "
-                f"copy had written in {dst} were removed (nothing there counts as finished)"
+                f"writing {named} failed: {cause or exc}; nothing in {dst} was changed "
+                "(the copy is written beside it first); free some space and run it again"
             ) from exc
+        moved = [dst / p.relative_to(stage) for p in written]
+        for path, target in zip(written, moved, strict=True):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(path, target)  # each run's summary.json last, as written
+        shutil.rmtree(stage, ignore_errors=True)
     return {
         "runs": len(runs),
-        "files": len(written),
-        "bytes": sum(p.stat().st_size for p in written),
+        "files": len(moved),
+        "bytes": sum(p.stat().st_size for p in moved),
     }
+
+
+def staging(dst: Path) -> Path:
+    """Where a copy into ``dst`` is written before it is moved in: beside ``dst`` (the
+    same file system), hidden."""
+    return dst.parent / f".{dst.name}.study-files-copy"
+
+
+def refuse_foreign(src: Path, dst: Path, runs: list[Path]) -> None:
+    """`UsageError` when ``dst`` holds a run at one of ``runs``' places made with other
+    settings, or a study or sweep file of other settings than ``src``'s: a copy would
+    mix two studies."""
+    for name in ("study_config.json", "sweep_config.json"):
+        both = (dst / name).is_file() and (src / name).is_file()
+        if both and rundir.read_json(dst / name) != rundir.read_json(src / name):
+            raise UsageError(
+                f"{dst} holds another study ({dst / name} differs from {src / name}): "
+                "refusing to copy one study over another; give an empty DST"
+            )
+    for run in runs:
+        target = dst / run.relative_to(src) / "config.json"
+        if target.is_file() and settings_of(rundir.read_json(target)) != settings_of(
+            rundir.read_json(run / "config.json")
+        ):
+            raise UsageError(
+                f"{target.parent} holds another run ({target} differs from "
+                f"{run / 'config.json'}): refusing to mix two runs; give an empty DST"
+            )
+
+
+def _copy_top(src: Path, stage: Path, written: list[Path]) -> None:
+    """The study's top files, then their `integrity.STUDY_MANIFEST` (of the copies)."""
+    files = {}
+    for name in TOP_FILES:
+        if (src / name).is_file():
+            files[name] = _write(stage / name, _content(src / name), written)
+    recorded = integrity.read_manifest(src, integrity.STUDY_MANIFEST) or {}
+    if recorded:
+        written.append(stage / integrity.STUDY_MANIFEST)
+        kept = {k: v for k, v in files.items() if k in recorded}
+        integrity.write_manifest(stage, kept, integrity.STUDY_MANIFEST)
 
 
 def _copy_run(run: Path, target: Path, written: list[Path]) -> None:

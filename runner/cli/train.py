@@ -117,7 +117,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from acl_llm.runner.artifacts import report
     from acl_llm.runner.experiment.compare import evaluate_model
-    from acl_llm.runner.experiment.models import load_model
+    from acl_llm.runner.experiment.models import check_finished, load_model
 
     run_dir: Path = args.run_dir
     config = run_config(run_dir)
@@ -126,17 +126,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         for k, v in (("test_envs", args.test_envs), ("test_episodes", args.test_episodes))
         if v is not None
     }
-    config = config.model_copy(update=updates)
     out = evaluations.folder(run_dir, args.out, args.name)
     refuse_unfinished(run_dir)
-    lock.acquire(run_dir)  # the run is read, never written: its files stay as they are
-    out = rundir.prepare(out, force=args.force)
-    family = get_family(config.env)
     models = [m for m in report.MODELS if (run_dir / m / "model.pt").exists()]
     if not models and (run_dir / "model.pt").exists():
         models = ["."]
     if not models:
         raise rundir.RunDirError(f"{run_dir} holds no model.pt")
+    check_finished(run_dir, models, config)  # before --test-envs/--test-episodes apply
+    config = config.model_copy(update=updates)
+    lock.acquire(run_dir)  # the run is read, never written: its files stay as they are
+    out = rundir.prepare(out, force=args.force)
+    family = get_family(config.env)
     sample = family.make(family.params(family.default_params), 0)
     learners = {}
     for name in models:

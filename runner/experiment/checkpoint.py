@@ -234,12 +234,14 @@ def pointed(folder: Path) -> Path | None:
 
 def candidates(folder: Path) -> list[Path]:
     """The checkpoints to resume from, newest first: the one ``latest.json`` names and
-    the older ones kept beside it (all complete ones when the pointer is unreadable)."""
+    the older ones kept beside it (all of them when the pointer is unreadable); a
+    folder holding a manifest or a ``run.pt`` is one (`latest` refuses one without its
+    manifest)."""
     newest = pointed(folder)
+    found = [p for p in folder.glob("ckpt-*") if (p / MANIFEST).exists() or (p / "run.pt").exists()]
     if newest is None:
-        found = sorted(p for p in folder.glob("ckpt-*") if (p / MANIFEST).exists())
-        return found[::-1]
-    older = [p for p in folder.glob("ckpt-*") if p.name < newest.name and (p / MANIFEST).exists()]
+        return sorted(found, reverse=True)
+    older = [p for p in found if p.name < newest.name]
     return [newest, *sorted(older, reverse=True)]
 
 
@@ -267,10 +269,17 @@ def latest(folder: Path) -> Path | None:
 
 def verify_checkpoint(target: Path) -> dict[str, Any]:
     """``target``'s manifest, after checking its files against it (`IntegrityError`).
-    A checkpoint written before manifests existed passes unchecked."""
+    A checkpoint without one is refused: `save` writes the manifest before the folder
+    gets its name, so a named checkpoint without it was changed since (or written by a
+    runner from before manifests, whose checkpoints this one does not resume)."""
     manifest_path = target / MANIFEST
     if not manifest_path.exists():
-        return {}
+        raise IntegrityError(
+            f"{manifest_path} is missing: every checkpoint is given its name only after "
+            "its manifest is written, so this one was changed since (or written by a "
+            "runner from before manifests, which this one does not resume); it is not "
+            "resumed unchecked"
+        )
     try:
         manifest: dict[str, Any] = read_json(manifest_path)
         files = dict(manifest["files"])

@@ -73,8 +73,29 @@ def verify_done(model_dir: Path) -> dict[str, Any]:
         done: dict[str, Any] = rundir.read_json(path)
     except ValueError:
         raise integrity.IntegrityError(f"{path} cannot be read (not JSON)") from None
+    if not isinstance(done, dict):
+        raise integrity.IntegrityError(f"{path} cannot be read as a model's record")
+    if "files" not in done and "config_sha256" in done:
+        raise integrity.IntegrityError(
+            f"{path} records the model's config but not its files: it was changed after "
+            "it was written (a done.json written before file records holds neither)"
+        )
     integrity.verify(model_dir, done.get("files", {}), path)
     return done
+
+
+def check_finished(run_dir: Path, models: Sequence[str], config: RunConfig) -> None:
+    """Before a finished run's models are read again (``runner evaluate``): config.json
+    and each model's files match the run's manifest (`integrity.verify_run`, which
+    refuses a finished run whose manifest was removed), each model's files its
+    done.json, and each done.json was written with config.json's settings
+    (`checkpoint.ConfigMismatch` naming the keys: a model copied from another run)."""
+    names = ["config.json"]
+    names += [(Path(m) / f).as_posix() for m in models for f in ("model.pt", DONE)]
+    integrity.verify_run(run_dir, names, recorded=True)
+    current = config.model_dump(mode="json")
+    for m in models:
+        checkpoint.check_config(verify_done(run_dir / m), current, run_dir / m / DONE)
 
 
 def check_resume(config: RunConfig, model_dir: Path) -> None:
@@ -84,6 +105,8 @@ def check_resume(config: RunConfig, model_dir: Path) -> None:
     current = config.model_dump(mode="json")
     if (model_dir / DONE).exists():
         checkpoint.check_config(verify_done(model_dir), current, model_dir / DONE)
+        return
+    if checkpoint.latest(model_dir / "checkpoint") is None:  # verified (IntegrityError)
         return
     found = checkpoint.saved_config(model_dir / "checkpoint")
     if found is not None:

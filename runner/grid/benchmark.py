@@ -14,6 +14,7 @@ Which differences are resolved comes from the teacher-against-teacher table
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -24,10 +25,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from acl_llm.runner.artifacts import plots
-from acl_llm.runner.artifacts.rundir import read_json, write_json
+from acl_llm.runner.artifacts import integrity, plots
+from acl_llm.runner.artifacts import machine as hardware
+from acl_llm.runner.artifacts.rundir import read_json, write_json, write_text
 from acl_llm.runner.grid import versus
 from acl_llm.runner.grid.stats import iqm_interval
+
+log = logging.getLogger(__name__)
 
 ORACLE = "oracle"
 #: Per-seed measures of a row: group key -> heading.
@@ -86,27 +90,61 @@ def tables(result: Mapping[str, Any]) -> dict[str, Any]:
     for g in result["groups"]:
         by_preset.setdefault(g["config"]["preset"], []).append(g)
     block = versus.study_block(result["groups"]).get("versus")
-    parts = {"parts": result["parts"]} if "parts" in result else {}
+    kept = {k: result[k] for k in ("parts", "cpu_kinds") if result.get(k)}
     return {
         "challenges": {p: challenge_table(gs) for p, gs in by_preset.items()},
         "versus": block,
-        **parts,
+        **kept,
     }
+
+
+def read_part(path: Path) -> dict[str, Any]:
+    """A benchmark part's study.json, checked: against the sha256 `STUDY_MANIFEST`
+    beside it records (`integrity.IntegrityError`), then that it is a benchmark's (a
+    sweep's, or one merged from parts) with groups of challenges (`PartError` naming
+    the file: a summary.json, a JSON list or a ``compare --seeds`` study.json is not)."""
+    integrity.verify_study(path)
+    data = read_json(path)
+    if not isinstance(data, dict):
+        raise PartError(f"{path}: a JSON {type(data).__name__}, not a benchmark's study.json")
+    for layout in ("seeds", "study"):
+        if layout in data:
+            made = "runner compare --seeds" if layout == "seeds" else "runner study"
+            raise PartError(f"{path}: the study.json of {made}, not of a benchmark")
+    groups = data.get("groups")
+    fine = isinstance(groups, list) and all(
+        isinstance(g, dict)
+        and isinstance(g.get("config"), dict)
+        and isinstance(g["config"].get("preset"), str)
+        and all(isinstance(g.get(m), dict) for m in ("model1", "model2", "difference"))
+        for g in groups
+    )
+    if not fine or not ("sweep" in data or "parts" in data):
+        raise PartError(
+            f"{path}: not a benchmark's study.json (expected the study.json of runner "
+            "benchmark --spec or --from: its sweep settings and groups of challenges)"
+        )
+    return data
+
+
+class PartError(ValueError):
+    """A file given to `merge` is not a benchmark's study.json."""
 
 
 def merge(paths: Sequence[Path]) -> dict[str, Any]:
     """One benchmark from the study.json files of its parts (a benchmark run in pieces,
-    each holding challenges of its own): their groups together, so the teacher-against-
-    teacher table is adjusted over every challenge, and ``parts``, what each piece ran.
-    A challenge that two parts both hold is refused (ValueError)."""
+    each holding challenges of its own), each checked first (`read_part`): their groups
+    together, so the teacher-against-teacher table is adjusted over every challenge,
+    ``parts``, what each piece ran, and ``cpu_kinds`` when the parts' machines differ
+    (`machine.mixed`). A challenge that two parts both hold is refused (ValueError)."""
     groups: list[dict[str, Any]] = []
     parts: list[dict[str, Any]] = []
     owner: dict[str, str] = {}
-    machine = None
+    machines: list[Any] = []
     for path in paths:
-        study = read_json(Path(path))
-        if not parts:  # the machine of the first part
-            machine = study.get("machine")
+        study = read_part(Path(path))
+        cells = study.get("cells")
+        machines += [study.get("machine")] * (cells if isinstance(cells, int) else 1)
         presets = sorted({g["config"]["preset"] for g in study["groups"]})
         for preset in presets:
             if preset in owner:
@@ -115,7 +153,11 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         groups += study["groups"]
         keys = ("command", "cells", "wall_seconds")
         parts.append({"study": str(path), "presets": presets, **{k: study.get(k) for k in keys}})
-    return {"machine": machine, "groups": groups, "parts": parts}
+    kinds = hardware.mixed(machines)
+    if kinds:
+        log.warning("%s", hardware.warning(kinds, "cells"))
+    extra = {"cpu_kinds": kinds} if kinds else {}
+    return {"machine": machines[0] if machines else None, "groups": groups, "parts": parts, **extra}
 
 
 def _cell(stat: Mapping[str, Any], fmt: str) -> str:
@@ -149,6 +191,8 @@ def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
     lines = ["# Challenge benchmark", ""]
     if command:
         lines += [f"Command: `{command}`", ""]
+    if mixed := hardware.warning(bench.get("cpu_kinds", {}), "cells"):
+        lines += [f"**Warning:** {mixed}.", ""]
     lines += [
         "IQM over seeds (interquartile mean) with its 95 % percentile bootstrap interval. "
         "Random order: the oracle's own curriculum shuffled (its Model 2). Share of the "
@@ -248,6 +292,6 @@ def write(out: Path, result: Mapping[str, Any], command: str | None = None) -> d
     """benchmark.json, benchmark.md and benchmark.png in ``out``."""
     bench = tables(result)
     write_json(out / "benchmark.json", bench)
-    (out / "benchmark.md").write_text(markdown(bench, command))
+    write_text(out / "benchmark.md", markdown(bench, command))
     plots.save(figure(bench), out / FIGURE)
     return bench

@@ -249,7 +249,10 @@ def test_a_study_reports_the_default_env_and_its_files_carry_it(tmp_path: Path) 
     config = read(kept / "runs/dr/seed-0/config.json")
     del config["default_env_episodes"]
     (kept / "runs/dr/seed-0/config.json").write_text(json.dumps(config))
-    (kept / "runs/dr/seed-0/manifest.json").unlink()  # such a run predates manifests too
+    (kept / "runs/dr/seed-0/manifest.json").unlink()  # such a run predates manifests too,
+    summary = read(kept / "runs/dr/seed-0/summary.json")  # and machine records
+    del summary["machine"]
+    (kept / "runs/dr/seed-0/summary.json").write_text(json.dumps(summary))
     assert cli.main([*argv, "--out", str(kept)]) == 2
     # ... and is the same run as one planned without it
     study = StudyConfig.model_validate(

@@ -93,10 +93,11 @@ def test_evaluate_refuses_a_done_json_without_files_and_a_foreign_model(runs, tm
     (run / "model1/done.json").write_text(json.dumps(done))
     shutil.copy(runs[5] / "model1/model.pt", run / "model1/model.pt")
     assert main(["evaluate", str(run), "--quiet"]) == 2
-    assert "does not match the sha256" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{run / 'model1' / 'done.json'} records the model's config but not its files" in err
     (run / "manifest.json").unlink()  # and without the manifest either (item 7)
     assert main(["evaluate", str(run), "--quiet"]) == 2
-    assert "has no manifest.json, yet" in capsys.readouterr().err
+    assert "records the model's config but not its files" in capsys.readouterr().err
     for model in ("model1", "model2"):  # no record left in done.json: summary.json's machine
         done = read(run / model / "done.json")
         (run / model / "done.json").write_text(json.dumps({"decisions": done["decisions"]}))
@@ -246,3 +247,52 @@ def test_a_dangling_symlink_as_out_is_refused(tmp_path, capsys):
     assert main(["compare", *SMOKE, "--out", str(link)]) == 2
     assert "is a symbolic link to" in capsys.readouterr().err
     assert not (tmp_path / "nowhere").exists()
+
+
+SPEC = """teachers = ["dr"]
+presets = ["smoke"]
+seeds = "0"
+
+[set]
+total_steps = 1000
+steps_per_env = 500
+n_envs = 2
+test_envs = 2
+test_episodes = 2
+eval_episodes = 1
+
+[executor]
+kind = "local"
+"""
+
+
+def test_a_full_disk_at_the_end_of_a_benchmark_names_the_file_and_keeps_the_old_page(
+    tmp_path, monkeypatch, capsys
+):
+    """benchmark.md is written whole or not at all; the message names it and says how
+    to continue."""
+    spec = tmp_path / "bench.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "bench"
+    argv = ["benchmark", "--spec", str(spec), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    page = (out / "benchmark.md").read_bytes()
+    original = {name: getattr(Path, name) for name in ("write_text", "write_bytes")}
+
+    def half(name):
+        def write(self, data, *args, **kwargs):
+            if "benchmark" in self.name and self.suffix == ".md":
+                original[name](self, data[: len(data) // 2], *args, **kwargs)
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return original[name](self, data, *args, **kwargs)
+
+        return write
+
+    for name in original:
+        monkeypatch.setattr(Path, name, half(name))
+    capsys.readouterr()
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert f"writing {out / 'benchmark.md'} failed: no space left on device" in err
+    assert "run the same command again" in err and "Errno" not in err
+    assert (out / "benchmark.md").read_bytes() == page

@@ -118,8 +118,8 @@ def kind(machine: Mapping[str, Any] | None) -> str | None:
     written before CPUs were recorded)."""
     if not machine or not isinstance(machine.get("cpu"), Mapping):
         return None
-    torch = machine.get("torch") if isinstance(machine.get("torch"), Mapping) else {}
-    numpy = machine.get("numpy") if isinstance(machine.get("numpy"), Mapping) else {}
+    torch: Mapping[str, Any] = machine["torch"] if isinstance(machine.get("torch"), Mapping) else {}
+    numpy: Mapping[str, Any] = machine["numpy"] if isinstance(machine.get("numpy"), Mapping) else {}
     c = machine["cpu"]
     return (
         f"{c.get('model')} ({' '.join(c.get('flags', []))}); torch {torch.get('version')} "

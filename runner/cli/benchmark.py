@@ -73,6 +73,8 @@ def _merged(args: argparse.Namespace, command: str) -> int:
     if own:
         raise UsageError(f"--out {args.out} would write over the part {own[0]}: give another --out")
     rundir.check_names(args.out)
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"--out {args.out} exists and is not a directory")
     lock.check_free(args.out)  # a benchmark running there: refused before any work
     try:
         result = benchmark.merge(args.parts)

@@ -108,14 +108,14 @@ def run_command(args: argparse.Namespace, command: Callable[[], int]) -> int:
         lock.release_all()
 
 
-#: A write that failed for want of room (or of a working disk): said with its file and
-#: how to continue once the cause is fixed.
-DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EIO)
+#: A write that failed for want of room: said with its file and how to continue once
+#: space is freed.
+DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT)
 
 
 def disk_message(exc: OSError, args: argparse.Namespace) -> str:
     """``writing FILE failed: no space left on device; free some space, then ...``."""
-    cause = "no space left on device" if exc.errno == errno.ENOSPC else exc.strerror or exc
+    cause = "no space left on device" if exc.errno == errno.ENOSPC else exc.strerror
     where = f"writing {exc.filename}" if exc.filename else "a write"
     return f"{where} failed: {cause}; free some space, then {again(args)}"
 

@@ -85,17 +85,18 @@ def verify_done(model_dir: Path) -> dict[str, Any]:
 
 
 def check_finished(run_dir: Path, models: Sequence[str], config: RunConfig) -> None:
-    """Before a finished run's models are read again (``runner evaluate``): config.json
-    and each model's files match the run's manifest (`integrity.verify_run`, which
-    refuses a finished run whose manifest was removed), each model's files its
-    done.json, and each done.json was written with config.json's settings
+    """Before a finished run's models are read again (``runner evaluate``): each model's
+    files match its done.json, config.json and each model's files the run's manifest
+    (`integrity.verify_run`, which refuses a finished run whose manifest was removed),
+    and each done.json was written with config.json's settings
     (`checkpoint.ConfigMismatch` naming the keys: a model copied from another run)."""
+    done = {m: verify_done(run_dir / m) for m in models}
     names = ["config.json"]
     names += [(Path(m) / f).as_posix() for m in models for f in ("model.pt", DONE)]
     integrity.verify_run(run_dir, names, recorded=True)
     current = config.model_dump(mode="json")
     for m in models:
-        checkpoint.check_config(verify_done(run_dir / m), current, run_dir / m / DONE)
+        checkpoint.check_config(done[m], current, run_dir / m / DONE)
 
 
 def check_resume(config: RunConfig, model_dir: Path) -> None:
@@ -105,8 +106,6 @@ def check_resume(config: RunConfig, model_dir: Path) -> None:
     current = config.model_dump(mode="json")
     if (model_dir / DONE).exists():
         checkpoint.check_config(verify_done(model_dir), current, model_dir / DONE)
-        return
-    if checkpoint.latest(model_dir / "checkpoint") is None:  # verified (IntegrityError)
         return
     found = checkpoint.saved_config(model_dir / "checkpoint")
     if found is not None:

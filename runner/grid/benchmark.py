@@ -135,16 +135,19 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
     """One benchmark from the study.json files of its parts (a benchmark run in pieces,
     each holding challenges of its own), each checked first (`read_part`): their groups
     together, so the teacher-against-teacher table is adjusted over every challenge,
-    ``parts``, what each piece ran, and ``cpu_kinds`` when the parts' machines differ
-    (`machine.mixed`). A challenge that two parts both hold is refused (ValueError)."""
+    ``parts``, what each piece ran, and ``cpu_kinds`` (cells per CPU kind, as
+    `machine.mixed` gives them) when the parts' machines differ. A challenge that two
+    parts both hold is refused (ValueError)."""
     groups: list[dict[str, Any]] = []
     parts: list[dict[str, Any]] = []
     owner: dict[str, str] = {}
     machines: list[Any] = []
+    kinds: dict[str, int] = {}
     for path in paths:
         study = read_part(Path(path))
-        cells = study.get("cells")
-        machines += [study.get("machine")] * (cells if isinstance(cells, int) else 1)
+        machines.append(study.get("machine"))
+        for name, n in part_kinds(study).items():
+            kinds[name] = kinds.get(name, 0) + n
         presets = sorted({g["config"]["preset"] for g in study["groups"]})
         for preset in presets:
             if preset in owner:
@@ -153,11 +156,20 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         groups += study["groups"]
         keys = ("command", "cells", "wall_seconds")
         parts.append({"study": str(path), "presets": presets, **{k: study.get(k) for k in keys}})
-    kinds = hardware.mixed(machines)
-    if kinds:
+    if len(kinds) > 1:
         log.warning("%s", hardware.warning(kinds, "cells"))
-    extra = {"cpu_kinds": kinds} if kinds else {}
+    extra = {"cpu_kinds": kinds} if len(kinds) > 1 else {}
     return {"machine": machines[0] if machines else None, "groups": groups, "parts": parts, **extra}
+
+
+def part_kinds(study: Mapping[str, Any]) -> dict[str, int]:
+    """A part's cells per CPU kind: its own ``cpu_kinds`` when it joins several, else
+    all its cells on its machine's kind (``"not recorded"`` for an old record)."""
+    if study.get("cpu_kinds"):
+        return dict(study["cpu_kinds"])
+    cells = study.get("cells")
+    name = hardware.kind(study.get("machine")) or "not recorded"
+    return {name: cells if isinstance(cells, int) else len(study["groups"])}
 
 
 def _cell(stat: Mapping[str, Any], fmt: str) -> str:

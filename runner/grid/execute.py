@@ -23,6 +23,7 @@ a run of its own settings (`plan.is_done` has checked them) from its checkpoint.
 
 from __future__ import annotations
 
+import errno
 import ipaddress
 import logging
 import multiprocessing
@@ -147,6 +148,11 @@ class Progress:
 def _one_line(error: BaseException) -> str:
     cause = getattr(error, "cause", None)  # Ray wraps a task's exception
     shown = cause if isinstance(cause, BaseException) else error
+    if isinstance(shown, OSError) and shown.errno == errno.ENOSPC:
+        return (
+            f"no space left on device writing {shown.filename or 'a file'}; free some "
+            "space, then run the same command again (it retries the failed cells)"
+        )
     text = str(shown).strip().splitlines()
     return f"{type(shown).__name__}: {text[0] if text else ''}".rstrip(": ")
 

@@ -218,7 +218,6 @@ def test_a_copy_into_another_studys_folder_is_refused(studied, tmp_path, capsys)
 
 def test_a_full_disk_writing_model_pt_says_where_and_how_to_resume(tmp_path, monkeypatch, capsys):
     from acl_llm.learners import serial
-    from acl_llm.runner.artifacts import rundir
 
     original = serial.save
 
@@ -231,7 +230,7 @@ def test_a_full_disk_writing_model_pt_says_where_and_how_to_resume(tmp_path, mon
         return original(state, path)
 
     monkeypatch.setattr(serial, "save", save)
-    monkeypatch.setattr(rundir.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(1, 1, 0))
+    monkeypatch.setattr(shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(1, 1, 0))
     out = tmp_path / "run"
     assert main(["compare", *SMOKE, "--out", str(out)]) == 1
     err = capsys.readouterr().err

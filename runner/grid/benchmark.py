@@ -15,15 +15,19 @@ Which differences are resolved comes from the teacher-against-teacher table
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from acl_llm.runner.artifacts import plots
-from acl_llm.runner.artifacts.rundir import read_json, write_json
+from acl_llm.runner.artifacts import integrity, plots
+from acl_llm.runner.artifacts import machine as hardware
+from acl_llm.runner.artifacts.rundir import read_json, write_json, write_text
 from acl_llm.runner.grid import versus
 from acl_llm.runner.grid.benchmark_report import FIGURE, figure, markdown, panel_titles
 from acl_llm.runner.grid.stats import iqm_interval
+
+log = logging.getLogger(__name__)
 
 ORACLE = "oracle"
 #: Per-seed measures of a row: group key -> heading. The first is the one the ceiling and
@@ -192,29 +196,66 @@ def tables(result: Mapping[str, Any]) -> dict[str, Any]:
         found = controls(block, merged[preset])
         if found:
             table["controls"] = found
-    parts = {"parts": result["parts"]} if "parts" in result else {}
     others = {k: b for k, b in blocks.items() if k != "mean_return"}
+    kept = {k: result[k] for k in ("parts", "cpu_kinds") if result.get(k)}
     return {
         "challenges": challenges,
         "versus": block,
         **({"versus_by_measure": others} if others else {}),
-        **parts,
+        **kept,
     }
+
+
+def read_part(path: Path) -> dict[str, Any]:
+    """A benchmark part's study.json, checked: against the sha256 `STUDY_MANIFEST`
+    beside it records (`integrity.IntegrityError`), then that it is a benchmark's (a
+    sweep's, or one merged from parts) with groups of challenges (`PartError` naming
+    the file: a summary.json, a JSON list or a ``compare --seeds`` study.json is not)."""
+    integrity.verify_study(path)
+    data = read_json(path)
+    if not isinstance(data, dict):
+        raise PartError(f"{path}: a JSON {type(data).__name__}, not a benchmark's study.json")
+    for layout in ("seeds", "study"):
+        if layout in data:
+            made = "runner compare --seeds" if layout == "seeds" else "runner study"
+            raise PartError(f"{path}: the study.json of {made}, not of a benchmark")
+    groups = data.get("groups")
+    fine = isinstance(groups, list) and all(
+        isinstance(g, dict)
+        and isinstance(g.get("config"), dict)
+        and isinstance(g["config"].get("preset"), str)
+        and all(isinstance(g.get(m), dict) for m in ("model1", "model2", "difference"))
+        for g in groups
+    )
+    if not fine or not ("sweep" in data or "parts" in data):
+        raise PartError(
+            f"{path}: not a benchmark's study.json (expected the study.json of runner "
+            "benchmark --spec or --from: its sweep settings and groups of challenges)"
+        )
+    return data
+
+
+class PartError(ValueError):
+    """A file given to `merge` is not a benchmark's study.json."""
 
 
 def merge(paths: Sequence[Path]) -> dict[str, Any]:
     """One benchmark from the study.json files of its parts (a benchmark run in pieces,
-    each holding challenges of its own): their groups together, so the teacher-against-
-    teacher table is adjusted over every challenge, and ``parts``, what each piece ran.
-    A challenge that two parts both hold is refused (ValueError)."""
+    each holding challenges of its own), each checked first (`read_part`): their groups
+    together, so the teacher-against-teacher table is adjusted over every challenge,
+    ``parts``, what each piece ran, and ``cpu_kinds`` (cells per CPU kind, as
+    `machine.mixed` gives them) when the parts' machines differ. A challenge that two
+    parts both hold is refused (ValueError)."""
     groups: list[dict[str, Any]] = []
     parts: list[dict[str, Any]] = []
     owner: dict[str, str] = {}
-    machine = None
+    machines: list[Any] = []
+    kinds: dict[str, int] = {}
     for path in paths:
-        study = read_json(Path(path))
-        if not parts:  # the machine of the first part
-            machine = study.get("machine")
+        study = read_part(Path(path))
+        machines.append(study.get("machine"))
+        for name, n in part_kinds(study).items():
+            kinds[name] = kinds.get(name, 0) + n
         presets = sorted({g["config"]["preset"] for g in study["groups"]})
         for preset in presets:
             if preset in owner:
@@ -223,13 +264,26 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         groups += study["groups"]
         keys = ("command", "cells", "wall_seconds")
         parts.append({"study": str(path), "presets": presets, **{k: study.get(k) for k in keys}})
-    return {"machine": machine, "groups": groups, "parts": parts}
+    if len(kinds) > 1:
+        log.warning("%s", hardware.warning(kinds, "cells"))
+    extra = {"cpu_kinds": kinds} if len(kinds) > 1 else {}
+    return {"machine": machines[0] if machines else None, "groups": groups, "parts": parts, **extra}
+
+
+def part_kinds(study: Mapping[str, Any]) -> dict[str, int]:
+    """A part's cells per CPU kind: its own ``cpu_kinds`` when it joins several, else
+    all its cells on its machine's kind (``"not recorded"`` for an old record)."""
+    if study.get("cpu_kinds"):
+        return dict(study["cpu_kinds"])
+    cells = study.get("cells")
+    name = hardware.kind(study.get("machine")) or "not recorded"
+    return {name: cells if isinstance(cells, int) else len(study["groups"])}
 
 
 def write(out: Path, result: Mapping[str, Any], command: str | None = None) -> dict[str, Any]:
     """benchmark.json, benchmark.md and benchmark.png in ``out``."""
     bench = tables(result)
     write_json(out / "benchmark.json", bench)
-    (out / "benchmark.md").write_text(markdown(bench, command))
+    write_text(out / "benchmark.md", markdown(bench, command))
     plots.save(figure(bench), out / FIGURE)
     return bench

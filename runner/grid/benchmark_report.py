@@ -14,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from acl_llm.runner.artifacts import machine as hardware
+
 FIGURE = "benchmark.png"
 #: Heading of each measure's column (and panel), in the order shown.
 HEADINGS = {
@@ -120,6 +122,8 @@ def markdown(bench: Mapping[str, Any], command: str | None = None) -> str:
     lines = ["# Challenge benchmark", ""]
     if command:
         lines += [f"Command: `{command}`", ""]
+    if mixed := hardware.warning(bench.get("cpu_kinds", {}), "cells"):
+        lines += [f"**Warning:** {mixed}.", ""]
     lines += [
         "IQM over seeds (interquartile mean) with its 95 % percentile bootstrap interval. "
         "Random order: the oracle's own curriculum shuffled (its Model 2). Share of the "

@@ -1,11 +1,13 @@
 """Double DQN (van Hasselt et al. 2016) as in Algorithm 1 of the ACL-LLM paper.
 
-One gradient step per environment step on a uniform replay batch; the online network
-picks the next action, the target network scores it; the target network is copied
-every ``target_update_every`` steps; epsilon-greedy exploration with multiplicative
-decay per step. Everything is set from `DQNConfig`; the state (weights, optimizer,
-memory, epsilon, counters, random generators) carries over between `train` calls, so
-the agent keeps all it learned when the environment changes.
+``gradient_steps`` gradient steps every ``train_freq`` environment steps (one per step
+by default, as the paper) on uniform replay batches; the online network picks the next
+action, the target network scores it; the target network is copied every
+``target_update_every`` steps; epsilon-greedy exploration with multiplicative decay per
+step, or a linear decay over the first ``eps_decay_steps`` steps. Everything is set from
+`DQNConfig`; the state (weights, optimizer, memory, epsilon, counters, random generators)
+carries over between `train` calls, so the agent keeps all it learned when the
+environment changes.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from .base import (
     episode_scorer,
     evaluation_row,
 )
-from .dqn_config import DQNConfig
+from .dqn_config import DQNConfig, next_epsilon
 from .replay import ReplayMemory
 
 
@@ -136,11 +138,12 @@ class DoubleDQN(Learner[DQNConfig]):
             self._ep_length += 1
             self._obs = next_obs
             self._step += 1
-            if self._step > cfg.learning_starts and len(self.memory) >= cfg.batch_size:
-                self._stats.append(self._update())
+            if self._learns():
+                for _ in range(cfg.gradient_steps):
+                    self._stats.append(self._update())
             if self._step % cfg.target_update_every == 0:
                 self.target.load_state_dict(self.q.state_dict())
-            self.epsilon = max(cfg.eps_min, self.epsilon * cfg.eps_decay)
+            self.epsilon = next_epsilon(cfg, self.epsilon, self._step)
             if term or trunc:
                 log.episodes.append((self._ep_return, self._ep_length))
                 switch = None
@@ -156,6 +159,16 @@ class DoubleDQN(Learner[DQNConfig]):
                 log.rows.append(self._evaluate(eval_envs))
         log.steps = steps
         return log
+
+    def _learns(self) -> bool:
+        """True when the step just taken is followed by gradient steps: past
+        ``learning_starts``, a batch in memory, and the step a multiple of ``train_freq``."""
+        cfg = self.config
+        return (
+            self._step > cfg.learning_starts
+            and len(self.memory) >= cfg.batch_size
+            and self._step % cfg.train_freq == 0
+        )
 
     def _start_episode(self, env: gym.Env) -> None:
         self._env = env

@@ -1,14 +1,15 @@
 """K Double DQN runs stacked in flat arrays, stepped in lock-step: `FastDQN`'s engine.
 
 The algorithm is `DoubleDQN`'s (learners/dqn.py) step for step: epsilon-greedy with
-multiplicative decay, one update per environment step after ``learning_starts`` on a
-uniform batch, Double-DQN target (online network picks, target network scores), MSE or
-Huber loss, gradient-norm clipping, Adam, a target copy every ``target_update_every``
-steps. For the same seed it starts from the same initial weights and makes the same
-exploration draws. What differs is how the arithmetic runs: the K networks are rows of
-flat arrays (learners/flat_mlp.py), their K environments step together (a vectorized
-family's copies, envs/vector.py, in one array call; other envs in a Python loop), and each
-update is one batched pass for all of them without autograd.
+multiplicative or linear decay, ``gradient_steps`` updates every ``train_freq``
+environment steps after ``learning_starts`` on uniform batches, Double-DQN target
+(online network picks, target network scores), MSE or Huber loss, gradient-norm
+clipping, Adam, a target copy every ``target_update_every`` steps. For the same seed it
+starts from the same initial weights and makes the same exploration draws. What differs
+is how the arithmetic runs: the K networks are rows of flat arrays
+(learners/flat_mlp.py), their K environments step together (a vectorized family's
+copies, envs/vector.py, in one array call; other envs in a Python loop), and each update
+is one batched pass for all of them without autograd.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from .base import TrainJob, TrainLog, episode_scorer, evaluation_row
 from .batch_replay import BatchReplay
 from .batch_stats import UpdateStats
 from .dqn import DQNConfig, QNetwork
+from .dqn_config import next_epsilon
 
 F32 = np.float32
 
@@ -248,14 +250,17 @@ class DQNBatch:
         self.steps[sel] += 1
         steps = self.steps[rows]
         learn = (steps > cfg.learning_starts) & (self.memory.size[rows] >= cfg.batch_size)
-        if learn.all():
-            self._update(rows, sel)
-        elif learn.any():
-            self._update(rows[learn], rows[learn])
+        if cfg.train_freq > 1:
+            learn &= steps % cfg.train_freq == 0
+        for _ in range(cfg.gradient_steps if learn.any() else 0):
+            if learn.all():
+                self._update(rows, sel)
+            else:
+                self._update(rows[learn], rows[learn])
         copy = steps % cfg.target_update_every == 0
         if copy.any():
             self.target[rows[copy]] = self.params[rows[copy]]
-        self.epsilon[sel] = np.maximum(cfg.eps_min, epsilon * cfg.eps_decay)
+        self.epsilon[sel] = next_epsilon(cfg, epsilon, steps)
         if done.any():
             for i in np.flatnonzero(done).tolist():
                 hook, k = jobs[i].on_episode_end, int(rows[i])

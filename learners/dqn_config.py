@@ -4,9 +4,12 @@ torch."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, TypeVar
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+_E = TypeVar("_E", float, np.ndarray)
 
 
 class DQNConfig(BaseModel):
@@ -20,11 +23,41 @@ class DQNConfig(BaseModel):
     gamma: float = Field(0.99, ge=0, le=1)
     buffer_size: int = Field(100_000, ge=1)
     learning_starts: int = Field(1_000, ge=0, description="steps before the first update")
+    train_freq: int = Field(1, ge=1, description="environment steps between updates")
+    gradient_steps: int = Field(1, ge=1, description="gradient steps at each update")
     target_update_every: int = Field(1_000, ge=1, description="C: target copy period")
     eps_start: float = Field(1.0, ge=0, le=1)
     eps_min: float = Field(0.05, ge=0, le=1)
     eps_decay: float = Field(0.9999, gt=0, le=1, description="epsilon *= eps_decay each step")
+    eps_decay_steps: int | None = Field(
+        None,
+        ge=1,
+        description="if set: epsilon falls linearly from eps_start to eps_min over the first "
+        "eps_decay_steps steps, then stays (eps_decay unused)",
+    )
     eval_every: int = Field(5_000, ge=1, description="T_eval: steps between evaluations")
     loss: Literal["mse", "huber"] = "mse"
     max_grad_norm: float | None = Field(10.0, gt=0)
     seed: int = 0
+
+
+def next_epsilon(config: DQNConfig, epsilon: _E, step: int | np.ndarray) -> _E:
+    """The exploration rate after a step: ``epsilon`` decayed once (multiplicative), or
+    the linear schedule's value at ``step``, the steps taken so far (``eps_decay_steps``).
+
+    Args:
+        config: the learner's config.
+        epsilon: the rate before the step (a float, or one per run).
+        step: the steps taken, this one included (an int, or one per run).
+
+    Returns:
+        The rate for the next step, of ``epsilon``'s type.
+    """
+    if config.eps_decay_steps is None:
+        if isinstance(epsilon, np.ndarray):
+            return np.maximum(config.eps_min, epsilon * config.eps_decay)
+        return max(config.eps_min, epsilon * config.eps_decay)
+    low, span, n = config.eps_min, config.eps_start - config.eps_min, config.eps_decay_steps
+    if isinstance(epsilon, np.ndarray):  # the same operations as on floats, bit for bit
+        return low + span * np.maximum(0.0, 1.0 - np.asarray(step) / n)
+    return low + span * max(0.0, 1.0 - int(step) / n)

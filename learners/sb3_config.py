@@ -70,6 +70,8 @@ class SB3DQNConfig(BaseModel):
             "gamma": dqn.gamma,
             "buffer_size": dqn.buffer_size,
             "learning_starts": dqn.learning_starts,
+            "train_freq": dqn.train_freq,
+            "gradient_steps": dqn.gradient_steps,
             "target_update_interval": dqn.target_update_every,
             "exploration_initial_eps": dqn.eps_start,
             "exploration_final_eps": dqn.eps_min,

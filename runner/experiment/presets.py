@@ -56,24 +56,31 @@ _MOUNTAIN_CAR: dict[str, Any] = {
 }
 
 #: CartPole-v1 with pole length and push force: MountainCar's budget (100,000 steps, 10
-#: feedback points of 10,000), since the preset's learner takes 30,000 to 70,000 steps to
-#: first hold the pole for 475 on one fixed environment (docs/guides/environments.md),
-#: so 10,000 steps is the scale on which an environment's return moves. Episodes last up
-#: to 500 steps (not 200), so the test set's 10 x 20 episodes may cost 100,000 steps, no
-#: updates. Epsilon decays faster (0.05 after about 15,000 steps, not 60,000): balancing
-#: needs no long exploration. Hidden layers 64 x 64, not 16 x 16: on the family's corners
-#: and default they reached 475 at twice as many evaluation points (same page), for 1.4
-#: times the CPU time of a run.
+#: feedback points of 10,000). Episodes last up to 500 steps (not 200), so the test set's
+#: 10 x 20 episodes may cost 100,000 steps, no updates. The learner is the calibrated one
+#: (docs/calibration.md): RL Zoo's CartPole-v1 DQN on 64 x 64 hidden layers (256 x 256
+#: there), 128 gradient steps every 256 environment steps, target copied every 10 steps,
+#: epsilon down to 0.04 linearly over the first 8,000 steps, Huber loss. On the default
+#: environment 30 of 32 seeds reached 475 within 50,000 steps (median 30,000), at half
+#: the CPU per step of the 64 x 64, one-update-a-step setting it replaces; DQN drops the
+#: pole again afterwards (8 of 32 held 475 over 50 episodes at 50,000 steps).
 _CART_POLE: dict[str, Any] = {
     **_MOUNTAIN_CAR,
     "env": "cart-pole",
     "dqn": {
         "hidden": (64, 64),
-        "learning_starts": 1_000,
-        "eval_every": 2_500,
-        "eps_decay": 0.9998,
+        "lr": 2.3e-3,
+        "batch_size": 64,
         "buffer_size": 100_000,
-        "target_update_every": 500,
+        "gamma": 0.99,
+        "learning_starts": 1_000,
+        "target_update_every": 10,
+        "train_freq": 256,
+        "gradient_steps": 128,
+        "eps_min": 0.04,
+        "eps_decay_steps": 8_000,
+        "loss": "huber",
+        "eval_every": 2_500,
     },
 }
 

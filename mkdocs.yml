@@ -60,6 +60,7 @@ nav:
       - Teachers: guides/teachers.md
       - Environments: guides/environments.md
       - Learners: guides/learners.md
+      - Calibrating the student: calibration.md
       - Writing your own teacher, learner or family: guides/extending.md
       - Checkpoints, resume and faults: guides/checkpoints.md
       - Performance: guides/performance.md

@@ -55,6 +55,13 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         f"failed {len(result['failed'])}"
     )
     print_result(result, counts, args.out)
+    for failure in result["failed"]:
+        print(f"failed: {failure['run']}: {failure['error']}")
+    if not result["groups"]:
+        raise benchmark.NoResults(
+            f"no cell finished ({len(result['failed'])} of {result['cells']} failed): "
+            "no benchmark table written"
+        )
     benchmark.write(args.out, result, command)
     print(f"benchmark: {args.out / 'benchmark.md'}")
     return 1 if result["failed"] else 0

@@ -35,6 +35,10 @@ MEASURES = {"mean_return": "mean test return", "mastered_share": "share mastered
 FIGURE = "benchmark.png"
 
 
+class NoResults(RuntimeError):
+    """A benchmark with no finished cell: there is no table to write."""
+
+
 def _row(label: str, group: Mapping[str, Any], model: str) -> dict[str, Any]:
     return {
         "row": label,
@@ -98,7 +102,8 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
     """One benchmark from the study.json files of its parts (a benchmark run in pieces,
     each holding challenges of its own): their groups together, so the teacher-against-
     teacher table is adjusted over every challenge, and ``parts``, what each piece ran.
-    A challenge that two parts both hold is refused (ValueError)."""
+    A part holding no group (no cell of it finished) and a challenge that two parts both
+    hold are refused (ValueError)."""
     groups: list[dict[str, Any]] = []
     parts: list[dict[str, Any]] = []
     owner: dict[str, str] = {}
@@ -107,6 +112,8 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         study = read_json(Path(path))
         if not parts:  # the machine of the first part
             machine = study.get("machine")
+        if not study["groups"]:
+            raise ValueError(f"{path} holds no groups: no cell of that part finished")
         presets = sorted({g["config"]["preset"] for g in study["groups"]})
         for preset in presets:
             if preset in owner:
@@ -215,7 +222,7 @@ def panel_titles(presets: Sequence[str]) -> dict[str, str]:
     (``mountain-car-rugged`` -> ``rugged`` among MountainCar challenges only)."""
     words = [p.split("-") for p in presets]
     common = 0
-    while all(len(w) > common + 1 and w[common] == words[0][common] for w in words):
+    while words and all(len(w) > common + 1 and w[common] == words[0][common] for w in words):
         common += 1
     return {p: "-".join(w[common:]) for p, w in zip(presets, words, strict=True)}
 
@@ -245,7 +252,10 @@ def figure(bench: Mapping[str, Any]) -> Any:
 
 
 def write(out: Path, result: Mapping[str, Any], command: str | None = None) -> dict[str, Any]:
-    """benchmark.json, benchmark.md and benchmark.png in ``out``."""
+    """benchmark.json, benchmark.md and benchmark.png in ``out``; `NoResults` (nothing
+    written) when ``result`` holds no group: no cell finished."""
+    if not result["groups"]:
+        raise NoResults("no cell finished, so there is no benchmark table to write")
     bench = tables(result)
     write_json(out / "benchmark.json", bench)
     (out / "benchmark.md").write_text(markdown(bench, command))

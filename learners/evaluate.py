@@ -8,6 +8,7 @@ the longest chain of episodes, not as the total number of steps.
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -15,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from acl_llm.envs.vector import gather, slot_of
+from acl_llm.learners.processes import die_with_parent
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -120,7 +122,9 @@ def run_episodes_parallel(
     children = []
     for part in parts[1:]:
         receive, send = ctx.Pipe(duplex=False)
-        child = ctx.Process(target=_play_share, args=(policy, part, episodes, send), daemon=True)
+        child = ctx.Process(
+            target=_play_share, args=(policy, part, episodes, send, os.getpid()), daemon=True
+        )
         child.start()
         send.close()
         children.append((child, receive))
@@ -137,8 +141,10 @@ def run_episodes_parallel(
     return (np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results]))
 
 
-def _play_share(policy: Policy, envs: list[gym.Env], episodes: int, send: Any) -> None:
-    """A forked child: play its envs and send back the results (or the error)."""
+def _play_share(policy: Policy, envs: list[gym.Env], episodes: int, send: Any, parent: int) -> None:
+    """A forked child: play its envs and send back the results (or the error); it ends
+    with ``parent``, the process that forked it (`die_with_parent`)."""
+    die_with_parent(parent)
     try:
         send.send(("ok", run_episodes(policy, envs, episodes)))
     except Exception as exc:  # reported to the parent, which raises it

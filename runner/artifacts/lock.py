@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import fcntl
 import os
-from collections.abc import Iterator
+import time
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -53,6 +54,46 @@ def check_free(folder: Path) -> None:
         raise _locked(folder) from None
     finally:
         os.close(fd)
+
+
+def held_elsewhere(folders: Iterable[Path]) -> dict[Path, str]:
+    """The ``folders`` another process holds, each with its holder's pid (`holder`).
+
+    Args:
+        folders: run directories (missing ones are free).
+
+    Returns:
+        Folder -> pid (or ``"unknown"``), for those held; nothing is written.
+    """
+    held = {}
+    for folder in folders:
+        try:
+            check_free(folder)
+        except RunLocked:
+            held[Path(folder)] = holder(folder)
+    return held
+
+
+def wait_free(folders: Iterable[Path], seconds: float, poll: float = 0.2) -> dict[Path, str]:
+    """Wait up to ``seconds`` until no other process holds any of ``folders`` (a worker
+    of a driver that was just killed ends within a second).
+
+    Args:
+        folders: run directories.
+        seconds: the longest wait.
+        poll: seconds between two looks.
+
+    Returns:
+        The folders still held after the wait, with their holders' pids (`held_elsewhere`):
+        empty when every one is free.
+    """
+    folders = list(folders)
+    deadline = time.monotonic() + seconds
+    held = held_elsewhere(folders)
+    while held and time.monotonic() < deadline:
+        time.sleep(poll)
+        held = held_elsewhere(held)
+    return held
 
 
 def _locked(folder: Path) -> RunLocked:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,16 +36,18 @@ from typing import Annotated, Any
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from acl_llm.envs import get_family
+from acl_llm.envs.settings import Settings
 from acl_llm.learners import DoubleDQN, DQNConfig, FastDQN, Learner, TrainJob
 from acl_llm.learners.evaluate import run_episodes, run_episodes_parallel, run_episodes_sequential
+from acl_llm.learners.processes import die_with_parent
 
 log = logging.getLogger(__name__)
 
 
-class BenchConfig(BaseModel):
+class BenchConfig(Settings):
     """Sizes of one benchmark run; `QUICK` takes about a minute."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -205,9 +208,13 @@ def interleaved(
 
 
 # -- several processes at once ---------------------------------------------------------
-def _worker(runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: Any) -> None:
+def _worker(
+    runs: int, cfg: dict[str, Any], seed: int, barrier: Any, results: Any, parent: int
+) -> None:
     """One process of the parallel rows: raw env and ``runs`` batched fast-dqn runs,
-    in alternating rounds, every phase started together with the other workers."""
+    in alternating rounds, every phase started together with the other workers; it ends
+    with ``parent``, the benchmark's process (`die_with_parent`)."""
+    die_with_parent(parent)
     torch.set_num_threads(1)
     bench = BenchConfig.model_validate(cfg)
     steppers = {"env": _random_env(bench, seed), "fast": _batched(runs, bench, seed)}
@@ -239,7 +246,8 @@ def parallel_rates(cfg: BenchConfig) -> dict[str, tuple[int, float, float]]:
     shares = [len(s) for s in np.array_split(np.arange(cfg.runs), workers)]
     procs = [
         ctx.Process(
-            target=_worker, args=(share, cfg.model_dump(), cfg.seed + 1000 * w, barrier, results)
+            target=_worker,
+            args=(share, cfg.model_dump(), cfg.seed + 1000 * w, barrier, results, os.getpid()),
         )
         for w, share in enumerate(shares)
     ]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +28,12 @@ from acl_llm.runner.grid.execute import (
     run_batched,
     run_local,
 )
-from acl_llm.runner.grid.plan import Grid, Layout, check_out, plan, unfinished
+from acl_llm.runner.grid.plan import Cell, Grid, Layout, check_out, plan, unfinished
 
 log = logging.getLogger(__name__)
+
+#: Seconds a grid waits for cells other processes hold before it refuses to start.
+HOLDER_WAIT = 10.0
 
 #: The marker file of each front end (written first; a restart looks for it).
 MARKERS: dict[Layout, str] = {
@@ -65,6 +68,36 @@ EXECUTORS: dict[str, Callable[[ExecutorSpec], Executor]] = {
     "batched": lambda _: run_batched,
     "ray": ray_executor,
 }
+
+
+def wait_for_holders(cells: Sequence[Cell], out: Path, seconds: float = HOLDER_WAIT) -> None:
+    """Wait (saying so) for the ``cells`` other processes hold: workers of an earlier
+    invocation killed a moment ago end within a second. Raises `lock.RunLocked`, naming
+    each cell still held and its holder's pid, after ``seconds``, before any cell runs.
+
+    Args:
+        cells: the cells about to run.
+        out: the grid's directory (the cells are named relative to it).
+        seconds: the longest wait.
+    """
+    held = lock.held_elsewhere(c.out for c in cells)
+    if not held:
+        return
+    log.warning(
+        "%d cells are held by other processes (pids %s): waiting up to %.0f s for them to end",
+        len(held),
+        ", ".join(sorted(set(held.values()))),
+        seconds,
+    )
+    held = lock.wait_free(held, seconds)
+    if held:
+        names = ", ".join(f"{path.relative_to(out)} (pid {pid})" for path, pid in held.items())
+        raise lock.RunLocked(
+            f"{len(held)} cells are still held by other processes after {seconds:.0f} s: "
+            f"{names}. Each is a run another process is writing (a worker of an earlier "
+            "invocation that was killed?): wait for it to end or end it, then run the same "
+            "command again"
+        )
 
 
 def run_grid(
@@ -103,6 +136,7 @@ def run_grid(
     )
     execute = EXECUTORS[executor.kind](executor) if pending else None  # a missing extra: now
     lock.acquire(out)  # validated: held from the first write to the process's end
+    wait_for_holders(pending, out)
     rundir.write_json(out / MARKERS[layout], settings)
     progress = Progress(
         out,

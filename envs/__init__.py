@@ -5,6 +5,7 @@ Imports no other package of the project.
 
 from .family import FAMILIES, EnvFamily, EnvParams, get_family
 from .registry import Registry, UnknownNameError
+from .settings import Settings
 from .space import ParamSpace, ParamSpec
 
 __all__ = [
@@ -14,6 +15,7 @@ __all__ = [
     "ParamSpace",
     "ParamSpec",
     "Registry",
+    "Settings",
     "UnknownNameError",
     "get_family",
 ]

@@ -26,6 +26,7 @@ How the contract maps onto SB3:
 from __future__ import annotations
 
 import copy
+import math
 import random
 from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
@@ -293,7 +294,7 @@ class SB3DQN(SB3Learner[SB3DQNConfig]):
             exploration_initial_eps=c.exploration_initial_eps,
             exploration_final_eps=c.exploration_final_eps,
             exploration_decay=c.exploration_decay,
-            max_grad_norm=c.max_grad_norm,
+            max_grad_norm=math.inf if c.max_grad_norm is None else c.max_grad_norm,
             policy_kwargs={"net_arch": list(c.net_arch)},
             device="cpu",
             verbose=0,

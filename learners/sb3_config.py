@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
+
+from acl_llm.envs.settings import Settings
+from acl_llm.learners.dqn_config import MAX_BATCH, MAX_BUFFER, Width
 
 #: Shown when Stable-Baselines3 is missing.
 EXTRA_HINT = (
@@ -32,7 +35,7 @@ def require_sb3() -> None:
         raise MissingExtraError(EXTRA_HINT) from exc
 
 
-class SB3DQNConfig(BaseModel):
+class SB3DQNConfig(Settings):
     """``sb3-dqn``: SB3's DQN set as close to the paper's Double DQN as SB3 allows.
 
     Where SB3 differs and has no switch: its DQN is not Double DQN (the target network
@@ -42,11 +45,11 @@ class SB3DQNConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    net_arch: tuple[int, ...] = Field((16, 16), description="hidden layer widths")
+    net_arch: tuple[Width, ...] = Field((16, 16), description="hidden layer widths")
     learning_rate: float = Field(1e-3, gt=0)
-    batch_size: int = Field(64, ge=1)
+    batch_size: int = Field(64, ge=1, le=MAX_BATCH)
     gamma: float = Field(0.99, ge=0, le=1)
-    buffer_size: int = Field(100_000, ge=1)
+    buffer_size: int = Field(100_000, ge=1, le=MAX_BUFFER)
     learning_starts: int = Field(1_000, ge=0)
     train_freq: int = Field(1, ge=1, description="environment steps between updates")
     gradient_steps: int = Field(1, ge=1, description="gradient steps per update")
@@ -55,7 +58,7 @@ class SB3DQNConfig(BaseModel):
     exploration_initial_eps: float = Field(1.0, ge=0, le=1)
     exploration_final_eps: float = Field(0.05, ge=0, le=1)
     exploration_decay: float = Field(0.9999, gt=0, le=1, description="epsilon *= this per step")
-    max_grad_norm: float = Field(10.0, gt=0)
+    max_grad_norm: float | None = Field(10.0, gt=0, description="none: no clipping")
     eval_every: int = Field(5_000, ge=1, description="T_eval (set by the run)")
     seed: int = 0
 
@@ -74,20 +77,20 @@ class SB3DQNConfig(BaseModel):
             "exploration_initial_eps": dqn.eps_start,
             "exploration_final_eps": dqn.eps_min,
             "exploration_decay": dqn.eps_decay,
-            "max_grad_norm": dqn.max_grad_norm or float("inf"),
+            "max_grad_norm": dqn.max_grad_norm,
             "eval_every": dqn.eval_every,
         }
 
 
-class SB3PPOConfig(BaseModel):
+class SB3PPOConfig(Settings):
     """``sb3-ppo``: SB3's PPO defaults, with the paper's small 16x16 network."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    net_arch: tuple[int, ...] = Field((16, 16), description="hidden widths of policy and value")
+    net_arch: tuple[Width, ...] = Field((16, 16), description="hidden widths of policy and value")
     learning_rate: float = Field(3e-4, gt=0)
-    n_steps: int = Field(2048, ge=1, description="steps per rollout")
-    batch_size: int = Field(64, ge=2)
+    n_steps: int = Field(2048, ge=1, le=MAX_BUFFER, description="steps per rollout")
+    batch_size: int = Field(64, ge=2, le=MAX_BATCH)
     n_epochs: int = Field(10, ge=1)
     gamma: float = Field(0.99, ge=0, le=1)
     gae_lambda: float = Field(0.95, ge=0, le=1)

@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any, ClassVar, Generic, Literal, TypeVar, get_args, get_origin
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import ConfigDict
 
 from acl_llm.envs import EnvFamily, EnvParams
+from acl_llm.envs.settings import Settings
 
 
 class TeacherError(RuntimeError):
@@ -89,7 +90,7 @@ class Feedback:
         return [r for r in self.rows if int(r["env_index"]) == self.env_index]
 
 
-class TeacherConfig(BaseModel):
+class TeacherConfig(Settings):
     """Base of a teacher's settings; subclasses add fields. Unknown keys are refused."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

@@ -18,7 +18,7 @@ from .base import Feedback, Teacher, TeacherConfig, TeacherError
 
 
 class EasyToHardConfig(TeacherConfig):
-    levels: int = Field(10, ge=1, description="environments in the schedule")
+    levels: int = Field(10, ge=1, le=100_000, description="environments in the schedule")
     start: float = Field(0.0, ge=0.0, le=1.0, description="difficulty of the first one")
     end: float = Field(1.0, ge=0.0, le=1.0, description="difficulty of the last one")
 

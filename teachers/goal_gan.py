@@ -41,10 +41,10 @@ class GoalGanConfig(ScaledReturns):
     rollouts: int = Field(2, ge=1, description="episodes per generated goal before labelling")
     update_size: int = Field(100, ge=1, description="labelled goals between two trainings")
     gan_iterations: int = Field(200, ge=1, description="GAN steps per training")
-    batch: int = Field(64, ge=1, description="generated goals per GAN step")
+    batch: int = Field(64, ge=1, le=65_536, description="generated goals per GAN step")
     noise_level: float = Field(0.01, ge=0, description="std of the noise added to goals")
     p_old: float = Field(0.2, ge=0, le=1, description="share of goals replayed from the mastered")
-    hidden: int = Field(64, ge=4, description="units of each hidden layer")
+    hidden: int = Field(64, ge=4, le=4096, description="units of each hidden layer")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate of both networks")
     pretrain: bool = Field(True, description="fit the generator to uniform goals first")
 

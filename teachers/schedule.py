@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from acl_llm.envs import EnvParams
+from acl_llm.envs.settings import Settings
 
 from .base import Feedback, Teacher, TeacherConfig, TeacherError
 
 
-class Stage(BaseModel):
+class Stage(Settings):
     """One entry of a curriculum: parameters and the steps trained on them."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

@@ -22,9 +22,10 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
+from pydantic import ConfigDict, Field, create_model, model_validator
 
 from acl_llm.envs import EnvFamily, EnvParams
+from acl_llm.envs.settings import Settings
 
 from .base import Feedback, Teacher
 
@@ -58,7 +59,7 @@ def unit_family(dim: int = 2) -> EnvFamily:
     )
 
 
-class StudentConfig(BaseModel):
+class StudentConfig(Settings):
     """The synthetic student's settings (the defaults: tests/test_alp_gmm.py's student)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

@@ -154,7 +154,9 @@ def message(exc: BaseException) -> str:
         parts = []
         for err in exc.errors():
             where = ".".join(str(x) for x in err["loc"]) or exc.title
-            parts.append(f"{where}: {err['msg']} (got {err.get('input')!r})")
+            # a `Settings` rule's message shows the value refused already
+            got = "" if err["type"] == "settings_value" else f" (got {err.get('input')!r})"
+            parts.append(f"{where}: {err['msg']}{got}")
         return "; ".join(parts)
     if type(exc).__module__.startswith("acl_llm") or isinstance(exc, ValueError):
         text = str(exc)  # our own errors (and refused values) say what happened

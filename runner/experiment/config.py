@@ -7,7 +7,6 @@ from typing import Any, Literal
 
 import numpy as np
 from pydantic import (
-    BaseModel,
     ConfigDict,
     Field,
     SerializerFunctionWrapHandler,
@@ -16,10 +15,11 @@ from pydantic import (
     model_validator,
 )
 
+from acl_llm.envs.settings import Settings
 from acl_llm.learners.dqn_config import DQNConfig
 
 
-class RunConfig(BaseModel):
+class RunConfig(Settings):
     """Everything a `compare` (or `train`) run depends on. Same config, same results."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

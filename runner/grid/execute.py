@@ -26,6 +26,7 @@ from __future__ import annotations
 import ipaddress
 import logging
 import multiprocessing
+import os
 import shutil
 import signal
 import time
@@ -36,8 +37,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
+from acl_llm.envs.settings import Settings
+from acl_llm.learners.processes import die_with_parent
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import compare_many
 from acl_llm.runner.experiment.config import same_settings
@@ -52,7 +55,7 @@ log = logging.getLogger(__name__)
 STATUS = "sweep_status.json"
 
 
-class ExecutorSpec(BaseModel):
+class ExecutorSpec(Settings):
     """Where the cells run; not part of a cell's identity (a restart may change it)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -220,9 +223,12 @@ def run_cell(cell: Cell, threads: int = 1, plots: bool = True) -> None:
     run_cells([cell], threads, plots=plots)
 
 
-def _pool_worker(stop: Any) -> None:
+def _pool_worker(stop: Any, driver: int) -> None:
     """A pool worker: Ctrl-C reaches the whole terminal's process group, but the driver
-    alone decides; it asks the workers to stop through ``stop`` (an event)."""
+    alone decides; it asks the workers to stop through ``stop`` (an event). The worker
+    ends when the process ``driver`` ends, even by SIGKILL (`die_with_parent`): none is
+    left training and holding its cells' locks."""
+    die_with_parent(driver)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     global _worker_stop
     _worker_stop = stop
@@ -257,7 +263,10 @@ def _in_pool(
     stopped: list[BaseException] = []  # pieces stopped at a safe point
     cancelled = False  # pieces that never started
     with ProcessPoolExecutor(
-        max_workers=workers, mp_context=context, initializer=_pool_worker, initargs=(stop,)
+        max_workers=workers,
+        mp_context=context,
+        initializer=_pool_worker,
+        initargs=(stop, os.getpid()),
     ) as pool:
         futures: dict[Future[None], Sequence[Cell]] = {
             pool.submit(_in_worker, task, piece, *args, **kwargs): piece for piece in pieces

@@ -23,9 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import ConfigDict, Field, field_validator
 
 from acl_llm.envs import get_family
+from acl_llm.envs.settings import Settings
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import check_teacher
 from acl_llm.runner.experiment.config import RunConfig, UsageError, same_settings, seedless_key
@@ -55,7 +56,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
-class Grid(BaseModel):
+class Grid(Settings):
     """Every teacher, preset, variation and seed against one baseline."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)

@@ -14,8 +14,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
+from acl_llm.envs.settings import Settings
 from acl_llm.runner.grid.execute import ExecutorSpec
 from acl_llm.runner.grid.plan import Cell, Grid, plan
 from acl_llm.runner.grid.run import MARKERS, run_grid, study_grid
@@ -24,7 +25,7 @@ from acl_llm.runner.grid.run import MARKERS, run_grid, study_grid
 STUDY_CONFIG = MARKERS["study"]
 
 
-class StudyConfig(BaseModel):
+class StudyConfig(Settings):
     """What a study runs: every teacher against one baseline, on every seed."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

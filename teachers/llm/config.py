@@ -7,7 +7,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
+
+from acl_llm.envs.settings import Settings
 
 from ..base import TeacherConfig
 from .moves import MOVES
@@ -29,7 +31,7 @@ LOCAL_SETTINGS = ("gguf", "ctx", "gpu_layers", "chat_format", "server_threads")
 GGUF_MAGIC = b"GGUF"
 
 
-class ClientSettings(BaseModel):
+class ClientSettings(Settings):
     """Settings of one model's calls (`LLMClient`); the teacher's `LLMConfig` holds them."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

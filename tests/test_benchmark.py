@@ -190,3 +190,69 @@ def test_a_challenge_two_parts_hold_is_refused(tmp_path):
     out = tmp_path / "merged"
     assert main(["benchmark", "--from", *map(str, paths), "--out", str(out)]) == 2
     assert main(["benchmark", "--from", str(tmp_path / "none.json"), "--out", str(out)]) == 2
+
+
+def _python(code: str, cwd, timeout: float = 240):
+    """``code`` run by a fresh Python in ``cwd``: a hang fails the test (the process is
+    killed at ``timeout``) instead of hanging the suite."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "LITELLM_LOCAL_MODEL_COST_MAP": "True"}
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_panel_titles_of_no_preset_end(tmp_path):
+    done = _python(
+        "from acl_llm.runner.grid.benchmark import panel_titles\n"
+        "assert panel_titles([]) == {}\n",
+        tmp_path,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+
+
+def test_a_part_holding_no_groups_is_refused_at_once(tmp_path):
+    """``--from`` a study.json of ``{"groups": []}``: exit 2 naming the file, nothing
+    written (it spun for minutes, writing benchmark.json)."""
+    (tmp_path / "empty.json").write_text(json.dumps({"groups": []}))
+    done = _python(
+        "import sys\n"
+        "from acl_llm.runner.cli import main\n"
+        "sys.exit(main(['benchmark', '--from', 'empty.json', '--out', 'merged', '--quiet']))\n",
+        tmp_path,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "empty.json holds no groups" in done.stderr
+    assert not (tmp_path / "merged").exists()
+
+
+def test_a_benchmark_whose_every_cell_failed_says_so_and_exits_1(tmp_path):
+    """A one-cell benchmark whose cell fails (its training raises) lists the failure and
+    exits 1 without a table (it printed "failed 1", wrote benchmark.json, then spun)."""
+    (tmp_path / "one.toml").write_text(
+        'teachers = ["rules"]\npresets = ["smoke"]\nseeds = "0"\n\n[executor]\nkind = "local"\n'
+    )
+    done = _python(
+        "import sys\n"
+        "from acl_llm.runner.grid import execute\n"
+        "def broken(*args, **kwargs):\n"
+        "    raise RuntimeError('the cell broke')\n"
+        "execute.compare_many = broken\n"
+        "from acl_llm.runner.cli import main\n"
+        "sys.exit(main(['benchmark', '--spec', 'one.toml', '--out', 'b', '--quiet']))\n",
+        tmp_path,
+    )
+    assert done.returncode == 1, done.stderr
+    assert "failed: runs/smoke/rules/seed-0: RuntimeError: the cell broke" in done.stdout
+    assert "no cell finished (1 of 1 failed): no benchmark table written" in done.stderr
+    assert not (tmp_path / "b" / "benchmark.json").exists()
+    assert (tmp_path / "b" / "study.json").exists()  # the failure is recorded there

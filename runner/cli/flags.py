@@ -42,7 +42,7 @@ RUN_FLAGS = (
 #: The preset a run starts from when no ``--preset`` is given.
 DEFAULT_PRESET = str(RunConfig.model_fields["preset"].default)
 #: How every ``KEY=VALUE`` flag reads its value.
-VALUE_RULE = "VALUE is read as JSON where it parses, else as text"
+VALUE_RULE = "VALUE is read as JSON where it parses, else as text; numbers must be finite"
 
 
 def names(registry: Registry[Any]) -> str:

@@ -55,12 +55,13 @@ class OracleConfig(TeacherConfig):
     step: float = Field(
         0.25, gt=0.0, le=1.0, description="moves: change of every parameter's difficulty"
     )
-    candidates: int = Field(4, ge=2, description="sample: candidates (keep and K-1 draws)")
+    candidates: int = Field(4, ge=2, le=64, description="sample: candidates (keep and K-1 draws)")
     validation_envs: int = Field(5, ge=1, description="environments of the validation set")
     validation_episodes: int = Field(2, ge=1, description="episodes per validation env")
     repeats: int = Field(
         1,
         ge=1,
+        le=64,
         description="trainings of every candidate, each with its own seeds; the choice "
         "is the best mean score (more than 1 measures the label noise)",
     )

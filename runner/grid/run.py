@@ -70,7 +70,7 @@ EXECUTORS: dict[str, Callable[[ExecutorSpec], Executor]] = {
 }
 
 
-def wait_for_holders(cells: Sequence[Cell], out: Path, seconds: float = HOLDER_WAIT) -> None:
+def wait_for_holders(cells: Sequence[Cell], out: Path, seconds: float | None = None) -> None:
     """Wait (saying so) for the ``cells`` other processes hold: workers of an earlier
     invocation killed a moment ago end within a second. Raises `lock.RunLocked`, naming
     each cell still held and its holder's pid, after ``seconds``, before any cell runs.
@@ -78,8 +78,9 @@ def wait_for_holders(cells: Sequence[Cell], out: Path, seconds: float = HOLDER_W
     Args:
         cells: the cells about to run.
         out: the grid's directory (the cells are named relative to it).
-        seconds: the longest wait.
+        seconds: the longest wait (default `HOLDER_WAIT`).
     """
+    seconds = HOLDER_WAIT if seconds is None else seconds
     held = lock.held_elsewhere(c.out for c in cells)
     if not held:
         return

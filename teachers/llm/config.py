@@ -118,7 +118,7 @@ class LLMConfig(ClientSettings, TeacherConfig):
         description="model 'local': the GGUF file to serve (default: the shipped "
         "Gemma 3 270M Q4_K_M)",
     )
-    ctx: int = Field(4096, ge=64, description="model 'local': context length in tokens")
+    ctx: int = Field(4096, ge=64, le=131_072, description="model 'local': context length in tokens")
     gpu_layers: int | None = Field(
         None,
         ge=-1,

@@ -212,8 +212,7 @@ def _python(code: str, cwd, timeout: float = 240):
 
 def test_panel_titles_of_no_preset_end(tmp_path):
     done = _python(
-        "from acl_llm.runner.grid.benchmark import panel_titles\n"
-        "assert panel_titles([]) == {}\n",
+        "from acl_llm.runner.grid.benchmark import panel_titles\nassert panel_titles([]) == {}\n",
         tmp_path,
         timeout=120,
     )

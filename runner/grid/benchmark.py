@@ -55,6 +55,10 @@ __all__ = [
 ]
 
 
+class NoResults(RuntimeError):
+    """A benchmark with no finished cell: there is no table to write."""
+
+
 def _row(label: str, group: Mapping[str, Any], model: str) -> dict[str, Any]:
     return {
         "row": label,
@@ -244,8 +248,9 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
     each holding challenges of its own), each checked first (`read_part`): their groups
     together, so the teacher-against-teacher table is adjusted over every challenge,
     ``parts``, what each piece ran, and ``cpu_kinds`` (cells per CPU kind, as
-    `machine.mixed` gives them) when the parts' machines differ. A challenge that two
-    parts both hold is refused (ValueError)."""
+    `machine.mixed` gives them) when the parts' machines differ. A part holding no group
+    (no cell of it finished) and a challenge that two parts both hold are refused
+    (ValueError)."""
     groups: list[dict[str, Any]] = []
     parts: list[dict[str, Any]] = []
     owner: dict[str, str] = {}
@@ -256,6 +261,8 @@ def merge(paths: Sequence[Path]) -> dict[str, Any]:
         machines.append(study.get("machine"))
         for name, n in part_kinds(study).items():
             kinds[name] = kinds.get(name, 0) + n
+        if not study["groups"]:
+            raise ValueError(f"{path} holds no groups: no cell of that part finished")
         presets = sorted({g["config"]["preset"] for g in study["groups"]})
         for preset in presets:
             if preset in owner:
@@ -281,7 +288,10 @@ def part_kinds(study: Mapping[str, Any]) -> dict[str, int]:
 
 
 def write(out: Path, result: Mapping[str, Any], command: str | None = None) -> dict[str, Any]:
-    """benchmark.json, benchmark.md and benchmark.png in ``out``."""
+    """benchmark.json, benchmark.md and benchmark.png in ``out``; `NoResults` (nothing
+    written) when ``result`` holds no group: no cell finished."""
+    if not result["groups"]:
+        raise NoResults("no cell finished, so there is no benchmark table to write")
     bench = tables(result)
     write_json(out / "benchmark.json", bench)
     write_text(out / "benchmark.md", markdown(bench, command))

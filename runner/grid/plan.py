@@ -23,9 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from acl_llm.envs import get_family
+from acl_llm.envs.settings import Settings
 from acl_llm.runner.artifacts import lock, rundir
 from acl_llm.runner.experiment.compare import check_teacher
 from acl_llm.runner.experiment.config import RunConfig, UsageError, same_settings, seedless_key
@@ -39,7 +40,7 @@ AXES = frozenset({"preset", "teacher", "teacher_options", "baseline", "baseline_
 Layout = Literal["seeds", "study", "sweep"]
 
 
-class Row(BaseModel):
+class Row(Settings):
     """A named row of a benchmark: a teacher with options of its own, on some presets.
 
     A positive control is such a row: a teacher given the answer (``dr`` with a ``box``
@@ -69,7 +70,7 @@ class Row(BaseModel):
         return {**self.options, **self.options_by_preset.get(preset, {})}
 
 
-class Grid(BaseModel):
+class Grid(Settings):
     """Every teacher, preset, variation and seed against one baseline (and the named
     `Row`s of a benchmark: controls, teachers with options per preset)."""
 

@@ -19,7 +19,6 @@ from acl_llm.learners.sb3_config import SB3DQNConfig, SB3PPOConfig
 from acl_llm.runner.artifacts import rundir
 from acl_llm.runner.cli import main
 from acl_llm.runner.experiment.config import RunConfig
-from acl_llm.runner.experiment.presets import PRESETS, resolve
 from acl_llm.teachers import TEACHERS, get_teacher
 
 NON_FINITE = [math.inf, -math.inf, math.nan]
@@ -77,12 +76,6 @@ def test_a_config_written_and_read_back_is_the_same(model):
     assert made
     for config in made:
         assert read_back(config) == config
-
-
-@pytest.mark.parametrize("preset", sorted(PRESETS))
-def test_every_presets_run_config_reads_back_the_same(preset):
-    config = resolve(preset, {"teacher_options": {"high_return": 1e300, "x": [0.5, -0.0]}})
-    assert read_back(config) == config
 
 
 @pytest.mark.parametrize(

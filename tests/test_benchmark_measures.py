@@ -9,7 +9,7 @@ import pytest
 
 from acl_llm.runner.experiment.evaluation import validation_auc
 from acl_llm.runner.grid import benchmark, plan
-from acl_llm.runner.grid.aggregate import measures_of, run_measures, worst_mean
+from acl_llm.runner.grid.measures import measures_of, run_measures, worst_mean
 
 
 def test_worst_mean_is_the_mean_of_the_lowest_tenth():

@@ -287,8 +287,14 @@ def test_committed_studies_are_reused_and_aggregate_again(tmp_path: Path) -> Non
         assert restat.main([str(copy)]) == 0
         fresh = read(copy / "study.json")
         for old, new in zip(stored["groups"], fresh["groups"], strict=True):
-            assert new["model1"] == old["model1"] and new["robust"] == old["robust"]
-            assert new["config"] == {"default_env_episodes": 0, **old["config"]}
+            # the measures the old study has are unchanged (newer ones, cvar10_return, join)
+            assert {k: new["model1"][k] for k in old["model1"]} == old["model1"]
+            assert new["robust"] == old["robust"]
+            config = {
+                **new["config"],
+                "dqn": {k: new["config"]["dqn"][k] for k in old["config"]["dqn"]},
+            }
+            assert config == {"default_env_episodes": 0, **old["config"]}  # later fields join
         section = "## Default environment" in (copy / "study.md").read_text()
         assert section == has_field and ("default_env" in fresh) == has_field
         if has_field:

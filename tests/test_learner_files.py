@@ -114,8 +114,24 @@ def resealed(path: Path) -> Path:
         if path.name in data.get("files", {}):
             data["files"][path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
             record.write_text(json.dumps(data))
+            _reseal_run(record)
             return path
     raise AssertionError(f"no record of {path}")
+
+
+def _reseal_run(changed: Path) -> None:
+    """The run's own manifest.json (two folders up, when there is one) forged to match
+    ``changed`` too: `runner evaluate` checks a model's done.json against it."""
+    for run in (changed.parent.parent, changed.parent.parent.parent):
+        manifest = run / "manifest.json"
+        if not manifest.exists():
+            continue
+        data = json.loads(manifest.read_text())
+        name = changed.relative_to(run).as_posix()
+        if name in data.get("files", {}):
+            data["files"][name] = hashlib.sha256(changed.read_bytes()).hexdigest()
+            manifest.write_text(json.dumps(data))
+            return
 
 
 def test_a_poisoned_checkpoint_is_refused_on_resume_and_runs_nothing(stopped, tmp_path, capsys):

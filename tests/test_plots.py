@@ -5,7 +5,7 @@ import pytest
 from matplotlib.container import BarContainer, ErrorbarContainer
 
 from acl_llm.runner.artifacts import plots
-from acl_llm.runner.grid.aggregate import MEASURES
+from acl_llm.runner.grid.measures import MEASURES
 
 CONFIG = {"preset": "paper-50k", "seed": 3, "env": "lunar-lander"}
 LABELS = {"model1": "llm", "model2": "random order"}

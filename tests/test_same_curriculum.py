@@ -22,7 +22,7 @@ from cliargs import split_argv
 
 from acl_llm.envs import get_family
 from acl_llm.runner.cli import main
-from acl_llm.runner.experiment.config import RunConfig
+from acl_llm.runner.experiment.config import RunConfig, load_run_config
 from acl_llm.runner.experiment.registry import make_learners
 from acl_llm.teachers import CurriculumEnv, build_teacher
 
@@ -88,7 +88,7 @@ def test_runner_and_plain_loop_give_the_same_curriculum(tmp_path: Path, teacher:
         )
         == 0
     )
-    config = RunConfig.model_validate_json((out / "config.json").read_text())
+    config = load_run_config(json.loads((out / "config.json").read_text()))
     env = plain_loop(config)
     curriculum = json.loads((out / "model1" / "curriculum.json").read_text())
     assert env.curriculum == curriculum

@@ -154,9 +154,9 @@ def test_study_marks_the_rows_of_a_constant_teacher(
     assert dr["teacher_warnings"] == [[], []] and dr["model2_is_model1"] == [False, False]
     md = (out / "study.md").read_text()
     own = md.split("## Teacher against teacher")[0]  # each teacher against its baseline
-    assert own.count("| llm ⚠ | random order | 2 |") == 4  # one row per measure, one robust
+    assert own.count("| llm ⚠ | random order | 2 |") == 5  # one row per measure, one robust
     assert f"| {SAME_RUN} | n/a | n/a |" in md
-    assert own.count("| dr | random order | 2 |") == 4
+    assert own.count("| dr | random order | 2 |") == 5
     assert "## ⚠ Teacher warnings" in md and "- llm, seed 1: model1 (llm):" in md
     assert cli.main(argv) == 0  # config.json with its record of the model: reused
     assert json.loads((out / "study.json").read_text())["reused"] == 4

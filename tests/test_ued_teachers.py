@@ -70,7 +70,7 @@ def test_registered_episode_teacher_with_pydantic_options(name: str) -> None:
         ("sfl", {"success_return": float("nan")}, "finite"),
         ("sfl", {"rollouts": 0}, "greater than or equal"),
         ("accel", {"mutation_size": 0.0}, "greater than"),
-        ("accel", {"mutation_size": float("inf")}, "less than or equal"),
+        ("accel", {"mutation_size": float("inf")}, "not a finite number"),
         ("accel", {"mutation": "swap"}, "gaussian"),
     ],
 )

@@ -19,9 +19,8 @@ when those of them its ``manifest.json`` records match their sha256 there.
 from __future__ import annotations
 
 import logging
-import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,20 +40,12 @@ from acl_llm.runner.artifacts.rundir import (
 )
 from acl_llm.runner.experiment.config import RunConfig, load_run_config, seedless_key
 from acl_llm.runner.grid import default_env, stats_report, versus
+from acl_llm.runner.grid.measures import (
+    measures_of,
+    present,
+    run_measures,
+)
 from acl_llm.runner.grid.stats import PAPER_EFFECTS, compare_arms, mean_interval, welch
-
-#: The measures compared, per model of a run: key -> heading.
-MEASURES = {
-    "mean_return": "mean test return",
-    "mastered_share": "share of test envs mastered",
-    "max_return": "max test return",
-    "cvar10_return": "mean return of the worst 10 % of test envs",
-}
-#: Measures a run has only when it was set up for them: key -> heading. ``auc_return``:
-#: the mean validation return over training (`RunConfig.validation_curve`).
-OPTIONAL_MEASURES = {"auc_return": "area under the validation curve (mean return)"}
-#: The share of test environments the worst-case measure averages.
-WORST_SHARE = 0.1
 
 log = logging.getLogger(__name__)
 
@@ -136,54 +127,6 @@ def find_runs(root: Path) -> list[Path]:
         for p in Path(root).rglob("summary.json")
         if not evaluations.inside_evaluations(p.parent, root) and is_complete(p.parent)
     )
-
-
-def run_measures(summary: dict[str, Any], solved_return: float) -> dict[str, dict[str, Any]]:
-    """Per model: mean and max test return, the share of test envs mastered, and the mean
-    return on each test env (``per_env``)."""
-    out = {}
-    for model in MODELS:
-        s = summary[model]
-        per_env = [e["mean_return"] for e in s["per_env"]]
-        out[model] = {
-            "mean_return": float(s["mean_return"]),
-            "max_return": float(s["max_return"]),
-            "mastered_share": float(np.mean([r >= solved_return for r in per_env])),
-            "cvar10_return": worst_mean(per_env),
-            "per_env": [float(r) for r in per_env],
-            **{k: float(s[k]) for k in OPTIONAL_MEASURES if s.get(k) is not None},
-        }
-    return out
-
-
-def worst_mean(values: Sequence[float], share: float = WORST_SHARE) -> float:
-    """The mean of the lowest ``share`` of ``values`` (at least one): CVaR at ``share``,
-    the worst-case measure of a test set (``cvar10_return`` at 10 %).
-
-    Args:
-        values: one mean return per test environment.
-        share: the lower tail's share of the environments, in (0, 1].
-
-    Returns:
-        The mean of the ``ceil(share * n)`` lowest values.
-
-    Example:
-        >>> worst_mean([-200.0, -100.0, -150.0, -90.0] * 5)  # 2 of 20 envs
-        -200.0
-    """
-    if not values:
-        raise ValueError("worst_mean needs at least one value")
-    count = max(1, math.ceil(share * len(values) - 1e-9))
-    return float(np.mean(sorted(float(v) for v in values)[:count]))
-
-
-def measures_of(measures: Sequence[Mapping[str, Mapping[str, Any]]]) -> list[str]:
-    """The measure keys every run of a group has: `MEASURES`, then the `OPTIONAL_MEASURES`
-    that all of them hold for both models."""
-    optional = [
-        k for k in OPTIONAL_MEASURES if all(k in m[model] for m in measures for model in MODELS)
-    ]
-    return [*MEASURES, *optional]
 
 
 def aggregate(run_dirs: Iterable[Path | RunFiles], root: Path | None = None) -> dict[str, Any]:
@@ -434,10 +377,3 @@ def study_markdown(result: dict[str, Any]) -> str:
 def plot_study(path: Path, groups: list[dict[str, Any]], title: str = "") -> Path:
     """``study_returns.png`` (see `plots.study_figure`)."""
     return plots.save(plots.study_figure(groups, present(groups), title), path)
-
-
-def present(groups: Sequence[Mapping[str, Any]]) -> dict[str, str]:
-    """The measures every one of ``groups`` holds, key -> heading (a study.json written
-    before a measure existed lacks it)."""
-    every = {**MEASURES, **OPTIONAL_MEASURES}
-    return {k: t for k, t in every.items() if all(k in g["model1"] for g in groups)}

@@ -219,7 +219,9 @@ def plan(grid: Grid, out: Path, layout: Layout = "sweep") -> list[Cell]:
         for variant in variants(grid.vary):
             overrides = nest({**flatten(grid.overrides), **variant})
             batch = []
-            entries = [(t, t, grid.teacher_options.get(t, {}), None) for t in grid.teachers]
+            entries: list[tuple[str, str, dict[str, Any], str | None]] = [
+                (t, t, grid.teacher_options.get(t, {}), None) for t in grid.teachers
+            ]
             entries += [
                 (r.label, r.teacher, r.options_for(preset), r.label)
                 for r in grid.rows

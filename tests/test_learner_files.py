@@ -114,6 +114,7 @@ def resealed(path: Path) -> Path:
         if path.name in data.get("files", {}):
             data["files"][path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
             record.write_text(json.dumps(data))
+            _reseal_run(path)
             _reseal_run(record)
             return path
     raise AssertionError(f"no record of {path}")

@@ -94,7 +94,12 @@ def test_sigkill_of_the_driver_ends_its_two_workers(tmp_path: Path, executor: st
         driver.send_signal(signal.SIGKILL)
         driver.wait()
         assert gone_within(workers, 10), f"workers {workers} outlived their driver"
-        assert lock.held_elsewhere(holders) == {}  # the cells are free for a rerun
+        # the cells are free for a rerun: within the 10 s a rerun waits for them (a
+        # worker's forked children, which share its lock, end a moment after it)
+        deadline = time.monotonic() + 10
+        while lock.held_elsewhere(holders) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert lock.held_elsewhere(holders) == {}
     finally:
         if driver.poll() is None:
             driver.kill()
